@@ -1,0 +1,79 @@
+"""Shared benchmark helpers: machine information, timing, the JSON result shape."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+
+def machine() -> dict:
+    """Facts about the machine and library versions, recorded with every result."""
+    info = {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+    }
+    try:
+        with open("/proc/meminfo") as fh:
+            kb = int(fh.readline().split()[1])
+        info["memory_gib"] = round(kb / 2**20, 1)
+    except OSError:
+        pass
+    for mod in ("numpy", "numba", "pxr", "OpenImageIO", "vtk"):
+        try:
+            m = __import__(mod)
+            info[mod] = getattr(m, "__version__", None) or getattr(m, "VERSION_STRING", None) or "present"
+        except Exception:  # a missing optional package is not an error here
+            continue
+    try:
+        from pxr import Usd
+
+        info["pxr"] = ".".join(str(v) for v in Usd.GetVersion())
+    except Exception:
+        pass
+    return info
+
+
+def timeit(fn: Callable[[], object], *, runs: int = 5, warmup: int = 1) -> tuple[float, list[float]]:
+    """Median wall time of ``fn()`` over ``runs`` calls after ``warmup`` untimed calls."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times
+
+
+def timed_case(name: str, fn: Callable[[], object], *, runs: int = 5, warmup: int = 1,
+               peer: str | None = None, peer_fn: Callable[[], object] | None = None, **extra) -> dict:
+    """One timing case, optionally against a peer timed in the same run (ratio = peer / ours)."""
+    med, times = timeit(fn, runs=runs, warmup=warmup)
+    case = {"name": name, "median_s": med, "runs": len(times)}
+    if peer_fn is not None:
+        pmed, _ = timeit(peer_fn, runs=runs, warmup=warmup)
+        case.update(peer=peer, peer_median_s=pmed, ratio=pmed / med if med > 0 else float("inf"))
+    case.update(extra)
+    return case
+
+
+def result(benchmark: str, cases: list[dict], **extra) -> dict:
+    """The JSON document of one benchmark run."""
+    return {"benchmark": benchmark, "machine": machine(), "cases": cases, **extra}
+
+
+def write_json(doc: dict, path: str | os.PathLike) -> None:
+    """Write ``doc`` as JSON atomically (temp file, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path)
