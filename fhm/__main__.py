@@ -1,0 +1,7 @@
+"""``python -m fhm`` is the ``fhm`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,225 @@
+"""The ``fhm`` command line (DESIGN.md "CLI").
+
+Heavy modules (pxr, numba, pyvista) are imported inside the subcommand that needs them, so
+``fhm --help`` is instant. Every user error (:class:`fhm.errors.FhmError`, unreadable paths)
+is printed as ``error: ...`` on stderr with exit status 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import FhmError, NotImplementedYet
+
+BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
+
+_NOT_BUILT = {
+    "render": 4, "animate": 5, "inspect": 6, "export": 7, "import": 7, "fit": 9,
+}
+
+
+# --------------------------------------------------------------------------------------------
+# subcommands
+# --------------------------------------------------------------------------------------------
+def _cmd_groom(args) -> int:
+    import fhm.generate
+    import fhm.io
+
+    if args.preset == "paper":
+        if args.variant is not None:
+            raise FhmError("--variant applies to --preset fig1 only")
+        groom = fhm.generate.paper(seed=args.seed, randomness_scale=args.randomness_scale)
+    else:
+        groom = fhm.generate.fig1(args.variant or "f", seed=args.seed)
+    fhm.io.save(groom, args.output)
+    _say(args, f"wrote {args.output}: {groom.n_bundles:,} bundles, {groom.total_hairs:,} hairs, "
+               f"{groom.storage_values:,} values")
+    return 0
+
+
+def _cmd_expand(args) -> int:
+    import fhm.generate
+    import fhm.io
+    from fhm.model import Groom
+
+    groom = fhm.io.load(args.input)
+    if not isinstance(groom, Groom):
+        raise FhmError("is already explicit strands, not a groom: nothing to expand", file=args.input)
+    camera = None
+    if args.space == "screen":
+        from fhm.render import Camera
+
+        camera = Camera.paper()
+    strands = fhm.generate.expand(groom, space=args.space, camera=camera)
+    fhm.io.save(strands, args.output)
+    _say(args, f"wrote {args.output}: {strands.n_strands:,} hairs, {strands.n_points:,} points "
+               f"({strands.storage_values:,} values; the groom stores {groom.storage_values:,})")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    names = BENCHMARKS if args.name == "all" else (args.name,)
+    docs = []
+    for name in names:
+        try:
+            module = importlib.import_module(f"benchmarks.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"benchmarks.{name}":
+                raise
+            if args.name == "all":
+                continue
+            raise NotImplementedYet(f"`fhm bench {name}` is not built yet") from None
+        doc = module.run(**({"quick": True} if args.quick and "quick" in module.run.__code__.co_varnames else {}))
+        docs.append(doc)
+        print(f"## {name}")
+        print(module.table(doc) if hasattr(module, "table") else _generic_table(doc))
+        print()
+    if args.json:
+        from benchmarks._common import write_json
+
+        write_json(docs[0] if len(docs) == 1 else {"benchmark": "all", "results": docs}, args.json)
+        _say(args, f"wrote {args.json}")
+    return 0
+
+
+def _generic_table(doc: dict) -> str:
+    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |", "|---|---:|---:|---|---:|---:|"]
+    for c in doc["cases"]:
+        if "median_s" in c:
+            peer = (f"| {c['peer']} | {c['peer_median_s']:.4g} | {c['ratio']:.2f}x |" if "peer" in c else "| | | |")
+            rows.append(f"| {c['name']} | {c['median_s']:.4g} | {c['runs']} {peer}")
+        else:
+            rows.append(f"| {c['name']} | values {c.get('values', '')} | bytes {c.get('bytes', '')} | | | |")
+    return "\n".join(rows)
+
+
+def _cmd_reproduce(args) -> int:
+    from . import reproduce
+
+    path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet)
+    _say(args, f"wrote {path}")
+    return 0
+
+
+def _not_built(name: str):
+    def run(args) -> int:
+        raise NotImplementedYet(f"`fhm {name}` is not built yet (issue #{_NOT_BUILT[name]}); "
+                                "see README.md for what works today")
+    return run
+
+
+def _say(args, text: str) -> None:
+    if not getattr(args, "quiet", False):
+        print(text)
+
+
+# --------------------------------------------------------------------------------------------
+# parser
+# --------------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fhm",
+        description="The fractional hair model: hair as bundles (one guide + four attributes), "
+                    "expanded, rendered, animated, inspected and exported to USD.",
+        epilog="Run `fhm COMMAND --help` for the options of each command.")
+    p.add_argument("--version", action="version", version=f"fhm {__version__}")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def cmd(name, help, func):
+        sp = sub.add_parser(name, help=help, description=help)
+        sp.set_defaults(func=func)
+        return sp
+
+    sp = cmd("groom", "make a groom from a preset (the paper's head, or a Fig. 1 bundle)", _cmd_groom)
+    sp.add_argument("--preset", choices=("paper", "fig1"), required=True,
+                    help="paper: 1722 bundles, 76,619 hairs on an ellipsoid head; fig1: one bundle of Fig. 1")
+    sp.add_argument("--variant", choices=tuple("abcdef"), help="Fig. 1 variant (with --preset fig1; default f)")
+    sp.add_argument("--seed", type=int, default=0, help="random seed of the groom and its branches (default 0)")
+    sp.add_argument("--randomness-scale", type=float, default=1.0,
+                    help="scale the bundles' randomness (paper preset; Fig. 6 uses a large value)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usda, .usdc or .usd")
+
+    sp = cmd("expand", "expand a groom into the per-strand baseline (every hair explicit)", _cmd_expand)
+    sp.add_argument("input", metavar="IN", help="groom file (.usda/.usdc/.usd)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output strands file")
+    sp.add_argument("--space", choices=("object", "screen"), default="object",
+                    help="object: view-independent 3D branches (default); screen: the paper's image-plane "
+                         "branches for the paper camera")
+
+    sp = cmd("render", "render a groom, strands or animation to an image", _not_built("render"))
+    sp.add_argument("input", metavar="IN")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT", help=".png, .exr or .tif")
+    sp.add_argument("--size", type=int, default=512)
+    sp.add_argument("--no-aa", action="store_true", help="aliased 1-pixel lines (Fig. 3, 7)")
+    sp.add_argument("--guides-only", action="store_true")
+    sp.add_argument("--space", choices=("screen", "object"), default="screen")
+    sp.add_argument("--frame", type=float)
+
+    sp = cmd("animate", "simulate guides under wind and write a time-sampled USD file", _not_built("animate"))
+    sp.add_argument("input", metavar="IN")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT")
+    sp.add_argument("--frames", type=int, default=20)
+    sp.add_argument("--wind", default="1,0,0", metavar="X,Y,Z")
+    sp.add_argument("--randomness-gain", type=float, default=0.0, metavar="K")
+    sp.add_argument("--fps", type=float, default=24.0)
+
+    sp = cmd("inspect", "look at bundles in PyVista (interactive, or --screenshot offscreen)", _not_built("inspect"))
+    sp.add_argument("input", metavar="IN")
+    sp.add_argument("--screenshot", metavar="OUT.png")
+    sp.add_argument("--color-by", choices=("bundle", "branchCount", "thickness", "randomness"), default="bundle")
+
+    sp = cmd("export", "write pipeline-ready USD for a DCC", _not_built("export"))
+    sp.add_argument("input", metavar="IN")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT")
+    sp.add_argument("--target", choices=("generic", "blender", "houdini", "unreal"), default="generic")
+    sp.add_argument("--check", action="store_true")
+
+    sp = cmd("import", "convert third-party hair (.hair, .tfx, .usd) to a strands file", _not_built("import"))
+    sp.add_argument("input", metavar="IN")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT")
+
+    sp = cmd("fit", "fit bundles to measured hair", _not_built("fit"))
+    sp.add_argument("input", metavar="IN")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT")
+    sp.add_argument("--bundles", type=int, required=True, metavar="K")
+    sp.add_argument("--json", metavar="OUT")
+
+    sp = cmd("bench", "run benchmarks (each compared against a peer measured in the same run)", _cmd_bench)
+    sp.add_argument("name", nargs="?", default="all", choices=(*BENCHMARKS, "all"))
+    sp.add_argument("--json", metavar="OUT", help="write the result as JSON (DESIGN.md's shape)")
+    sp.add_argument("--quick", action="store_true", help="smaller cases, fewer repetitions")
+
+    sp = cmd("reproduce", "regenerate the paper's results as a report (reports/REPORT.md)", _cmd_reproduce)
+    sp.add_argument("--out", default="reports", metavar="DIR", help="output directory (default: reports)")
+    sp.add_argument("--quick", action="store_true", help="smaller studies, fewer repetitions")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``fhm`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)  # usage errors exit with status 2 (argparse)
+    try:
+        return int(args.func(args) or 0)
+    except FhmError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # unreadable or unwritable paths outside fhm.io
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("error: out of memory; try fewer hairs or a smaller size", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
