@@ -42,13 +42,14 @@ def _cmd_groom(args) -> int:
 
 
 def _cmd_expand(args) -> int:
-    import fhm.generate
     import fhm.io
     from fhm.model import Groom
 
     groom = fhm.io.load(args.input)
     if not isinstance(groom, Groom):
         raise FhmError("is already explicit strands, not a groom: nothing to expand", file=args.input)
+    import fhm.generate
+
     camera = None
     if args.space == "screen":
         from fhm.render import Camera

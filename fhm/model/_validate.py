@@ -56,8 +56,8 @@ def as_array(name: str, value, dtype, shape: tuple, *, kind: str = "f") -> np.nd
             bad = (arr > info.max) | (arr < info.min)
             idx = first_index(bad)
             raise ValidationError(f"value {arr[idx]} does not fit in {np.dtype(dtype).name}", attribute=name, index=_short(idx))
-    out = np.ascontiguousarray(arr, dtype=dtype)
-    return out
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is reported by check_finite
+        return np.ascontiguousarray(arr, dtype=dtype)
 
 
 def check_finite(name: str, arr: np.ndarray) -> None:
