@@ -62,7 +62,7 @@ class FhmError(Exception):
             where.append(f"index {self.index}")
         return ": ".join([*where, self.message])
 
-    def located(self, *, file=None, prim=None, attribute=None, index=None) -> "FhmError":
+    def located(self, *, file=None, prim=None, attribute=None, index=None) -> FhmError:
         """A copy of this error with missing location fields filled in."""
         return type(self)(
             self.message,

@@ -5,10 +5,10 @@ import sys
 
 import numpy as np
 import pytest
+from grooms import random_groom
 
 import fhm
 from fhm.cli import BENCHMARKS, build_parser, main
-from grooms import random_groom
 
 COMMANDS = ("groom", "expand", "render", "animate", "inspect", "export", "import", "fit", "bench", "reproduce")
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from grooms import random_groom, random_strands
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -11,7 +12,6 @@ import fhm
 from fhm.errors import FileFormatError, SchemaVersionError, ValidationError
 from fhm.io import read_stage, write_stage
 from fhm.io import schema as S
-from grooms import random_groom, random_strands
 
 FORMATS = ("usda", "usdc", "usd")
 

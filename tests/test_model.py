@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
+from grooms import random_groom
 
 import fhm
 from fhm.errors import LimitError, ValidationError
 from fhm.model import limits
-
-from grooms import random_groom
 
 
 def _groom_kwargs(b=3, p=20):
@@ -100,7 +99,7 @@ def test_strands_uniform_and_ragged():
     np.testing.assert_array_equal(r.strand(1), np.arange(6.0, 15.0).reshape(3, 3))
     np.testing.assert_array_equal(r.widths, np.float32([1e-4] * 2 + [2e-4] * 3 + [3e-4] * 4))
     with pytest.raises(ValidationError, match="differing point counts"):
-        r.points
+        _ = r.points
 
 
 @pytest.mark.parametrize("kwargs,attribute,index", [

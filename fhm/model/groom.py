@@ -142,7 +142,7 @@ class Groom:
         return int(self.guides.size + self.branch_count.size + self.thickness.size
                    + self.randomness.size + self.scalp_direction.size)
 
-    def with_(self, **changes) -> "Groom":
+    def with_(self, **changes) -> Groom:
         """A validated copy with some fields replaced (``groom.with_(randomness=r)``)."""
         return replace(self, **changes)
 

@@ -60,7 +60,7 @@ class Head:
         return self.ellipsoid_radii is not None
 
     @classmethod
-    def ellipsoid(cls, radii, center=(0.0, 0.0, 0.0), *, rings: int = 48, segments: int = 96) -> "Head":
+    def ellipsoid(cls, radii, center=(0.0, 0.0, 0.0), *, rings: int = 48, segments: int = 96) -> Head:
         """A UV-sphere mesh of the ellipsoid with semi-axes ``radii`` centred at ``center``.
 
         Poles lie on the +Y/-Y axis (Y is up). ``rings`` latitude bands and ``segments``

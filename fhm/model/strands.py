@@ -139,7 +139,7 @@ class Strands:
         """Values the per-strand baseline stores, counted as the paper does (§2.4): points x 3."""
         return int(self.flat_points.size)
 
-    def with_(self, **changes) -> "Strands":
+    def with_(self, **changes) -> Strands:
         """A validated copy with some fields replaced."""
         kw = dict(points=self.flat_points, counts=self.counts, bundle_id=self.bundle_id,
                   is_guide=self.is_guide, widths=self.widths, head=self.head)
