@@ -1,5 +1,7 @@
 """Native USD I/O: exact round trips, the schema's declarations, and clear errors for bad files."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from grooms import random_groom, random_strands
@@ -412,11 +414,7 @@ def test_time_sampled_points_read_at_first_sample(tmp_path):
 
 def test_tressfx_like_real_curves_file(tmp_path):
     """A real third-party guide set (AMD TressFX ponytail, cm, Y up) authored as USD curves loads intact."""
-    from pathlib import Path
-
-    tfx = Path(__file__).resolve().parents[2] / "shared" / "data" / "tressfx" / "ponytail_tail.tfx"
-    if not tfx.exists():
-        pytest.skip("shared data not present")
+    tfx = Path(__file__).resolve().parent / "data" / "tressfx" / "ponytail_tail.tfx"
     raw = tfx.read_bytes()
     n, v = np.frombuffer(raw[4:12], "<u4")
     pts = np.frombuffer(raw[296:296 + int(n) * int(v) * 12], "<f4").reshape(-1, 3)
