@@ -18,7 +18,7 @@ from .errors import FhmError, NotImplementedYet
 BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
 
 _NOT_BUILT = {
-    "render": 4, "animate": 5, "inspect": 6, "export": 7, "import": 7, "fit": 9,
+    "render": 4, "animate": 5, "inspect": 6, "export": 7, "fit": 9,
 }
 
 
@@ -59,6 +59,30 @@ def _cmd_expand(args) -> int:
     fhm.io.save(strands, args.output)
     _say(args, f"wrote {args.output}: {strands.n_strands:,} hairs, {strands.n_points:,} points "
                f"({strands.storage_values:,} values; the groom stores {groom.storage_values:,})")
+    return 0
+
+
+def _cmd_import(args) -> int:
+    import fhm.io
+    from fhm.model import Strands
+
+    suffix = Path(args.input).suffix.lower()
+    if suffix == ".hair":
+        from fhm.io.cyhair import read_hair
+
+        obj = read_hair(args.input, scale=args.scale if args.scale is not None else 1.0, z_up=args.z_up)
+    else:
+        if args.z_up:
+            raise FhmError("--z-up applies to .hair files only (USD and .tfx files say their own axes)")
+        obj = fhm.io.load(args.input)
+        if args.scale is not None:
+            if not isinstance(obj, Strands):
+                raise FhmError("--scale applies to hair strands, this file holds a groom", file=args.input)
+            obj = obj.with_(points=obj.flat_points * args.scale, widths=obj.widths * args.scale)
+    if not isinstance(obj, Strands):
+        raise FhmError("holds a fhm groom, not third-party hair: nothing to import", file=args.input)
+    fhm.io.save(obj, args.output)
+    _say(args, f"wrote {args.output}: {obj.n_strands:,} hairs, {obj.n_points:,} points")
     return 0
 
 
@@ -180,9 +204,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--target", choices=("generic", "blender", "houdini", "unreal"), default="generic")
     sp.add_argument("--check", action="store_true")
 
-    sp = cmd("import", "convert third-party hair (.hair, .tfx, .usd) to a strands file", _not_built("import"))
-    sp.add_argument("input", metavar="IN")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT")
+    sp = cmd("import", "convert third-party hair (.hair, .tfx, .usd) to a strands file", _cmd_import)
+    sp.add_argument("input", metavar="IN", help="cyHair .hair, TressFX .tfx (v3/v4), or USD with BasisCurves")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usda/.usdc/.usd (or .hair)")
+    sp.add_argument("--scale", type=float, metavar="S",
+                    help="multiply coordinates and widths by S (e.g. 0.01 for a centimetre .hair file); .tfx is "
+                         "converted from centimetres and USD by its metersPerUnit already")
+    sp.add_argument("--z-up", action="store_true", help="the .hair file is Z-up: turn it to fhm's Y-up")
 
     sp = cmd("fit", "fit bundles to measured hair", _not_built("fit"))
     sp.add_argument("input", metavar="IN")

@@ -5,10 +5,11 @@ import sys
 
 import numpy as np
 import pytest
-from grooms import random_groom
 
 import fhm
 from fhm.cli import BENCHMARKS, build_parser, main
+
+from grooms import random_groom
 
 COMMANDS = ("groom", "expand", "render", "animate", "inspect", "export", "import", "fit", "bench", "reproduce")
 
@@ -31,7 +32,6 @@ def test_help_works_for_each_subcommand(command, capsys):
     (["animate", "x.usda", "-o", "y.usdc"], 5),
     (["inspect", "x.usda"], 6),
     (["export", "x.usda", "-o", "y.usda", "--target", "unreal"], 7),
-    (["import", "x.hair", "-o", "y.usda"], 7),
     (["fit", "x.usda", "-o", "y.usda", "--bundles", "10"], 9),
 ])
 def test_not_yet_built_commands_say_so_and_exit_2(argv, issue, capsys):

@@ -4,7 +4,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from grooms import random_groom, random_strands
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -14,6 +13,8 @@ import fhm
 from fhm.errors import FileFormatError, SchemaVersionError, ValidationError
 from fhm.io import read_stage, write_stage
 from fhm.io import schema as S
+
+from grooms import random_groom, random_strands
 
 FORMATS = ("usda", "usdc", "usd")
 

@@ -2,11 +2,12 @@
 
 import numpy as np
 import pytest
-from grooms import random_groom
 
 import fhm
 from fhm.errors import LimitError, ValidationError
 from fhm.model import limits
+
+from grooms import random_groom
 
 
 def _groom_kwargs(b=3, p=20):

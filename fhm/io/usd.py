@@ -130,15 +130,20 @@ def _write_strands(stage: Usd.Stage, strands: Strands) -> None:
 
 
 def save(obj: Groom | Strands, path: str | os.PathLike) -> Path:
-    """Write ``obj`` to ``path`` (.usda text, .usdc or .usd binary crate), atomically.
+    """Write ``obj`` to ``path`` (.usda text, .usdc or .usd binary crate; .hair for Strands), atomically.
 
     The stage is exported to a temporary file beside ``path`` and renamed over it, so a
     failed or interrupted write never leaves a half-written file. Returns the path.
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if suffix == ".hair" and isinstance(obj, Strands):
+        from .cyhair import write_hair
+
+        return write_hair(obj, path)
     if suffix not in USD_SUFFIXES:
-        raise FileFormatError(f"cannot save as '{path.suffix}': use one of {', '.join(USD_SUFFIXES)}", file=str(path))
+        raise FileFormatError(f"cannot save as '{path.suffix}': use one of {', '.join(USD_SUFFIXES)}"
+                              " (or .hair for Strands)", file=str(path))
     stage = write_stage(obj)
     export_layer(stage.GetRootLayer(), path)
     return path
@@ -186,7 +191,8 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
     if not os.access(path, os.R_OK):
         raise FileFormatError("permission denied", file=name)
     if path.suffix.lower() not in USD_SUFFIXES:
-        raise FileFormatError(f"unsupported file type '{path.suffix}': expected {', '.join(USD_SUFFIXES)}", file=name)
+        raise FileFormatError(f"unsupported file type '{path.suffix}': expected {', '.join(USD_SUFFIXES)}, "
+                              ".hair or .tfx", file=name)
     resolved = str(path.resolve())
     try:
         layer = Sdf.Layer.Find(resolved)
@@ -205,19 +211,31 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
 
 
 def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Strands:
-    """Read a Groom or Strands from a USD file.
+    """Read a Groom or Strands from a USD file (or, by suffix, a .hair or .tfx hair file).
 
     Native fhm files (``fhm:schemaVersion`` in the layer metadata) give a Groom (a
     ``Guides`` prim) or Strands (a ``Strands`` prim). Any other USD file with BasisCurves is
     imported as Strands: every linear BasisCurves prim on the stage, world transforms applied,
     and - when ``convert_units`` - converted to fhm's metres and Y-up. Cubic or periodic
     curves are refused with a FileFormatError (resample them to linear first).
+    ``.hair`` (cyHair, :func:`fhm.io.cyhair.read_hair`: no units in the format, read as they are)
+    and ``.tfx`` (TressFX 3/4, :func:`fhm.io.tfx.read_tfx`: centimetres, converted to metres when
+    ``convert_units``) give Strands.
 
     Raises
     ------
     FileFormatError, SchemaVersionError, ValidationError
-        With the file, prim, attribute and index of the first problem found.
+        With the file, prim, attribute and index (or byte offset) of the first problem found.
     """
+    suffix = Path(path).suffix.lower()
+    if suffix == ".hair":
+        from .cyhair import read_hair
+
+        return read_hair(path)
+    if suffix == ".tfx":
+        from .tfx import read_tfx
+
+        return read_tfx(path, scale=0.01 if convert_units else 1.0)
     stage = open_stage(path)
     return read_stage(stage, source=str(path), convert_units=convert_units)
 
