@@ -1,0 +1,36 @@
+"""Hair generation: presets (the paper's head, Fig. 1), guide styling and branch expansion.
+
+- :func:`paper` - the paper's ellipsoid head: 1722 bundles, 76,619 hairs (Fig. 3-6);
+- :func:`fig1` and :func:`fig1_options` - the single bundle of Fig. 1 (a)-(f);
+- :func:`expand` - bundles -> explicit hairs (:class:`fhm.model.Strands`), in object or screen
+  space (PAPER.md §2.3); :func:`expand_points` is its array core and :func:`expand_numpy` the
+  pure-NumPy reference (slow path).
+
+The meaning of thickness, randomness and the truncation bound is documented in
+:mod:`fhm.generate.expand`.
+"""
+
+from .expand import TRUNCATED_STD, TRUNCATION, expand, expand_numpy, expand_points, hair_offsets
+from .presets import (
+    FIG1_RANDOMNESS,
+    FIG1_THICKNESS,
+    FIG1_VARIANTS,
+    FIG6_RANDOMNESS_SCALE,
+    PAPER_BUNDLES,
+    PAPER_HAIRS,
+    PAPER_HEAD_CENTER,
+    PAPER_HEAD_RADII,
+    PAPER_RANDOMNESS,
+    PAPER_THICKNESS,
+    fig1,
+    fig1_guide,
+    fig1_options,
+    paper,
+)
+
+__all__ = [
+    "paper", "fig1", "fig1_options", "fig1_guide", "expand", "expand_points", "expand_numpy", "hair_offsets",
+    "TRUNCATION", "TRUNCATED_STD", "PAPER_BUNDLES", "PAPER_HAIRS", "PAPER_HEAD_RADII", "PAPER_HEAD_CENTER",
+    "PAPER_THICKNESS", "PAPER_RANDOMNESS", "FIG6_RANDOMNESS_SCALE", "FIG1_VARIANTS", "FIG1_THICKNESS",
+    "FIG1_RANDOMNESS",
+]

@@ -1,0 +1,174 @@
+"""NumPy twins of the expansion kernels: the documented slow path and the tests' oracle.
+
+Same arguments and results as :mod:`fhm.generate._kernels` (see there for the random-number
+scheme), written as whole-array NumPy over every branch of a chunk of bundles instead of loops,
+so that the two are independent implementations of one specification. Results agree with the
+kernels to float32 rounding (transcendental functions may differ in the last ulp), not bit for
+bit. :func:`fhm.generate.expand_numpy` runs them; the generation benchmark compares the kernels
+with them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._kernels import _A, _B, _C, _D, PL, PU, STREAM_ROTATION, STREAM_TRANSLATION, TRUNCATION
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+
+CHUNK_HAIRS = 65536
+"""Hairs per vectorised chunk (bounds the float64 temporaries to a few tens of MB)."""
+
+
+def mix64(z: np.ndarray) -> np.ndarray:
+    """splitmix64 finaliser on a uint64 array (wrapping arithmetic)."""
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+def branch_state(seed: int, bundle: np.ndarray, branch: np.ndarray) -> np.ndarray:
+    """uint64 state of each (bundle, branch) pair; arrays of equal shape."""
+    key = (np.full(np.shape(bundle), seed, np.uint64) << np.uint64(32)) | np.asarray(bundle, np.uint64)
+    h = mix64(key)
+    return mix64(h + _GOLDEN * (np.asarray(branch, np.uint64) + np.uint64(1)))
+
+
+def stream_uniform(state: np.ndarray, stream: int) -> np.ndarray:
+    """Uniforms in (0, 1) of ``stream`` for each state (float64)."""
+    x = mix64(state + np.uint64((0x9E3779B97F4A7C15 * (stream + 1)) % 2**64))
+    return ((x >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+
+
+def _poly(coef, r):
+    acc = np.full_like(r, coef[-1])
+    for c in coef[-2::-1]:
+        acc = acc * r + c
+    return acc
+
+
+def ndtri(p: np.ndarray) -> np.ndarray:
+    """Inverse standard normal CDF (AS241) for p in [PL, PU]."""
+    p = np.asarray(p, np.float64)
+    q = p - 0.5
+    central = np.abs(q) <= 0.425
+    r = 0.180625 - q * q
+    zc = q * _poly(_A, r) / _poly(_B, r)
+    t = np.where(q < 0.0, p, 1.0 - p)
+    rt = np.sqrt(-np.log(np.where(central, 0.5, t))) - 1.6
+    zt = _poly(_C, rt) / _poly(_D, rt)
+    zt = np.where(q < 0.0, -zt, zt)
+    return np.where(central, zc, zt)
+
+
+def truncated_normal(state: np.ndarray, stream: int) -> np.ndarray:
+    """Standard normals truncated to [-TRUNCATION, TRUNCATION], one per state."""
+    z = ndtri(PL + stream_uniform(state, stream) * (PU - PL))
+    return np.clip(z, -TRUNCATION, TRUNCATION)
+
+
+def rotation_matrices(w: np.ndarray) -> np.ndarray:
+    """(M, 3, 3) rotation matrices exp([w]x) of rotation vectors ``w`` (M, 3) (Rodrigues)."""
+    theta = np.linalg.norm(w, axis=1)
+    safe = np.where(theta > 0.0, theta, 1.0)
+    k = w / safe[:, None]
+    ct, st = np.cos(theta), np.sin(theta)
+    vt = 1.0 - ct
+    kx = np.zeros((len(w), 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2] = -k[:, 2], k[:, 1]
+    kx[:, 1, 0], kx[:, 1, 2] = k[:, 2], -k[:, 0]
+    kx[:, 2, 0], kx[:, 2, 1] = -k[:, 1], k[:, 0]
+    m = (ct[:, None, None] * np.eye(3) + st[:, None, None] * kx
+         + vt[:, None, None] * k[:, :, None] * k[:, None, :])
+    m[theta == 0.0] = np.eye(3)
+    return m
+
+
+def _chunks(branch_count, bundles):
+    """Split ``bundles`` into runs of about CHUNK_HAIRS hairs: yields (start, stop) positions."""
+    hairs = np.asarray(branch_count, np.int64)[bundles] + 1
+    ends = np.cumsum(hairs)
+    start = 0
+    while start < len(bundles):
+        base = ends[start - 1] if start else 0
+        stop = int(np.searchsorted(ends, base + CHUNK_HAIRS, side="right"))
+        stop = max(stop, start + 1)
+        yield start, stop
+        start = stop
+
+
+def _branch_index(branch_count, bundles):
+    """Per branch of ``bundles`` (in output order): its bundle, its number k, its output hair."""
+    n = np.asarray(branch_count, np.int64)[bundles]
+    b = np.repeat(bundles, n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    k = np.arange(int(n.sum()), dtype=np.int64) - first
+    local = np.repeat(np.cumsum(n + 1) - (n + 1), n) + 1 + k  # guide first, then branches
+    return b, k, local
+
+
+def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
+                  ellipsoid, center, radii, collide, out):
+    """NumPy twin of :func:`fhm.generate._kernels.expand_object` (same arguments, fills ``out``)."""
+    for lo, hi in _chunks(branch_count, bundles):
+        sel = bundles[lo:hi]
+        base = hair_offsets[lo]
+        guide_rows = base + np.concatenate([[0], np.cumsum(branch_count[sel][:-1] + 1)]).astype(np.int64)
+        out[guide_rows] = guides[sel]
+        b, k, local = _branch_index(branch_count, sel)
+        if len(b) == 0:
+            continue
+        state = branch_state(seed, b, k)
+        w = np.stack([truncated_normal(state, STREAM_ROTATION + i) for i in range(3)], axis=1)
+        w *= randomness[b][:, None]
+        rot = rotation_matrices(w)
+        za = truncated_normal(state, STREAM_TRANSLATION)[:, None]
+        zb = truncated_normal(state, STREAM_TRANSLATION + 1)[:, None]
+        g = guides[b].astype(np.float64)  # (M, P, 3)
+        root = g[:, 0, :]
+        new_root = root + za * trans_a[b] + zb * trans_b[b]
+        if ellipsoid:
+            level0 = (((root - center) / radii) ** 2).sum(axis=1)
+            q = (new_root - center) / radii
+            scale = np.sqrt(level0 / (q * q).sum(axis=1))
+            new_root = center + q * scale[:, None] * radii
+        pts = new_root[:, None, :] + np.einsum("mij,mpj->mpi", rot, g - root[:, None, :])
+        pts[:, 0, :] = new_root
+        if ellipsoid and collide:
+            q = (pts - center) / radii
+            lv = (q * q).sum(axis=2)
+            inside = lv < level0[:, None]
+            inside[:, 0] = False
+            scale = np.where(inside, np.sqrt(level0[:, None] / np.where(inside, lv, 1.0)), 1.0)
+            pts = np.where(inside[..., None], center + q * scale[..., None] * radii, pts)
+        out[base + local] = pts
+
+
+def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
+                  hair_offsets, seed, basis, focal, cx, cy, out):
+    """NumPy twin of :func:`fhm.generate._kernels.expand_screen` (same arguments, fills ``out``)."""
+    for lo, hi in _chunks(branch_count, bundles):
+        sel = bundles[lo:hi]
+        base = hair_offsets[lo]
+        guide_rows = base + np.concatenate([[0], np.cumsum(branch_count[sel][:-1] + 1)]).astype(np.int64)
+        out[guide_rows] = guides[sel]
+        b, k, local = _branch_index(branch_count, sel)
+        if len(b) == 0:
+            continue
+        state = branch_state(seed, b, k)
+        theta = randomness[b] * truncated_normal(state, STREAM_ROTATION)
+        ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        za = truncated_normal(state, STREAM_TRANSLATION)[:, None]
+        zb = truncated_normal(state, STREAM_TRANSLATION + 1)[:, None]
+        root = guide_px[b, 0, :]
+        t = root + za * trans_u[b] + zb * trans_w[b]
+        d = guide_px[b] - root[:, None, :]
+        qx = t[:, 0:1] + ct * d[..., 0] - st * d[..., 1]
+        qy = t[:, 1:2] + st * d[..., 0] + ct * d[..., 1]
+        z = guide_depth[b]
+        x = (qx - cx) * z / focal
+        y = -(qy - cy) * z / focal
+        pts = basis[0] + x[..., None] * basis[1] + y[..., None] * basis[2] + z[..., None] * basis[3]
+        out[base + local] = pts
