@@ -7,10 +7,10 @@
   pure-NumPy reference (slow path).
 
 The meaning of thickness, randomness and the truncation bound is documented in
-:mod:`fhm.generate.expand`.
+:mod:`fhm.generate.expansion`.
 """
 
-from .expand import TRUNCATED_STD, TRUNCATION, expand, expand_numpy, expand_points, hair_offsets
+from .expansion import TRUNCATED_STD, TRUNCATION, expand, expand_numpy, expand_points, hair_offsets
 from .presets import (
     FIG1_RANDOMNESS,
     FIG1_THICKNESS,

@@ -1,7 +1,7 @@
 """Numba kernels of branch expansion (PAPER.md §2.3).
 
 Plain module-level functions on C-contiguous arrays and scalars; the wrappers in
-:mod:`fhm.generate.expand` validate, precompute the per-bundle frames and allocate. The NumPy
+:mod:`fhm.generate.expansion` validate, precompute the per-bundle frames and allocate. The NumPy
 twin of every kernel is :mod:`fhm.generate._reference` (the documented slow path, also the
 oracle of tests/naive.py).
 
@@ -83,7 +83,7 @@ def branch_state(seed, bundle, branch):
 @njit(**JIT)
 def stream_uniform(state, stream):
     """Uniform in (0, 1), a multiple of 2**-53 offset by half a step, from ``state`` and ``stream``."""
-    x = mix64(state + _GOLDEN * (np.uint64(stream) + np.uint64(1)))
+    x = mix64(np.uint64(state) + _GOLDEN * (np.uint64(stream) + np.uint64(1)))
     return (float(x >> _S11) + 0.5) * _INV53
 
 

@@ -77,7 +77,7 @@ def paper(seed: int = 0, randomness_scale: float = 1.0, *, thickness: float = PA
     randomness_scale : float
         Multiplies every bundle's randomness: 1 for Fig. 5, ``FIG6_RANDOMNESS_SCALE`` for Fig. 6.
     thickness : float
-        Bundle thickness (m), sigma of the branch root offset (see :mod:`fhm.generate.expand`).
+        Bundle thickness (m), sigma of the branch root offset (see :mod:`fhm.generate.expansion`).
     randomness : float
         Bundle randomness (rad), sigma of the branch rotation, before ``randomness_scale``.
     bundles, hairs : int

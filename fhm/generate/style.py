@@ -32,7 +32,7 @@ def _smoothstep(e0, e1, x):
 def drape(root, normal, flow, layer, radii, center, *, step: float = 0.002, length: float = 0.6,
           bend_radius: float = 0.005, flow_strength: float = 0.9, flow_decay: float = 0.07,
           lift: float = 2e-4, clearance: float = 1.5e-3, layer_clearance: float = 4e-3,
-          clearance_ramp: float = 0.03) -> np.ndarray:
+          clearance_ramp: float = 0.03, stand: float = 0.004) -> np.ndarray:
     """Fine draped polylines of every guide.
 
     Parameters
@@ -49,9 +49,10 @@ def drape(root, normal, flow, layer, radii, center, *, step: float = 0.002, leng
         Length of a fine step (metres).
     length : float
         Length of the fine polylines; cut them with :func:`cut_lengths`.
-    bend_radius, flow_strength, flow_decay : float
+    bend_radius, flow_strength, flow_decay, stand : float
         Direction turns towards ``gravity + flow_strength * exp(-s / flow_decay) * flow`` at a
-        rate of one radian per ``bend_radius`` of arc length s.
+        rate of one radian per ``bend_radius`` of arc length s, ramped in over the first
+        ``stand`` metres (smoothstep) so that the hair leaves the scalp along the normal.
     lift, clearance, layer_clearance, clearance_ramp : float
         Clearance over the scalp at arc length s: ``lift + smoothstep(0, clearance_ramp, s) *
         (clearance + layer * layer_clearance)``.
@@ -73,7 +74,7 @@ def drape(root, normal, flow, layer, radii, center, *, step: float = 0.002, leng
     for s in range(1, n_steps + 1):
         arc = s * step
         target = _unit(GRAVITY + (flow_strength * np.exp(-arc / flow_decay)) * flow)
-        d = _unit(d + gain * target)
+        d = _unit(d + (gain * _smoothstep(0.0, stand, arc)) * target)
         q = p + step * d
         h = lift + _smoothstep(0.0, clearance_ramp, arc) * (clearance + layer * layer_clearance)
         rc = radii + h[:, None]
