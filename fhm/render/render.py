@@ -1,0 +1,185 @@
+"""The renderer: groom or strands -> (H, W, 4) float32 linear RGBA (PAPER.md §3-4).
+
+groom -> expand (screen or object space) -> project -> shade each segment as a thin cylinder
+(constant ambient + specular cos^n(alpha), branches taking their guide's shading) -> bin into
+screen tiles -> rasterize with analytic area coverage, far-to-near per tile, over the ray-cast
+head -> RGBA.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..model import Groom, Strands
+from . import _kernels as K
+from .camera import Camera
+
+__all__ = ["Shading", "render", "prepare_strands", "segment_starts", "guide_segment_source"]
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Shading:
+    """Parameters of the paper's shading model (§3) and of the head and background.
+
+    light : direction towards the light (normalised); default from the upper front left, so that
+        the highlight of hair falling over the crown forms the "angel ring" band of Fig. 5.
+    ambient : constant ambient factor applied to ``hair_color``.
+    specular, gloss : highlight strength and the exponent n of D = cos^n(alpha).
+    hair_color, highlight_color : linear RGB.
+    skin_color, skin_ambient, skin_diffuse : the head (Lambert-shaded, opaque).
+    background : linear RGB behind everything, or None for a transparent background.
+    shade_branches_by_guide : the paper's choice (§4): a branch takes its guide's shading result
+        segment by segment; False shades every hair by its own tangents, for comparison.
+    """
+
+    light: tuple = (-0.35, 0.75, 0.55)
+    ambient: float = 1.0
+    specular: float = 0.55
+    gloss: float = 60.0
+    hair_color: tuple = (0.10, 0.065, 0.045)
+    highlight_color: tuple = (1.0, 0.92, 0.82)
+    skin_color: tuple = (0.80, 0.58, 0.46)
+    skin_ambient: float = 0.25
+    skin_diffuse: float = 0.75
+    background: tuple | None = (0.62, 0.66, 0.72)
+    shade_branches_by_guide: bool = True
+    extra: dict = field(default_factory=dict)
+
+    def with_(self, **changes) -> "Shading":
+        return replace(self, **changes)
+
+
+def segment_starts(counts: np.ndarray) -> np.ndarray:
+    """(S,) int64 index of the first point of every segment of hairs with ``counts`` points."""
+    counts = np.asarray(counts, np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    keep = np.ones(int(offsets[-1]), bool)
+    keep[offsets[1:] - 1] = False
+    return np.flatnonzero(keep)
+
+
+def guide_segment_source(strands: Strands) -> np.ndarray:
+    """(S,) int64: for every segment, the segment whose shading it takes (its guide's, §4).
+
+    A hair of a bundle whose guide is present (``is_guide`` and the same ``bundle_id``) with the
+    same point count takes the guide's segment of the same index; every other hair (imported
+    hair, bundle id -1, guides themselves) shades itself.
+    """
+    n = strands.n_strands
+    counts = strands.counts.astype(np.int64)
+    src_hair = np.arange(n)
+    bid = strands.bundle_id.astype(np.int64)
+    guides = np.flatnonzero(strands.is_guide & (bid >= 0))
+    if len(guides):
+        lut = np.full(int(bid.max()) + 1, -1, np.int64)
+        lut[bid[guides]] = guides
+        has = bid >= 0
+        g = np.where(has, lut[np.where(has, bid, 0)], -1)
+        ok = (g >= 0) & (counts[np.maximum(g, 0)] == counts)
+        src_hair = np.where(ok, g, src_hair)
+    seg_off = strands.offsets[:-1] - np.arange(n)  # first segment index of each hair
+    per_hair = counts - 1
+    hair_of_seg = np.repeat(np.arange(n), per_hair)
+    local = np.arange(int(per_hair.sum())) - np.repeat(seg_off, per_hair)
+    return seg_off[src_hair[hair_of_seg]] + local
+
+
+def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: bool = False) -> Strands:
+    """The explicit hairs to draw for ``obj`` (a Groom is expanded in ``space``)."""
+    if isinstance(obj, Strands):
+        return obj
+    if not isinstance(obj, Groom):
+        raise ValidationError(f"can render a Groom or Strands, got {type(obj).__name__}")
+    if guides_only:
+        b = obj.n_bundles
+        return Strands(obj.guides, bundle_id=np.arange(b), is_guide=np.ones(b, bool), widths=obj.hair_width,
+                       head=obj.head)
+    from .. import generate
+
+    if space not in ("screen", "object"):
+        raise ValidationError(f"space must be 'screen' or 'object', got {space!r}", attribute="space")
+    return generate.expand(obj, space=space, camera=camera if space == "screen" else None)
+
+
+def render(obj, camera: Camera | None = None, width: int = 512, height: int = 512, aa: bool = True,
+           space: str = "screen", guides_only: bool = False, shading: Shading | None = None,
+           head: bool = True, head_samples: int = 3) -> np.ndarray:
+    """Render a Groom or Strands to a (height, width, 4) float32 linear RGBA image.
+
+    Parameters
+    ----------
+    obj : Groom or Strands
+        A Groom is expanded into branch hairs on the fly in ``space`` ("screen": the paper's
+        image-plane expansion for this camera; "object": view-independent 3D branches).
+    camera : Camera, optional
+        Default :meth:`Camera.paper`. It is resized to ``width`` x ``height``.
+    aa : bool
+        True: analytic area coverage of sub-pixel-wide segments, composited far to near (§3).
+        False: aliased 1-pixel lines with a z-buffer (Fig. 3, Fig. 7).
+    guides_only : bool
+        Draw only the guides of a Groom (Fig. 3, 4).
+    shading : Shading, optional
+        Light, gloss, colours, background; :class:`Shading` documents the defaults.
+    head : bool
+        Draw the head (ray-cast ellipsoid, ``head_samples``^2 rays per pixel) when the object has one.
+
+    Returns
+    -------
+    (H, W, 4) float32, linear RGB premultiplied by alpha; alpha is 1 where the background is opaque.
+    """
+    shading = shading or Shading()
+    camera = (camera or Camera.paper()).with_size(width, height)
+    strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only)
+    background, head_depth = _background(obj.head if head else None, camera, shading, head_samples)
+    return _draw(strands, camera, shading, aa, background, head_depth)
+
+
+def _background(head, camera: Camera, shading: Shading, samples: int):
+    h, w = camera.height, camera.width
+    bg = np.zeros((h, w, 4), np.float32)
+    depth = np.full((h, w), np.inf, np.float32)
+    if head is not None and head.is_ellipsoid:
+        K.head_ellipsoid(camera.basis, camera.focal_px, camera.cx, camera.cy,
+                         head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64),
+                         _unit(shading.light), np.asarray(shading.skin_color, np.float64),
+                         float(shading.skin_ambient), float(shading.skin_diffuse), int(samples), bg, depth)
+    if shading.background is not None:
+        k = 1.0 - bg[..., 3:4]
+        bg[..., :3] += k * np.asarray(shading.background, np.float32)
+        bg[..., 3] = 1.0
+    return bg, depth
+
+
+def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth) -> np.ndarray:
+    pts = strands.flat_points
+    seg_a = segment_starts(strands.counts)
+    seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
+    K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy, seg)
+    seg_rgb = np.empty((len(seg_a), 3), np.float32)
+    K.shade_segments(pts, seg_a, camera.eye, _unit(shading.light), float(shading.ambient), float(shading.specular),
+                     float(shading.gloss), np.asarray(shading.hair_color, np.float64),
+                     np.asarray(shading.highlight_color, np.float64), seg_rgb)
+    if shading.shade_branches_by_guide:
+        seg_rgb = np.ascontiguousarray(seg_rgb[guide_segment_source(strands)])
+    threads = numba_threads()
+    chunks = max(1, min(4 * threads, len(seg_a) // 4096 + 1))
+    start, segs = K.bin_segments(seg, camera.width, camera.height, K.TILE, chunks)
+    out = np.empty((camera.height, camera.width, 4), np.float32)
+    K.raster_tiles(seg, seg_rgb, start, segs, K.balanced_tile_order(start, threads), background, head_depth,
+                   K.TILE, bool(aa), out)
+    return out
+
+
+def numba_threads() -> int:
+    """Threads the parallel kernels run on."""
+    import numba
+
+    return numba.get_num_threads()
