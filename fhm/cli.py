@@ -34,9 +34,11 @@ def _cmd_groom(args) -> int:
             raise FhmError("--variant applies to --preset fig1 only")
         groom = fhm.generate.paper(seed=args.seed, randomness_scale=args.randomness_scale)
     else:
+        if args.randomness_scale != 1.0:
+            raise FhmError("--randomness-scale applies to --preset paper only")
         groom = fhm.generate.fig1(args.variant or "f", seed=args.seed)
     fhm.io.save(groom, args.output)
-    _say(args, f"wrote {args.output}: {groom.n_bundles:,} bundles, {groom.total_hairs:,} hairs, "
+    _say(args, f"wrote {args.output}: {_n(groom.n_bundles, 'bundle')}, {_n(groom.total_hairs, 'hair')}, "
                f"{groom.storage_values:,} values")
     return 0
 
@@ -135,6 +137,10 @@ def _not_built(name: str):
         raise NotImplementedYet(f"`fhm {name}` is not built yet (issue #{_NOT_BUILT[name]}); "
                                 "see README.md for what works today")
     return run
+
+
+def _n(count: int, noun: str) -> str:
+    return f"{count:,} {noun}{'' if count == 1 else 's'}"
 
 
 def _say(args, text: str) -> None:

@@ -86,3 +86,51 @@ def test_console_script_prints_no_traceback(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr == f"error: {missing}: no such file\n"
+
+
+def test_groom_and_expand_write_valid_files(tmp_path, capsys):
+    groom_path = tmp_path / "f.usda"
+    assert main(["groom", "--preset", "fig1", "--variant", "f", "-o", str(groom_path)]) == 0
+    assert "1 bundle, 101 hairs, 66 values" in capsys.readouterr().out
+    groom = fhm.io.load(groom_path)
+    assert isinstance(groom, fhm.Groom) and groom.total_hairs == 101
+    for space in ("object", "screen"):
+        out = tmp_path / f"s-{space}.usdc"
+        assert main(["expand", str(groom_path), "-o", str(out), "--space", space]) == 0
+        strands = fhm.io.load(out)
+        assert isinstance(strands, fhm.Strands) and strands.n_strands == 101 and strands.is_guide.sum() == 1
+        assert strands.storage_values == 6060
+        np.testing.assert_array_equal(strands.points[strands.is_guide][0], groom.guides[0])
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["groom", "--preset", "paper", "--variant", "c"], "--variant applies to --preset fig1 only"),
+    (["groom", "--preset", "paper", "--seed", "-4"], "attribute 'seed'"),
+    (["groom", "--preset", "paper", "--randomness-scale", "nan"], "randomness_scale"),
+    (["groom", "--preset", "fig1", "--randomness-scale", "2"], "applies to --preset paper only"),
+])
+def test_groom_bad_arguments_exit_2(tmp_path, capsys, argv, words):
+    out = tmp_path / "x.usda"
+    assert main([*argv, "-o", str(out)]) == 2
+    assert words in capsys.readouterr().err and not out.exists()
+
+
+def test_bench_storage_json(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "storage.json"
+    assert main(["bench", "storage", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["benchmark"] == "storage" and "cpu_count" in doc["machine"]
+    f1 = doc["summary"]["fig1f"]
+    assert (f1["values_per_strand"], f1["values_fractional"]) == (6060, 66)
+    assert round(f1["value_ratio"], 1) == 91.8
+    head = doc["summary"]["paper-head"]
+    assert (head["hairs"], head["bundles"]) == (76_619, 1722)
+    assert (head["values_per_strand"], head["values_fractional"]) == (76_619 * 60, 1722 * 66)
+    by_name = {c["name"]: c for c in doc["cases"]}
+    for subject in ("fig1f", "paper-head"):
+        for fmt in ("usda", "usdc"):
+            per, frac = by_name[f"{subject}/per-strand/{fmt}"], by_name[f"{subject}/fractional/{fmt}"]
+            assert per["bytes"] > frac["bytes"] > 0
+    assert "| fig1f | 101 | 1 | 6,060 | 66 | 91.8x |" in capsys.readouterr().out
