@@ -26,7 +26,9 @@ def _storage(out: Path, quick: bool) -> str:
         "",
         "Values counted from the data structures (`Groom.storage_values`, `Strands.storage_values`) the way the "
         "paper counts them; bytes are real files written by `fhm.io.save`. The per-strand side is the bundle "
-        "expanded in object space (`fhm.generate.expand`). Data: [storage.json](storage.json).",
+        "expanded in object space (`fhm.generate.expand`). Both paper-head files also hold the same ellipsoid "
+        "head mesh, which the value counts leave out and which is a large part of the small groom file. "
+        "Data: [storage.json](storage.json).",
         "",
         storage.table(doc),
         "",
