@@ -367,7 +367,7 @@ def test_branch_depends_only_on_seed_bundle_branch(space):
 
 
 # -- oracles ---------------------------------------------------------------------------------------
-def test_hash_and_ndtri_match_independent_python():
+def test_hash_and_inverse_cdf_match_independent_python():
     keys = [(0, 0, 0), (1, 2, 3), (2**31 - 1, 1721, 99), (12345, 0, 10**6)]
     for seed, b, k in keys:
         state = _kernels.branch_state(seed, b, k)
@@ -375,11 +375,13 @@ def test_hash_and_ndtri_match_independent_python():
         for stream in range(5):
             assert _kernels.stream_uniform(state, stream) == naive.uniform(seed, b, k, stream)
             z = _kernels.truncated_normal(state, stream)
-            assert abs(z - naive.truncated_normal(seed, b, k, stream)) < 1e-12
-    p = np.linspace(_kernels.PL, _kernels.PU, 2001)
-    got = np.array([_kernels.ndtri(x) for x in p])
-    want = np.array([naive._ND.inv_cdf(x) for x in p])
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+            assert abs(z - naive.truncated_normal(seed, b, k, stream)) < 1e-9
+    u = np.concatenate([np.linspace(0.0, 1.0, 4001)[1:-1], [2.0**-54, 1.0 - 2.0**-53, 0.5]])
+    got = np.array([_kernels.truncated_uniform_to_normal(x) for x in u])
+    want = np.array([naive._ND.inv_cdf(naive.PL + x * (naive.PU - naive.PL)) for x in u])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    assert np.abs(got).max() <= G.TRUNCATION
+    assert (np.diff(got[:-3]) > 0).all()  # monotone
 
 
 @pytest.mark.parametrize("head, collide", [(True, True), (True, False), (False, True)])

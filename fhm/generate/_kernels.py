@@ -13,8 +13,12 @@ uses all three components of a rotation vector, screen space only stream 0, the 
 angle); 3, 4 = the two translation components.
 
 Every variate is a standard normal truncated to [-TRUNCATION, TRUNCATION] by inverse-CDF
-sampling (exactly one uniform per variate, no rejection loop): ``z = ndtri(PL + u (PU - PL))``
-with PL = Phi(-TRUNCATION), PU = 1 - PL, clamped to the bound against rounding.
+sampling (exactly one uniform per variate, no rejection loop): ``z = Phi^-1(PL + u (PU - PL))``
+with PL = Phi(-TRUNCATION), PU = 1 - PL. ``Phi^-1`` on that interval is a cubic Hermite
+interpolant of a table of TABLE_INTERVALS + 1 exact values and slopes (:data:`NDTRI_Z`,
+:data:`NDTRI_DZ`, from the standard library's AS241 ``NormalDist.inv_cdf``): |error| < 1e-9,
+an order below float32 resolution, at a fraction of the cost of evaluating AS241 itself. The
+result is clamped to the bound against rounding.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, parallel_chunksize, prange
 
 from .._numba import JIT, PARALLEL
 
@@ -38,6 +42,12 @@ PU = 1.0 - PL
 STREAM_ROTATION = 0
 STREAM_TRANSLATION = 3
 
+# Taylor coefficients of sin(x)/x and (1 - cos(x))/x^2 in x^2, exact to 1e-16 for x^2 <= 1/4
+_SA1, _SA2, _SA3, _SA4, _SA5, _SA6, _SA7 = (-1 / 6, 1 / 120, -1 / 5040, 1 / 362880, -1 / 39916800,
+                                            1 / 6227020800, -1 / 1307674368000)
+_CB1, _CB2, _CB3, _CB4, _CB5, _CB6, _CB7 = (-1 / 24, 1 / 720, -1 / 40320, 1 / 3628800, -1 / 479001600,
+                                            1 / 87178291200, -1 / 20922789888000)
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -48,20 +58,25 @@ _S32 = np.uint64(32)
 _S11 = np.uint64(11)
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
 
-# Wichura's AS241 (PPND16) coefficients; the |q| <= 0.425 and r <= 5 branches suffice because
-# p stays in [PL, PU] = [0.0228, 0.9772].
-_A = (3.3871328727963666080e0, 1.3314166789178437745e2, 1.9715909503065514427e3, 1.3731693765509461125e4,
-      4.5921953931549871457e4, 6.7265770927008700853e4, 3.3430575583588128105e4, 2.5090809287301226727e3)
-_B = (1.0, 4.2313330701600911252e1, 6.8718700749205790830e2, 5.3941960214247511077e3,
-      2.1213794301586595867e4, 3.9307895800092710610e4, 2.8729085735721942674e4, 5.2264952788528545610e3)
-_C = (1.42343711074968357734e0, 4.63033784615654529590e0, 5.76949722146069140550e0, 3.64784832476320460504e0,
-      1.27045825245236838258e0, 2.41780725177450611770e-1, 2.27238449892691845833e-2, 7.74545014278341407640e-4)
-_D = (1.0, 2.05319162663775882187e0, 1.67638483018380384940e0, 6.89767334985100004550e-1,
-      1.48103976427480074590e-1, 1.51986665636164571966e-2, 5.47593808499534494600e-4, 1.05075007164441684324e-9)
-A0, A1, A2, A3, A4, A5, A6, A7 = _A
-B0, B1, B2, B3, B4, B5, B6, B7 = _B
-C0, C1, C2, C3, C4, C5, C6, C7 = _C
-D0, D1, D2, D3, D4, D5, D6, D7 = _D
+TABLE_INTERVALS = 2048
+"""Intervals of the inverse-CDF table over u in [0, 1]."""
+
+
+def _ndtri_table(n: int) -> tuple[np.ndarray, np.ndarray]:
+    from statistics import NormalDist
+
+    nd = NormalDist()
+    u = np.arange(n + 1) / n
+    z = np.array([nd.inv_cdf(PL + x * (PU - PL)) for x in u])
+    z[0], z[-1] = -TRUNCATION, TRUNCATION
+    dz = (PU - PL) / np.array([nd.pdf(x) for x in z]) / n  # dz/du times the interval width
+    return z, dz
+
+
+NDTRI_Z, NDTRI_DZ = _ndtri_table(TABLE_INTERVALS)
+"""z and interval-scaled slope dz/du of the truncated normal's inverse CDF at u = j / TABLE_INTERVALS."""
+NDTRI_Z.setflags(write=False)
+NDTRI_DZ.setflags(write=False)
 
 
 # -- counter-based random numbers -------------------------------------------------------------
@@ -88,32 +103,44 @@ def stream_uniform(state, stream):
 
 
 @njit(**JIT)
-def ndtri(p):
-    """Inverse standard normal CDF for p in [0.0228, 0.9772] (AS241, |error| ~ 1e-16)."""
-    q = p - 0.5
-    if abs(q) <= 0.425:
-        r = 0.180625 - q * q
-        num = ((((((A7 * r + A6) * r + A5) * r + A4) * r + A3) * r + A2) * r + A1) * r + A0
-        den = ((((((B7 * r + B6) * r + B5) * r + B4) * r + B3) * r + B2) * r + B1) * r + B0
-        return q * num / den
-    r = p if q < 0.0 else 1.0 - p
-    r = math.sqrt(-math.log(r)) - 1.6
-    num = ((((((C7 * r + C6) * r + C5) * r + C4) * r + C3) * r + C2) * r + C1) * r + C0
-    den = ((((((D7 * r + D6) * r + D5) * r + D4) * r + D3) * r + D2) * r + D1) * r + D0
-    v = num / den
-    return -v if q < 0.0 else v
+def truncated_uniform_to_normal(u):
+    """Inverse CDF of the standard normal truncated to [-TRUNCATION, TRUNCATION] at u in (0, 1)."""
+    x = u * TABLE_INTERVALS
+    j = min(int(x), TABLE_INTERVALS - 1)
+    t = x - j
+    s = 1.0 - t
+    z = ((1.0 + 2.0 * t) * s * s * NDTRI_Z[j] + t * s * s * NDTRI_DZ[j]
+         + t * t * (3.0 - 2.0 * t) * NDTRI_Z[j + 1] - t * t * s * NDTRI_DZ[j + 1])
+    return min(max(z, -TRUNCATION), TRUNCATION)
 
 
 @njit(**JIT)
 def truncated_normal(state, stream):
     """Standard normal truncated to [-TRUNCATION, TRUNCATION] (inverse CDF of one uniform)."""
-    z = ndtri(PL + stream_uniform(state, stream) * (PU - PL))
-    return min(max(z, -TRUNCATION), TRUNCATION)
+    return truncated_uniform_to_normal(stream_uniform(state, stream))
+
+
+# -- work split -------------------------------------------------------------------------------
+CHUNK_BUNDLES = 32
+"""Bundles per parallel work item. The prange runs over chunks, each expanded by a plain serial
+function: numba optimises that better than a prange body (about 2x per thread here), and the
+chunks balance the load. Results do not depend on the split."""
+
+
+@njit(**JIT)
+def chunk_count(n):
+    return (n + CHUNK_BUNDLES - 1) // CHUNK_BUNDLES
+
+
+@njit(**JIT)
+def chunk_bounds(n, c):
+    lo = c * CHUNK_BUNDLES
+    return lo, min(lo + CHUNK_BUNDLES, n)
 
 
 # -- object space -----------------------------------------------------------------------------
 @njit(**PARALLEL)
-def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
+def expand_object_parallel(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
                   ellipsoid, center, radii, collide, out):
     """Fill ``out`` with the hairs of ``bundles``, branches made in object space.
 
@@ -140,8 +167,22 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
     out : (N, P, 3) float32
         Written in place.
     """
+    for c in prange(chunk_count(bundles.shape[0])):
+        lo, hi = chunk_bounds(bundles.shape[0], c)
+        _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
+                             ellipsoid, center, radii, collide, out, lo, hi)
+
+
+@njit(**JIT)
+def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
+                         ellipsoid, center, radii, collide, out, lo, hi):
+    """Bundles ``bundles[lo:hi]`` of :func:`expand_object` (serial; each writes only its own hairs)."""
     p_count = guides.shape[1]
-    for j in prange(bundles.shape[0]):
+    ic0 = 1.0 / radii[0]
+    ic1 = 1.0 / radii[1]
+    ic2 = 1.0 / radii[2]
+    r_min = min(radii[0], min(radii[1], radii[2]))
+    for j in range(lo, hi):
         b = bundles[j]
         o = hair_offsets[j]
         for i in range(p_count):
@@ -150,12 +191,37 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
         r0 = float(guides[b, 0, 0])
         r1 = float(guides[b, 0, 1])
         r2 = float(guides[b, 0, 2])
+        # guide relative to its root (float64, structure of arrays) and the branch being built
+        d0 = np.empty(p_count)
+        d1 = np.empty(p_count)
+        d2 = np.empty(p_count)
+        x0 = np.empty(p_count)
+        x1 = np.empty(p_count)
+        x2 = np.empty(p_count)
+        gap = np.empty(p_count)
+        dn = np.empty(p_count)
+        for i in range(p_count):
+            d0[i] = guides[b, i, 0] - r0
+            d1[i] = guides[b, i, 1] - r1
+            d2[i] = guides[b, i, 2] - r2
         level0 = 1.0
         if ellipsoid:
-            q0 = (r0 - center[0]) / radii[0]
-            q1 = (r1 - center[1]) / radii[1]
-            q2 = (r2 - center[2]) / radii[2]
+            q0 = (r0 - center[0]) * ic0
+            q1 = (r1 - center[1]) * ic1
+            q2 = (r2 - center[2]) * ic2
             level0 = q0 * q0 + q1 * q1 + q2 * q2
+        # collision pre-test: guide point i is at least gap[i] from the scalp's level surface
+        # (homothetic ellipsoids are >= (sqrt(L) - sqrt(L0)) * r_min apart) and a branch point
+        # lies within |root shift| + theta * |d_i| of its guide point, so only points with
+        # gap[i] <= that need the exact test (skipping the others changes nothing)
+        if collide:
+            sq0 = math.sqrt(level0)
+            for i in range(p_count):
+                q0 = (guides[b, i, 0] - center[0]) * ic0
+                q1 = (guides[b, i, 1] - center[1]) * ic1
+                q2 = (guides[b, i, 2] - center[2]) * ic2
+                gap[i] = (math.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - sq0) * r_min
+                dn[i] = math.sqrt(d0[i] * d0[i] + d1[i] * d1[i] + d2[i] * d2[i])
         sigma = randomness[b]
         for k in range(branch_count[b]):
             state = branch_state(seed, b, k)
@@ -163,27 +229,31 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
             w0 = sigma * truncated_normal(state, STREAM_ROTATION)
             w1 = sigma * truncated_normal(state, STREAM_ROTATION + 1)
             w2 = sigma * truncated_normal(state, STREAM_ROTATION + 2)
-            theta = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-            if theta > 0.0:
-                k0 = w0 / theta
-                k1 = w1 / theta
-                k2 = w2 / theta
-                ct = math.cos(theta)
-                st = math.sin(theta)
-                vt = 1.0 - ct
-                m00 = ct + k0 * k0 * vt
-                m01 = k0 * k1 * vt - k2 * st
-                m02 = k0 * k2 * vt + k1 * st
-                m10 = k1 * k0 * vt + k2 * st
-                m11 = ct + k1 * k1 * vt
-                m12 = k1 * k2 * vt - k0 * st
-                m20 = k2 * k0 * vt - k1 * st
-                m21 = k2 * k1 * vt + k0 * st
-                m22 = ct + k2 * k2 * vt
+            # R = I + A [w]x + B [w]x^2 = (1 - B th^2) I + A [w]x + B w w^T,
+            # A = sin(th) / th, B = (1 - cos(th)) / th^2 (Taylor series for small angles)
+            th2 = w0 * w0 + w1 * w1 + w2 * w2
+            theta = math.sqrt(th2)
+            if th2 <= 0.25:
+                ca = ((((((_SA7 * th2 + _SA6) * th2 + _SA5) * th2 + _SA4) * th2 + _SA3) * th2 + _SA2) * th2
+                      + _SA1) * th2 + 1.0
+                cb = ((((((_CB7 * th2 + _CB6) * th2 + _CB5) * th2 + _CB4) * th2 + _CB3) * th2 + _CB2) * th2
+                      + _CB1) * th2 + 0.5
             else:
-                m00, m01, m02 = 1.0, 0.0, 0.0
-                m10, m11, m12 = 0.0, 1.0, 0.0
-                m20, m21, m22 = 0.0, 0.0, 1.0
+                ca = math.sin(theta) / theta
+                cb = (1.0 - math.cos(theta)) / th2
+            diag = 1.0 - cb * th2
+            m00 = diag + cb * w0 * w0
+            m11 = diag + cb * w1 * w1
+            m22 = diag + cb * w2 * w2
+            b01 = cb * w0 * w1
+            b02 = cb * w0 * w2
+            b12 = cb * w1 * w2
+            m01 = b01 - ca * w2
+            m10 = b01 + ca * w2
+            m02 = b02 + ca * w1
+            m20 = b02 - ca * w1
+            m12 = b12 - ca * w0
+            m21 = b12 + ca * w0
             # 2. root offset in the scalp's tangent plane, then back onto the scalp
             za = truncated_normal(state, STREAM_TRANSLATION)
             zb = truncated_normal(state, STREAM_TRANSLATION + 1)
@@ -191,43 +261,49 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
             s1 = r1 + za * trans_a[b, 1] + zb * trans_b[b, 1]
             s2 = r2 + za * trans_a[b, 2] + zb * trans_b[b, 2]
             if ellipsoid:
-                q0 = (s0 - center[0]) / radii[0]
-                q1 = (s1 - center[1]) / radii[1]
-                q2 = (s2 - center[2]) / radii[2]
+                q0 = (s0 - center[0]) * ic0
+                q1 = (s1 - center[1]) * ic1
+                q2 = (s2 - center[2]) * ic2
                 scale = math.sqrt(level0 / (q0 * q0 + q1 * q1 + q2 * q2))
                 s0 = center[0] + q0 * scale * radii[0]
                 s1 = center[1] + q1 * scale * radii[1]
                 s2 = center[2] + q2 * scale * radii[2]
-            # 3. every point: new root + R (guide point - guide root), kept out of the head
-            h = o + 1 + k
-            out[h, 0, 0] = s0
-            out[h, 0, 1] = s1
-            out[h, 0, 2] = s2
-            for i in range(1, p_count):
-                d0 = guides[b, i, 0] - r0
-                d1 = guides[b, i, 1] - r1
-                d2 = guides[b, i, 2] - r2
-                x0 = s0 + m00 * d0 + m01 * d1 + m02 * d2
-                x1 = s1 + m10 * d0 + m11 * d1 + m12 * d2
-                x2 = s2 + m20 * d0 + m21 * d1 + m22 * d2
-                if collide:
-                    q0 = (x0 - center[0]) / radii[0]
-                    q1 = (x1 - center[1]) / radii[1]
-                    q2 = (x2 - center[2]) / radii[2]
+            # 3. every point: new root + R (guide point - guide root) ...
+            for i in range(p_count):
+                x0[i] = s0 + m00 * d0[i] + m01 * d1[i] + m02 * d2[i]
+                x1[i] = s1 + m10 * d0[i] + m11 * d1[i] + m12 * d2[i]
+                x2[i] = s2 + m20 * d0[i] + m21 * d1[i] + m22 * d2[i]
+            x0[0] = s0
+            x1[0] = s1
+            x2[0] = s2
+            # ... kept out of the head: radially back onto the root's level surface
+            if collide:
+                e0 = s0 - r0
+                e1 = s1 - r1
+                e2 = s2 - r2
+                reach = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                for i in range(1, p_count):
+                    if gap[i] > (reach + theta * dn[i]) * 1.000001 + 1e-12:
+                        continue
+                    q0 = (x0[i] - center[0]) * ic0
+                    q1 = (x1[i] - center[1]) * ic1
+                    q2 = (x2[i] - center[2]) * ic2
                     lv = q0 * q0 + q1 * q1 + q2 * q2
                     if lv < level0:
                         scale = math.sqrt(level0 / lv)
-                        x0 = center[0] + q0 * scale * radii[0]
-                        x1 = center[1] + q1 * scale * radii[1]
-                        x2 = center[2] + q2 * scale * radii[2]
-                out[h, i, 0] = x0
-                out[h, i, 1] = x1
-                out[h, i, 2] = x2
+                        x0[i] = center[0] + q0 * scale * radii[0]
+                        x1[i] = center[1] + q1 * scale * radii[1]
+                        x2[i] = center[2] + q2 * scale * radii[2]
+            h = o + 1 + k
+            for i in range(p_count):
+                out[h, i, 0] = x0[i]
+                out[h, i, 1] = x1[i]
+                out[h, i, 2] = x2[i]
 
 
 # -- screen space -----------------------------------------------------------------------------
 @njit(**PARALLEL)
-def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
+def expand_screen_parallel(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
                   hair_offsets, seed, basis, focal, cx, cy, out):
     """Fill ``out`` with the hairs of ``bundles``, branches made in screen space (the paper, §2.3).
 
@@ -256,9 +332,19 @@ def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans
         Focal length and principal point, pixels.
     out : (N, P, 3) float32
     """
+    for c in prange(chunk_count(bundles.shape[0])):
+        lo, hi = chunk_bounds(bundles.shape[0], c)
+        _expand_screen_range(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
+                             hair_offsets, seed, basis, focal, cx, cy, out, lo, hi)
+
+
+@njit(**JIT)
+def _expand_screen_range(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
+                         hair_offsets, seed, basis, focal, cx, cy, out, lo, hi):
+    """Bundles ``bundles[lo:hi]`` of :func:`expand_screen` (serial)."""
     p_count = guides.shape[1]
     inv_f = 1.0 / focal
-    for j in prange(bundles.shape[0]):
+    for j in range(lo, hi):
         b = bundles[j]
         o = hair_offsets[j]
         for i in range(p_count):
@@ -290,8 +376,24 @@ def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans
 
 
 # -- serial twins (same code, no threads): the determinism tests compare them -----------------
-expand_object_serial = njit(**JIT)(expand_object.py_func)
-expand_screen_serial = njit(**JIT)(expand_screen.py_func)
+expand_object_serial = njit(**{**JIT, "cache": False})(expand_object_parallel.py_func)
+expand_screen_serial = njit(**{**JIT, "cache": False})(expand_screen_parallel.py_func)
+
+
+def expand_object(*args) -> None:
+    """:func:`expand_object_parallel` with its chunks handed out dynamically (one at a time).
+
+    Dynamic scheduling keeps both cores busy when the bundles' work is uneven or another
+    process holds a core; the result does not depend on it.
+    """
+    with parallel_chunksize(1):
+        expand_object_parallel(*args)
+
+
+def expand_screen(*args) -> None:
+    """:func:`expand_screen_parallel` with dynamic scheduling (see :func:`expand_object`)."""
+    with parallel_chunksize(1):
+        expand_screen_parallel(*args)
 
 
 # -- scalp sampling ---------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import _A, _B, _C, _D, PL, PU, STREAM_ROTATION, STREAM_TRANSLATION, TRUNCATION
+from ._kernels import NDTRI_DZ, NDTRI_Z, STREAM_ROTATION, STREAM_TRANSLATION, TABLE_INTERVALS, TRUNCATION
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -42,31 +42,20 @@ def stream_uniform(state: np.ndarray, stream: int) -> np.ndarray:
     return ((x >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
 
 
-def _poly(coef, r):
-    acc = np.full_like(r, coef[-1])
-    for c in coef[-2::-1]:
-        acc = acc * r + c
-    return acc
-
-
-def ndtri(p: np.ndarray) -> np.ndarray:
-    """Inverse standard normal CDF (AS241) for p in [PL, PU]."""
-    p = np.asarray(p, np.float64)
-    q = p - 0.5
-    central = np.abs(q) <= 0.425
-    r = 0.180625 - q * q
-    zc = q * _poly(_A, r) / _poly(_B, r)
-    t = np.where(q < 0.0, p, 1.0 - p)
-    rt = np.sqrt(-np.log(np.where(central, 0.5, t))) - 1.6
-    zt = _poly(_C, rt) / _poly(_D, rt)
-    zt = np.where(q < 0.0, -zt, zt)
-    return np.where(central, zc, zt)
+def truncated_uniform_to_normal(u: np.ndarray) -> np.ndarray:
+    """Inverse CDF of the 2-sigma truncated standard normal (the kernels' cubic Hermite table)."""
+    x = np.asarray(u, np.float64) * TABLE_INTERVALS
+    j = np.minimum(x.astype(np.int64), TABLE_INTERVALS - 1)
+    t = x - j
+    s = 1.0 - t
+    z = ((1.0 + 2.0 * t) * s * s * NDTRI_Z[j] + t * s * s * NDTRI_DZ[j]
+         + t * t * (3.0 - 2.0 * t) * NDTRI_Z[j + 1] - t * t * s * NDTRI_DZ[j + 1])
+    return np.clip(z, -TRUNCATION, TRUNCATION)
 
 
 def truncated_normal(state: np.ndarray, stream: int) -> np.ndarray:
     """Standard normals truncated to [-TRUNCATION, TRUNCATION], one per state."""
-    z = ndtri(PL + stream_uniform(state, stream) * (PU - PL))
-    return np.clip(z, -TRUNCATION, TRUNCATION)
+    return truncated_uniform_to_normal(stream_uniform(state, stream))
 
 
 def rotation_matrices(w: np.ndarray) -> np.ndarray:

@@ -1,0 +1,162 @@
+"""Generation: branch expansion of the paper head against the memory floor and the NumPy reference.
+
+What is compared, in one process:
+
+- ``expand_points(groom, out=buf)`` - the numba kernel filling a preallocated (N, P, 3) float32
+  buffer - against the **memory floor**: ``np.copyto`` of an array of the same size into a
+  preallocated array, i.e. the cost of just writing the output once. Goal: ratio (floor / ours)
+  >= 1/3, i.e. within 3x of the floor.
+- ``expand(groom)`` - the public call, allocating the output and wrapping it as validated
+  ``Strands`` - against ``expand_numpy(groom)``, the pure-NumPy reference (the documented slow
+  path); ratio > 1 means the kernel is faster.
+- the same pair in screen space (the paper's method).
+- a 1,000,000-hair groom (the paper head with more hairs per bundle): time of ``expand_points``
+  against the floor, and peak traced memory (tracemalloc) against the size of the output.
+
+JIT warm-up (the first call, which loads the cached machine code or compiles it) is timed and
+reported separately as its own case; all other cases are medians of repeated warm runs.
+
+Run: ``python -m benchmarks.generate [--quick] [--json OUT]`` or ``fhm bench generate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+
+import numpy as np
+
+from ._common import result, timed_case, write_json
+
+
+def _floor_fn(shape):
+    src = np.random.default_rng(0).random(shape, dtype=np.float32)
+    dst = np.empty_like(src)
+    dst[...] = 1.0  # fault the pages in, as the kernel's buffer is
+
+    def copy():
+        np.copyto(dst, src)
+
+    return copy
+
+
+def _peak_bytes(fn) -> int:
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def run(quick: bool = False) -> dict:
+    """Time branch expansion; returns DESIGN.md's JSON document (``benchmark`` = "generate").
+
+    ``quick`` runs fewer repetitions and a 250,000-hair groom instead of 1,000,000.
+    """
+    import numba
+
+    import fhm.generate as G
+    from fhm.generate import _kernels
+    from fhm.render import Camera
+
+    runs = 3 if quick else 7
+    cases: list[dict] = []
+
+    t0 = time.perf_counter()
+    groom = G.paper(seed=0)
+    paper_s = time.perf_counter() - t0
+    cam = Camera.paper()
+    shape = (groom.total_hairs, groom.points_per_guide, 3)
+    out_bytes = int(np.prod(shape)) * 4
+
+    # JIT warm-up: first calls of each kernel in this process
+    for space, kernel in (("object", _kernels.expand_object_parallel), ("screen", _kernels.expand_screen_parallel)):
+        t0 = time.perf_counter()
+        G.expand_points(groom.with_(branch_count=np.minimum(groom.branch_count, 1)), space=space, camera=cam)
+        cases.append({"name": f"jit_warmup/{space}", "median_s": time.perf_counter() - t0, "runs": 1,
+                      "cache_hits": int(sum(kernel.stats.cache_hits.values())),
+                      "cache_misses": int(sum(kernel.stats.cache_misses.values())),
+                      "note": "first call: loads cached machine code (cache hit) or compiles it"})
+    cases.append({"name": "paper_groom", "median_s": paper_s, "runs": 1, "bundles": groom.n_bundles,
+                  "hairs": groom.total_hairs, "note": "fhm.generate.paper(seed=0): roots, styling, attributes"})
+
+    buf = np.empty(shape, np.float32)
+    buf[...] = 0.0
+    floor = _floor_fn(shape)
+    info = {"hairs": groom.total_hairs, "points": groom.total_hairs * groom.points_per_guide,
+            "output_bytes": out_bytes, "threads": numba.get_num_threads()}
+    for space in ("object", "screen"):
+        cases.append(timed_case(
+            f"paper/{space}/kernel_vs_memory_floor",
+            lambda space=space: G.expand_points(groom, space=space, camera=cam, out=buf),
+            runs=runs, peer="memory floor (np.copyto of the output's size)", peer_fn=floor, **info))
+        cases.append(timed_case(
+            f"paper/{space}/expand_vs_numpy",
+            lambda space=space: G.expand(groom, space=space, camera=cam),
+            runs=runs, peer="NumPy reference (fhm.generate.expand_numpy)",
+            peer_fn=lambda space=space: G.expand_numpy(groom, space=space, camera=cam),
+            **info))
+
+    # a million hairs: same head, more hairs per bundle
+    hairs = 250_000 if quick else 1_000_000
+    big = G.paper(seed=0, hairs=hairs)
+    big_shape = (big.total_hairs, big.points_per_guide, 3)
+    big_bytes = int(np.prod(big_shape)) * 4
+    buf = None  # free the paper buffer before the big one
+    big_buf = np.empty(big_shape, np.float32)
+    big_buf[...] = 0.0
+    case = timed_case(f"{hairs // 1000}k/object/kernel_vs_memory_floor",
+                      lambda: G.expand_points(big, out=big_buf), runs=max(3, runs // 2),
+                      peer="memory floor (np.copyto of the output's size)", peer_fn=_floor_fn(big_shape),
+                      hairs=big.total_hairs, bundles=big.n_bundles, output_bytes=big_bytes,
+                      threads=numba.get_num_threads())
+    big_buf = None
+    peak_points = _peak_bytes(lambda: G.expand_points(big))
+    peak_strands = _peak_bytes(lambda: G.expand(big))
+    case.update(peak_bytes_expand_points=peak_points, peak_over_output_expand_points=peak_points / big_bytes,
+                peak_bytes_expand=peak_strands, peak_over_output_expand=peak_strands / big_bytes,
+                note="peak traced memory (tracemalloc) of a fresh call; expand() also stores per-point widths, "
+                     "bundle ids and guide flags in the Strands")
+    cases.append(case)
+    case = timed_case(f"{hairs // 1000}k/object/expand", lambda: G.expand(big), runs=max(3, runs // 2),
+                      hairs=big.total_hairs, output_bytes=big_bytes)
+    cases.append(case)
+    return result("generate", cases, goal="kernel within 3x of the memory floor (ratio >= 0.33); "
+                                          "slower than 10x (ratio < 0.1) is not done")
+
+
+def table(doc: dict) -> str:
+    """A Markdown table of a generation result."""
+    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |",
+            "|---|---:|---:|---|---:|---:|"]
+    for c in doc["cases"]:
+        peer = c.get("peer", "")
+        pm = f"{c['peer_median_s']:.4f}" if "peer_median_s" in c else ""
+        ratio = f"{c['ratio']:.3g}" if "ratio" in c else ""
+        rows.append(f"| {c['name']} | {c['median_s']:.4f} | {c['runs']} | {peer} | {pm} | {ratio} |")
+    for c in doc["cases"]:
+        if "peak_bytes_expand_points" in c:
+            rows.append("")
+            rows.append(f"{c['hairs']:,} hairs: output {c['output_bytes'] / 2**20:.0f} MiB; peak traced memory "
+                        f"expand_points {c['peak_bytes_expand_points'] / 2**20:.0f} MiB "
+                        f"({c['peak_over_output_expand_points']:.2f}x output), expand -> Strands "
+                        f"{c['peak_bytes_expand'] / 2**20:.0f} MiB ({c['peak_over_output_expand']:.2f}x)")
+    return "\n".join(rows)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.generate", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer runs, 250k instead of 1M hairs")
+    ap.add_argument("--json", metavar="OUT", help="write the result as JSON")
+    args = ap.parse_args(argv)
+    doc = run(quick=args.quick)
+    print(table(doc))
+    if args.json:
+        write_json(doc, args.json)
+
+
+if __name__ == "__main__":
+    main()
