@@ -182,6 +182,15 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
     ic1 = 1.0 / radii[1]
     ic2 = 1.0 / radii[2]
     r_min = min(radii[0], min(radii[1], radii[2]))
+    # scratch, reused bundle after bundle: guide - root, the branch being built, collision margins
+    d0 = np.empty(p_count)
+    d1 = np.empty(p_count)
+    d2 = np.empty(p_count)
+    x0 = np.empty(p_count)
+    x1 = np.empty(p_count)
+    x2 = np.empty(p_count)
+    gap = np.empty(p_count)
+    dn = np.empty(p_count)
     for j in range(lo, hi):
         b = bundles[j]
         o = hair_offsets[j]
@@ -191,15 +200,7 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
         r0 = float(guides[b, 0, 0])
         r1 = float(guides[b, 0, 1])
         r2 = float(guides[b, 0, 2])
-        # guide relative to its root (float64, structure of arrays) and the branch being built
-        d0 = np.empty(p_count)
-        d1 = np.empty(p_count)
-        d2 = np.empty(p_count)
-        x0 = np.empty(p_count)
-        x1 = np.empty(p_count)
-        x2 = np.empty(p_count)
-        gap = np.empty(p_count)
-        dn = np.empty(p_count)
+        # guide relative to its root (float64, structure of arrays) in d0, d1, d2
         for i in range(p_count):
             d0[i] = guides[b, i, 0] - r0
             d1[i] = guides[b, i, 1] - r1

@@ -66,8 +66,8 @@ def paper(seed: int = 0, randomness_scale: float = 1.0, *, thickness: float = PA
     by largest remainders so the total is exactly ``hairs``. Guides (:mod:`fhm.generate.style`)
     leave the scalp along its normal, are combed back (the bangs forward), fall under gravity and
     drape the head; they are cut bluntly: bangs just above the eyebrows, the rest at shoulder
-    height, so lengths vary smoothly from about 8 cm (fringe) to 55 cm (crown, running over the
-    back of the head).
+    height, so lengths vary smoothly over the scalp from 3-10 cm (bangs) to about 50 cm (crown,
+    running over the back of the head), median 37 cm; only the edge of the bangs is a step.
 
     Parameters
     ----------
