@@ -11,6 +11,10 @@ Branch expansion
     project/unproject.
 Scalp sampling
     :func:`farthest_point_sampling` is a direct O(n M) NumPy loop.
+Renderer
+    :func:`shade` (the normal as the half vector projected off the tangent), :func:`coverage`
+    (centre-line length clipped to each pixel square), :func:`composite` (per-pixel depth-sorted
+    "over") and :func:`supersampled` (16 x 16 point samples per pixel, box filtered).
 """
 
 from __future__ import annotations
@@ -110,3 +114,114 @@ def farthest_point_sampling(points, n: int, start: int = 0) -> tuple[np.ndarray,
         chosen.append(int(np.argmax(d)))
     d = ((pts[:, None, :] - pts[None, chosen, :]) ** 2).sum(axis=2)
     return np.array(chosen), np.argmin(d, axis=1)
+
+
+# -- renderer ----------------------------------------------------------------------------------
+# Oracles of fhm.render._kernels, written from the definitions (PAPER.md §3) rather than from the
+# kernels: the normal as the half vector projected off the tangent, coverage as the length of the
+# centre line clipped to each pixel square, and per-pixel depth-sorted "over" compositing.
+
+
+def shade(points_a, points_b, eye, light, *, ambient, specular, gloss, hair_rgb, highlight_rgb):
+    """(S, 3) colour of segments a -> b: ambient * hair + specular * cos^n(alpha) * highlight.
+
+    n is the half vector h projected onto the plane perpendicular to the tangent t; alpha the angle
+    between n and h.
+    """
+    a = np.asarray(points_a, np.float64)
+    b = np.asarray(points_b, np.float64)
+    t = b - a
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    v = np.asarray(eye, np.float64) - 0.5 * (a + b)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    l = np.asarray(light, np.float64) / np.linalg.norm(light)
+    h = v + l
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    n = h - np.sum(h * t, axis=1, keepdims=True) * t
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    cos_alpha = np.clip(np.sum(n * h, axis=1), 0.0, 1.0)
+    d = cos_alpha ** gloss
+    return ambient * np.asarray(hair_rgb) + specular * d[:, None] * np.asarray(highlight_rgb)
+
+
+def _clipped_length(x0, y0, x1, y1, xmin, ymin, xmax, ymax) -> float:
+    """Length of segment p0 -> p1 inside the box (Liang-Barsky, plain floats)."""
+    dx, dy = x1 - x0, y1 - y0
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-dx, x0 - xmin), (dx, xmax - x0), (-dy, y0 - ymin), (dy, ymax - y0)):
+        if p == 0:
+            if q < 0:
+                return 0.0
+            continue
+        r = q / p
+        if p < 0:
+            t0 = max(t0, r)
+        else:
+            t1 = min(t1, r)
+    return max(t1 - t0, 0.0) * math.hypot(dx, dy)
+
+
+def coverage(x0, y0, x1, y1, w, width, height) -> np.ndarray:
+    """(H, W) coverage of one segment of pixel width w <= 1: w x its length inside each pixel, at most 1."""
+    out = np.zeros((height, width))
+    for i in range(max(int(min(y0, y1)) - 1, 0), min(int(max(y0, y1)) + 2, height)):
+        for j in range(max(int(min(x0, x1)) - 1, 0), min(int(max(x0, x1)) + 2, width)):
+            out[i, j] = min(w * _clipped_length(x0, y0, x1, y1, j, i, j + 1, i + 1), 1.0)
+    return out
+
+
+def composite(segments, colors, width, height, background=None) -> np.ndarray:
+    """(H, W, 4) premultiplied RGBA of segments (x0, y0, x1, y1, z0, z1, w) over ``background``.
+
+    Per pixel, the fragments are sorted far to near by the segment's mean depth and composited
+    with the "over" operator, coverage clamped to 1.
+    """
+    out = np.zeros((height, width, 4)) if background is None else np.array(background, np.float64)
+    frags = []
+    for s, (x0, y0, x1, y1, z0, z1, w) in enumerate(segments):
+        frags.append((0.5 * (z0 + z1), coverage(x0, y0, x1, y1, w, width, height), np.asarray(colors[s])))
+    for _depth, cov, rgb in sorted(frags, key=lambda f: -f[0]):
+        c = np.minimum(cov, 1.0)[..., None]
+        out[..., :3] = out[..., :3] * (1 - c) + rgb * c
+        out[..., 3:] = out[..., 3:] * (1 - c) + c
+    return out
+
+
+def supersampled(segments, colors, width, height, samples=16, background=None) -> np.ndarray:
+    """(H, W, 4) box-filtered reference: ``samples`` x ``samples`` point samples per pixel.
+
+    A sample is covered by a segment when it lies within w / 2 of the segment (a flat-ended thin
+    rectangle); the nearest covering segment (mean depth) gives its colour, opaque.
+    """
+    hs, ws = height * samples, width * samples
+    depth = np.full((hs, ws), np.inf)
+    rgb = np.zeros((hs, ws, 3))
+    for s, (x0, y0, x1, y1, z0, z1, w) in enumerate(segments):
+        if not np.isfinite([x0, y0, x1, y1]).all():
+            continue
+        r = 0.5 * w
+        jx0 = max(int((min(x0, x1) - r) * samples), 0)
+        jx1 = min(int((max(x0, x1) + r) * samples) + 1, ws)
+        iy0 = max(int((min(y0, y1) - r) * samples), 0)
+        iy1 = min(int((max(y0, y1) + r) * samples) + 1, hs)
+        if jx0 >= jx1 or iy0 >= iy1:
+            continue
+        sx = (np.arange(jx0, jx1) + 0.5) / samples
+        sy = (np.arange(iy0, iy1) + 0.5) / samples
+        px, py = np.meshgrid(sx, sy)
+        dx, dy = x1 - x0, y1 - y0
+        ll = dx * dx + dy * dy
+        if ll == 0:
+            continue
+        t = ((px - x0) * dx + (py - y0) * dy) / ll
+        dist2 = (px - x0 - t * dx) ** 2 + (py - y0 - t * dy) ** 2
+        z = 0.5 * (z0 + z1)
+        hit = (t >= 0) & (t <= 1) & (dist2 <= r * r) & (z < depth[iy0:iy1, jx0:jx1])
+        depth[iy0:iy1, jx0:jx1][hit] = z
+        rgb[iy0:iy1, jx0:jx1][hit] = colors[s]
+    covered = np.isfinite(depth)
+    base = np.zeros((hs, ws, 4)) if background is None else np.repeat(np.repeat(background, samples, 0), samples, 1)
+    full = base.copy()
+    full[covered, :3] = rgb[covered]
+    full[covered, 3] = 1.0
+    return full.reshape(height, samples, width, samples, 4).mean(axis=(1, 3))

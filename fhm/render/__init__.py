@@ -1,9 +1,18 @@
-"""Rendering: camera, shading and rasterization (PAPER.md §3).
+"""Rendering: camera, the paper's shading, area anti-aliasing, image output (PAPER.md §3-4).
 
-For now only the :class:`Camera` exists; screen-space branch expansion
-(:func:`fhm.generate.expand` with ``space="screen"``) needs it.
+>>> import fhm
+>>> img = fhm.render.render(fhm.generate.fig1("f"), camera=fhm.render.Camera.fig1(), width=64, height=64)
+>>> img.shape, img.dtype.name
+((64, 64, 4), 'float32')
+
+:func:`render` expands a Groom on the fly (screen space as the paper does, or object space),
+shades every segment as a thin cylinder (ambient + specular cos^n), rasterizes sub-pixel-wide
+segments with analytic area coverage composited in depth order over the ray-cast head, and
+returns linear premultiplied RGBA; :func:`write_image` writes PNG, EXR or TIFF.
 """
 
 from .camera import Camera
+from .image import write_image
+from .pipeline import Shading, raster, render
 
-__all__ = ["Camera"]
+__all__ = ["Camera", "Shading", "render", "raster", "write_image"]

@@ -17,7 +17,7 @@ from ..model import Groom, Strands
 from . import _kernels as K
 from .camera import Camera
 
-__all__ = ["Shading", "render", "prepare_strands", "segment_starts", "guide_segment_source"]
+__all__ = ["Shading", "render", "raster", "prepare_strands", "segment_starts", "guide_segment_source"]
 
 
 def _unit(v) -> np.ndarray:
@@ -53,7 +53,7 @@ class Shading:
     shade_branches_by_guide: bool = True
     extra: dict = field(default_factory=dict)
 
-    def with_(self, **changes) -> "Shading":
+    def with_(self, **changes) -> Shading:
         return replace(self, **changes)
 
 
@@ -169,11 +169,44 @@ def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, backgrou
                      np.asarray(shading.highlight_color, np.float64), seg_rgb)
     if shading.shade_branches_by_guide:
         seg_rgb = np.ascontiguousarray(seg_rgb[guide_segment_source(strands)])
+    return raster(seg, seg_rgb, camera.width, camera.height, background, head_depth, aa=aa)
+
+
+def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=None, *, aa: bool = True) -> np.ndarray:
+    """Rasterize pixel-space segments: the last stage of :func:`render`, usable on its own.
+
+    Parameters
+    ----------
+    seg : (S, 7) or (S, 8) float32
+        Per segment x0, y0, x1, y1 (pixels, y down), z0, z1 (depth), w (pixel width)[, key].
+    seg_rgb : (S, 3) float32
+        Segment colours (linear RGB).
+    background : (H, W, 4) float32, optional
+        Premultiplied RGBA behind all hair (default transparent).
+    head_depth : (H, W) float32, optional
+        Depth of an opaque occluder (default none): fragments at or behind it are hidden.
+
+    Returns
+    -------
+    (H, W, 4) float32 premultiplied RGBA.
+    """
+    seg = np.asarray(seg, np.float32)
+    if seg.ndim != 2 or seg.shape[1] not in (7, K.SEG_FIELDS):
+        raise ValidationError(f"segments must be (S, 7) or (S, 8), got {seg.shape}", attribute="seg")
+    if seg.shape[1] == 7:
+        seg = np.concatenate([seg, 0.5 * (seg[:, 4:5] + seg[:, 5:6])], axis=1)
+    seg = np.ascontiguousarray(seg)
+    seg_rgb = np.ascontiguousarray(seg_rgb, np.float32)
+    if background is None:
+        background = np.zeros((height, width, 4), np.float32)
+    if head_depth is None:
+        head_depth = np.full((height, width), np.inf, np.float32)
     threads = numba_threads()
-    chunks = max(1, min(4 * threads, len(seg_a) // 4096 + 1))
-    start, segs = K.bin_segments(seg, camera.width, camera.height, K.TILE, chunks)
-    out = np.empty((camera.height, camera.width, 4), np.float32)
-    K.raster_tiles(seg, seg_rgb, start, segs, K.balanced_tile_order(start, threads), background, head_depth,
+    chunks = max(1, min(4 * threads, len(seg) // 4096 + 1))
+    start, segs = K.bin_segments(seg, width, height, K.TILE, chunks)
+    out = np.empty((height, width, 4), np.float32)
+    K.raster_tiles(seg, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
+                   np.ascontiguousarray(background, np.float32), np.ascontiguousarray(head_depth, np.float32),
                    K.TILE, bool(aa), out)
     return out
 

@@ -1,0 +1,227 @@
+"""The renderer: shading and coverage against NumPy oracles, literal canvases, invariants, AA quality."""
+
+import numpy as np
+import pytest
+
+import fhm
+from fhm.render import Camera, Shading, render, write_image
+from fhm.render import _kernels as K
+from fhm.render.image import read_image
+from fhm.render.pipeline import guide_segment_source, raster, segment_starts
+
+from naive import composite, coverage, shade, supersampled
+
+
+def _seg(x0, y0, x1, y1, w, z=1.0):
+    return [x0, y0, x1, y1, z, z, w]
+
+
+# -- shading -----------------------------------------------------------------------------------
+def test_shading_matches_the_oracle_on_random_segments():
+    rng = np.random.default_rng(0)
+    n = 500
+    pts = rng.normal(size=(2 * n, 3)).astype(np.float32)
+    seg_a = np.arange(0, 2 * n, 2)
+    eye = np.array([0.3, 0.5, 6.0])
+    light = np.array([-0.3, 0.8, 0.5])
+    light = light / np.linalg.norm(light)
+    params = dict(ambient=0.7, specular=0.6, gloss=37.0, hair_rgb=np.array([0.1, 0.06, 0.04]),
+                  highlight_rgb=np.array([1.0, 0.9, 0.8]))
+    out = np.empty((n, 3), np.float32)
+    K.shade_segments(pts, seg_a, eye, light, params["ambient"], params["specular"], params["gloss"],
+                     params["hair_rgb"], params["highlight_rgb"], out)
+    expected = shade(pts[seg_a], pts[seg_a + 1], eye, light, **params)
+    np.testing.assert_allclose(out, expected, rtol=2e-4, atol=2e-5)
+    assert out[:, 0].max() > params["ambient"] * 0.1 + 0.3  # some segments do catch the highlight
+
+
+def test_highlight_peaks_where_the_tangent_is_perpendicular_to_the_half_vector():
+    eye = np.array([0.0, 0.0, 10.0])
+    light = np.array([0.0, 0.0, 1.0])  # h = +z
+    pts = np.array([[-0.5, 0, 0], [0.5, 0, 0], [0, 0, -0.5], [0, 0, 0.5]], np.float32)  # t = x (perp.), z (parallel)
+    out = np.empty((2, 3), np.float32)
+    K.shade_segments(pts, np.array([0, 2]), eye, light, 0.0, 1.0, 50.0, np.zeros(3), np.ones(3), out)
+    np.testing.assert_allclose(out[0], 1.0, atol=1e-3)  # D = cos^n(0) = 1
+    np.testing.assert_allclose(out[1], 0.0, atol=1e-6)  # D = 0: tangent along h, no glint
+
+
+# -- coverage ----------------------------------------------------------------------------------
+def test_literal_5x5_horizontal_segment():
+    img = raster([_seg(0.5, 2.5, 4.5, 2.5, 0.5)], [[1, 1, 1]], 5, 5)
+    expected = np.zeros((5, 5))
+    expected[2] = [0.25, 0.5, 0.5, 0.5, 0.25]
+    np.testing.assert_allclose(img[..., 3], expected, atol=1e-6)
+    np.testing.assert_allclose(img[..., 0], expected, atol=1e-6)  # white, premultiplied
+
+
+def test_literal_5x5_diagonal_and_aliased():
+    img = raster([_seg(0.5, 0.5, 4.5, 4.5, 0.5)], [[1, 0, 0]], 5, 5)
+    d = 0.5 * np.sqrt(2)
+    np.testing.assert_allclose(img[..., 3], np.diag([d / 2, d, d, d, d / 2]), atol=1e-6)
+    alias = raster([_seg(0.5, 2.5, 4.5, 2.5, 0.5)], [[0, 1, 0]], 5, 5, aa=False)
+    expected = np.zeros((5, 5))
+    expected[2] = 1.0
+    np.testing.assert_array_equal(alias[..., 3], expected)
+    np.testing.assert_array_equal(alias[..., 1], expected)
+
+
+def test_wide_segment_is_split_into_strips():
+    img = raster([_seg(2.5, 0.2, 2.5, 4.8, 3.0)], [[1, 1, 1]], 5, 5)
+    expected = np.zeros((5, 5))
+    expected[:, 1:4] = [[0.8] * 3, [1] * 3, [1] * 3, [1] * 3, [0.8] * 3]
+    np.testing.assert_allclose(img[..., 3], expected, atol=1e-6)
+
+
+def test_coverage_matches_the_oracle_on_random_segments():
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        x0, y0, x1, y1 = rng.uniform(-3, 43, 4)
+        w = rng.uniform(0.01, 1.0)
+        img = raster([_seg(x0, y0, x1, y1, w)], [[1, 1, 1]], 40, 40)
+        np.testing.assert_allclose(img[..., 3], coverage(x0, y0, x1, y1, w, 40, 40), atol=3e-5)  # float32
+
+
+@pytest.mark.parametrize("angle", np.linspace(0, np.pi, 13))
+def test_coverage_integrates_to_length_times_width(angle):
+    rng = np.random.default_rng(int(angle * 1000))
+    for _ in range(10):
+        length, w = rng.uniform(0.3, 20), rng.uniform(0.02, 0.7)  # w < 1/sqrt(2): no pixel saturates
+        cx, cy = 32 + rng.uniform(0, 1), 32 + rng.uniform(0, 1)  # any sub-pixel offset
+        dx, dy = 0.5 * length * np.cos(angle), 0.5 * length * np.sin(angle)
+        img = raster([_seg(cx - dx, cy - dy, cx + dx, cy + dy, w)], [[1, 1, 1]], 70, 70)
+        assert img[..., 3].sum() == pytest.approx(length * w, rel=0.01)
+
+
+def test_overlapping_segments_composite_like_the_depth_sorted_oracle():
+    rng = np.random.default_rng(2)
+    segs = []
+    for _ in range(40):
+        x0, y0, x1, y1 = rng.uniform(0, 20, 4)
+        z = rng.uniform(1, 2)
+        segs.append([x0, y0, x1, y1, z, z + rng.uniform(-0.01, 0.01), rng.uniform(0.2, 0.9)])
+    colors = rng.uniform(0, 1, (40, 3))
+    img = raster(segs, colors, 20, 20)
+    np.testing.assert_allclose(img, composite(segs, colors, 20, 20), atol=2e-3)
+
+
+def test_hair_behind_an_occluder_is_hidden():
+    head_depth = np.full((5, 5), np.inf, np.float32)
+    head_depth[:, :3] = 1.5  # an opaque occluder over the left three columns at depth 1.5
+    front = raster([_seg(0.5, 2.5, 4.5, 2.5, 0.5, z=1.0)], [[1, 1, 1]], 5, 5, head_depth=head_depth)
+    behind = raster([_seg(0.5, 2.5, 4.5, 2.5, 0.5, z=2.0)], [[1, 1, 1]], 5, 5, head_depth=head_depth)
+    np.testing.assert_allclose(front[2, :, 3], [0.25, 0.5, 0.5, 0.5, 0.25], atol=1e-6)
+    np.testing.assert_allclose(behind[2, :, 3], [0, 0, 0, 0.5, 0.25], atol=1e-6)
+
+
+# -- whole renders -----------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def paper():
+    return fhm.generate.paper(seed=0)
+
+
+def test_render_shapes_dtype_and_opaque_background(paper):
+    img = render(paper, width=96, height=80, guides_only=True)
+    assert img.shape == (80, 96, 4) and img.dtype == np.float32
+    assert np.isfinite(img).all() and (img[..., 3] == 1.0).all()
+    bg = np.asarray(Shading().background, np.float32)
+    np.testing.assert_allclose(img[0, 0, :3], bg, atol=1e-6)  # a corner shows the background
+
+
+def test_hair_behind_the_head_is_invisible(paper):
+    """Hairs right behind the head (inside its silhouette) leave the head's pixels untouched; in front they show."""
+    rng = np.random.default_rng(4)
+    n = 300
+    top = np.stack([rng.uniform(-0.04, 0.04, n), rng.uniform(0.0, 0.05, n), np.zeros(n)], axis=1)
+    hairs = top[:, None, :] + np.linspace(0, 1, 10)[None, :, None] * np.array([0.0, -0.08, 0.0])
+    cam, shading = Camera.paper(), Shading(background=None)
+    kw = dict(camera=cam, width=128, height=128, shading=shading)
+    head = paper.head
+    behind = fhm.Strands(hairs + np.array([0, 0, -0.2]), widths=1e-3, head=head)
+    in_front = fhm.Strands(hairs + np.array([0, 0, 0.2]), widths=1e-3, head=head)
+    head_only = render(fhm.Strands(hairs + np.array([0, 10.0, 0]), widths=1e-3, head=head), **kw)
+    hair_only = render(fhm.Strands(hairs + np.array([0, 0, -0.2]), widths=1e-3), **kw)
+    img_behind, img_front = render(behind, **kw), render(in_front, **kw)
+    assert (hair_only[..., 3] > 0.05).sum() > 300  # the hairs do cover pixels...
+    covered = head_only[..., 3] == 1.0
+    assert covered[hair_only[..., 3] > 0].mean() > 0.99  # ...that the head covers fully
+    np.testing.assert_allclose(img_behind, head_only, atol=1e-6)  # ...and behind it they are hidden
+    assert np.abs(img_front - head_only).max() > 0.1  # in front they show
+
+
+def test_shuffling_strand_order_changes_little(paper):
+    strands = fhm.generate.expand(paper, space="object", bundles=np.arange(0, 1722, 7))
+    perm = np.random.default_rng(3).permutation(strands.n_strands)
+    pts = strands.points[perm]
+    shuffled = fhm.Strands(pts, bundle_id=strands.bundle_id[perm], is_guide=strands.is_guide[perm],
+                           widths=strands.widths[0], head=strands.head)
+    a = render(strands, width=128, height=128, space="object")
+    b = render(shuffled, width=128, height=128, space="object")
+    assert np.abs(a - b).max() < 0.02
+    assert np.sqrt(np.mean((a - b) ** 2)) < 1e-3
+
+
+def test_branches_take_their_guides_shading():
+    g = fhm.generate.fig1("f")
+    s = fhm.generate.expand(g, space="object")
+    src = guide_segment_source(s)
+    seg_per_hair = g.points_per_guide - 1
+    np.testing.assert_array_equal(src, np.tile(np.arange(seg_per_hair), s.n_strands))
+    imported = fhm.Strands(s.points)  # no bundles: every hair shades itself
+    np.testing.assert_array_equal(guide_segment_source(imported), np.arange(len(segment_starts(s.counts))))
+
+
+def test_render_is_deterministic(paper):
+    a = render(paper, width=64, height=64, space="screen")
+    b = render(paper, width=64, height=64, space="screen")
+    np.testing.assert_array_equal(a, b)
+
+
+def _rmse(a, b):
+    return float(np.sqrt(np.mean((a[..., :3] - b[..., :3]) ** 2)))
+
+
+@pytest.mark.slow
+def test_area_antialiasing_beats_aliasing_against_a_supersampled_reference(paper):
+    """Issue #4: AA RMSE against a 16x16 box-filtered reference <= 1/3 of the aliased image's."""
+    cam = Camera.paper().with_size(128, 128)
+    shading = Shading(background=None, shade_branches_by_guide=False)
+    strands = fhm.render.pipeline.prepare_strands(paper, camera=cam, guides_only=True)
+    strands = fhm.Strands(strands.points, bundle_id=strands.bundle_id, is_guide=strands.is_guide,
+                          widths=strands.widths)  # hair only: the reference ray-casts no head
+    seg_a = segment_starts(strands.counts)
+    seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
+    K.project_segments(strands.flat_points, seg_a, strands.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, seg)
+    rgb = np.empty((len(seg_a), 3), np.float32)
+    K.shade_segments(strands.flat_points, seg_a, cam.eye, np.array([-0.35, 0.75, 0.55]) / 1.0, 1.0, 0.55, 60.0,
+                     np.array([0.1, 0.065, 0.045]), np.array([1.0, 0.92, 0.82]), rgb)
+    reference = supersampled(seg[:, :7], rgb, 128, 128, samples=16)
+    aa = render(strands, camera=cam, width=128, height=128, aa=True, shading=shading)
+    aliased = render(strands, camera=cam, width=128, height=128, aa=False, shading=shading)
+    e_aa, e_alias = _rmse(aa, reference), _rmse(aliased, reference)
+    assert e_aa <= e_alias / 3, (e_aa, e_alias)
+
+
+# -- images ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("suffix", [".png", ".exr", ".tif"])
+def test_write_image_formats(tmp_path, suffix):
+    img = np.zeros((6, 7, 4), np.float32)
+    img[2, 3] = [0.25, 0.125, 0.0, 0.5]  # premultiplied: straight colour (0.5, 0.25, 0)
+    img[0, 0] = [1, 1, 1, 1]
+    path = write_image(img, tmp_path / f"x{suffix}")
+    back = read_image(path)
+    assert back.shape == (6, 7, 4)
+    if suffix == ".exr":
+        np.testing.assert_array_equal(back, img)
+    else:
+        np.testing.assert_allclose(back[0, 0], 1.0, atol=1e-3)
+        assert back[2, 3, 3] == pytest.approx(0.5, abs=3e-3)
+    assert [p.name for p in tmp_path.iterdir()] == [f"x{suffix}"]
+
+
+def test_write_image_errors(tmp_path):
+    with pytest.raises(fhm.FhmError, match="unsupported image type"):
+        write_image(np.zeros((2, 2, 4)), tmp_path / "x.jpg2")
+    with pytest.raises(fhm.FhmError, match="NaN"):
+        write_image(np.full((2, 2, 4), np.nan), tmp_path / "x.png")
+    with pytest.raises(fhm.FhmError, match="does not exist"):
+        write_image(np.zeros((2, 2, 4)), tmp_path / "nope" / "x.png")
