@@ -134,8 +134,8 @@ def shade(points_a, points_b, eye, light, *, ambient, specular, gloss, hair_rgb,
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     v = np.asarray(eye, np.float64) - 0.5 * (a + b)
     v /= np.linalg.norm(v, axis=1, keepdims=True)
-    l = np.asarray(light, np.float64) / np.linalg.norm(light)
-    h = v + l
+    to_light = np.asarray(light, np.float64) / np.linalg.norm(light)
+    h = v + to_light
     h /= np.linalg.norm(h, axis=1, keepdims=True)
     n = h - np.sum(h * t, axis=1, keepdims=True) * t
     n /= np.linalg.norm(n, axis=1, keepdims=True)
