@@ -18,7 +18,7 @@ from .errors import FhmError, NotImplementedYet
 BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
 
 _NOT_BUILT = {
-    "render": 4, "animate": 5, "inspect": 6, "export": 7, "fit": 9,
+    "animate": 5, "inspect": 6, "export": 7, "fit": 9,
 }
 
 
@@ -85,6 +85,30 @@ def _cmd_import(args) -> int:
         raise FhmError("holds a fhm groom, not third-party hair: nothing to import", file=args.input)
     fhm.io.save(obj, args.output)
     _say(args, f"wrote {args.output}: {obj.n_strands:,} hairs, {obj.n_points:,} points")
+    return 0
+
+
+def _cmd_render(args) -> int:
+    import fhm.io
+    import fhm.render
+    from fhm.model import Groom
+
+    if args.size < 1 or args.size > 16384:
+        raise FhmError(f"--size must be in [1, 16384], got {args.size}")
+    if args.frame is not None:
+        raise NotImplementedYet("--frame needs animation files, which are not built yet (issue #5)")
+    obj = fhm.io.load(args.input)
+    camera = args.camera
+    if camera == "auto":
+        single = isinstance(obj, Groom) and obj.n_bundles == 1 and obj.head is None
+        camera = "fig1" if single else "paper"
+    cam = fhm.render.Camera.fig1() if camera == "fig1" else fhm.render.Camera.paper()
+    if args.guides_only and not isinstance(obj, Groom):
+        raise FhmError("--guides-only needs a groom file; this one holds explicit strands", file=args.input)
+    img = fhm.render.render(obj, camera=cam, width=args.size, height=args.size, aa=not args.no_aa,
+                            space=args.space, guides_only=args.guides_only)
+    fhm.render.write_image(img, args.output)
+    _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
     return 0
 
 
@@ -182,14 +206,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="object: view-independent 3D branches (default); screen: the paper's image-plane "
                          "branches for the paper camera")
 
-    sp = cmd("render", "render a groom, strands or animation to an image", _not_built("render"))
-    sp.add_argument("input", metavar="IN")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT", help=".png, .exr or .tif")
-    sp.add_argument("--size", type=int, default=512)
+    sp = cmd("render", "render a groom, strands or animation to an image", _cmd_render)
+    sp.add_argument("input", metavar="IN", help="groom, strands or (later) animation file")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT", help=".png (8-bit sRGB), .exr (float) or .tif")
+    sp.add_argument("--size", type=int, default=512, help="image width and height in pixels (default 512)")
     sp.add_argument("--no-aa", action="store_true", help="aliased 1-pixel lines (Fig. 3, 7)")
-    sp.add_argument("--guides-only", action="store_true")
-    sp.add_argument("--space", choices=("screen", "object"), default="screen")
-    sp.add_argument("--frame", type=float)
+    sp.add_argument("--guides-only", action="store_true", help="draw only the guides of a groom (Fig. 3, 4)")
+    sp.add_argument("--space", choices=("screen", "object"), default="screen",
+                    help="where branches are generated: screen (the paper, default) or object")
+    sp.add_argument("--camera", choices=("auto", "paper", "fig1"), default="auto",
+                    help="paper: the figures' frontal view; fig1: a close view of one bundle; auto picks")
+    sp.add_argument("--frame", type=float, help="frame of an animation file")
 
     sp = cmd("animate", "simulate guides under wind and write a time-sampled USD file", _not_built("animate"))
     sp.add_argument("input", metavar="IN")

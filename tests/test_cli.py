@@ -28,7 +28,6 @@ def test_help_works_for_each_subcommand(command, capsys):
 
 
 @pytest.mark.parametrize("argv,issue", [
-    (["render", "x.usda", "-o", "x.png"], 4),
     (["animate", "x.usda", "-o", "y.usdc"], 5),
     (["inspect", "x.usda"], 6),
     (["export", "x.usda", "-o", "y.usda", "--target", "unreal"], 7),
@@ -134,3 +133,24 @@ def test_bench_storage_json(tmp_path, capsys):
             per, frac = by_name[f"{subject}/per-strand/{fmt}"], by_name[f"{subject}/fractional/{fmt}"]
             assert per["bytes"] > frac["bytes"] > 0
     assert "| fig1f | 101 | 1 | 6,060 | 66 | 91.8x |" in capsys.readouterr().out
+
+
+def test_render_writes_an_image(tmp_path, capsys):
+    groom_path = tmp_path / "f.usda"
+    assert main(["groom", "--preset", "fig1", "--variant", "e", "-o", str(groom_path)]) == 0
+    out = tmp_path / "f.png"
+    assert main(["render", str(groom_path), "-o", str(out), "--size", "48"]) == 0
+    from fhm.render.image import read_image
+
+    img = read_image(out)
+    assert img.shape == (48, 48, 4) and (img[..., 3] == 1).all() and img[..., :3].std() > 0.01
+
+
+@pytest.mark.parametrize("extra,words", [
+    (["--size", "0"], "--size must be in"),
+    (["--frame", "3"], "animation files"),
+])
+def test_render_bad_arguments(tmp_path, capsys, extra, words):
+    groom_path = fhm.io.save(fhm.generate.fig1("a"), tmp_path / "a.usda")
+    assert main(["render", str(groom_path), "-o", str(tmp_path / "x.png"), *extra]) == 2
+    assert words in capsys.readouterr().err and not (tmp_path / "x.png").exists()
