@@ -57,7 +57,8 @@ def _cmd_expand(args) -> int:
         from fhm.render import Camera
 
         camera = Camera.paper()
-    strands = fhm.generate.expand(groom, space=args.space, camera=camera)
+    strands = fhm.generate.expand(groom, space=args.space, camera=camera,
+                                  translate_axis=_vector(args.translate_axis, "--translate-axis"))
     fhm.io.save(strands, args.output)
     _say(args, f"wrote {args.output}: {strands.n_strands:,} hairs, {strands.n_points:,} points "
                f"({strands.storage_values:,} values; the groom stores {groom.storage_values:,})")
@@ -106,7 +107,8 @@ def _cmd_render(args) -> int:
     if args.guides_only and not isinstance(obj, Groom):
         raise FhmError("--guides-only needs a groom file; this one holds explicit strands", file=args.input)
     img = fhm.render.render(obj, camera=cam, width=args.size, height=args.size, aa=not args.no_aa,
-                            space=args.space, guides_only=args.guides_only)
+                            space=args.space, guides_only=args.guides_only,
+                            translate_axis=_vector(args.translate_axis, "--translate-axis"))
     fhm.render.write_image(img, args.output)
     _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
     return 0
@@ -163,6 +165,19 @@ def _not_built(name: str):
     return run
 
 
+def _vector(text: str | None, flag: str):
+    """``"X,Y,Z"`` -> a tuple of 3 finite floats (None stays None)."""
+    if text is None:
+        return None
+    try:
+        v = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not all(abs(c) < float("inf") for c in v):
+        raise FhmError(f"{flag} takes three numbers X,Y,Z, got {text!r}")
+    return v
+
+
 def _n(count: int, noun: str) -> str:
     return f"{count:,} {noun}{'' if count == 1 else 's'}"
 
@@ -187,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     def cmd(name, help, func):
         sp = sub.add_parser(name, help=help, description=help)
+        sp.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="print nothing but errors")
         sp.set_defaults(func=func)
         return sp
 
@@ -205,6 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--space", choices=("object", "screen"), default="object",
                     help="object: view-independent 3D branches (default); screen: the paper's image-plane "
                          "branches for the paper camera")
+    sp.add_argument("--translate-axis", metavar="X,Y,Z",
+                    help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
 
     sp = cmd("render", "render a groom, strands or animation to an image", _cmd_render)
     sp.add_argument("input", metavar="IN", help="groom, strands or (later) animation file")
@@ -217,6 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--camera", choices=("auto", "paper", "fig1"), default="auto",
                     help="paper: the figures' frontal view; fig1: a close view of one bundle; auto picks")
     sp.add_argument("--frame", type=float, help="frame of an animation file")
+    sp.add_argument("--translate-axis", metavar="X,Y,Z",
+                    help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
 
     sp = cmd("animate", "simulate guides under wind and write a time-sampled USD file", _not_built("animate"))
     sp.add_argument("input", metavar="IN")

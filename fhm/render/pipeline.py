@@ -40,11 +40,11 @@ class Shading:
         segment by segment; False shades every hair by its own tangents, for comparison.
     """
 
-    light: tuple = (-0.35, 0.75, 0.55)
+    light: tuple = (-0.2, 0.55, 0.85)
     ambient: float = 1.0
-    specular: float = 0.55
-    gloss: float = 60.0
-    hair_color: tuple = (0.10, 0.065, 0.045)
+    specular: float = 1.0
+    gloss: float = 250.0
+    hair_color: tuple = (0.05, 0.035, 0.025)
     highlight_color: tuple = (1.0, 0.92, 0.82)
     skin_color: tuple = (0.80, 0.58, 0.46)
     skin_ambient: float = 0.25
@@ -92,8 +92,9 @@ def guide_segment_source(strands: Strands) -> np.ndarray:
     return seg_off[src_hair[hair_of_seg]] + local
 
 
-def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: bool = False) -> Strands:
-    """The explicit hairs to draw for ``obj`` (a Groom is expanded in ``space``)."""
+def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: bool = False,
+                    translate_axis=None) -> Strands:
+    """The explicit hairs to draw for ``obj`` (a Groom is expanded in ``space``; see :func:`fhm.generate.expand`)."""
     if isinstance(obj, Strands):
         return obj
     if not isinstance(obj, Groom):
@@ -106,12 +107,13 @@ def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: 
 
     if space not in ("screen", "object"):
         raise ValidationError(f"space must be 'screen' or 'object', got {space!r}", attribute="space")
-    return generate.expand(obj, space=space, camera=camera if space == "screen" else None)
+    return generate.expand(obj, space=space, camera=camera if space == "screen" else None,
+                           translate_axis=translate_axis)
 
 
 def render(obj, camera: Camera | None = None, width: int = 512, height: int = 512, aa: bool = True,
            space: str = "screen", guides_only: bool = False, shading: Shading | None = None,
-           head: bool = True, head_samples: int = 3) -> np.ndarray:
+           head: bool = True, head_samples: int = 3, translate_axis=None) -> np.ndarray:
     """Render a Groom or Strands to a (height, width, 4) float32 linear RGBA image.
 
     Parameters
@@ -130,6 +132,9 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
         Light, gloss, colours, background; :class:`Shading` documents the defaults.
     head : bool
         Draw the head (ray-cast ellipsoid, ``head_samples``^2 rays per pixel) when the object has one.
+    translate_axis : (3,) array_like, optional
+        Passed to :func:`fhm.generate.expand`: restrict branch translation to one direction
+        (Fig. 1(c), (d); :func:`fhm.generate.fig1_options`).
 
     Returns
     -------
@@ -137,7 +142,8 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
     """
     shading = shading or Shading()
     camera = (camera or Camera.paper()).with_size(width, height)
-    strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only)
+    strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
+                              translate_axis=translate_axis)
     background, head_depth = _background(obj.head if head else None, camera, shading, head_samples)
     return _draw(strands, camera, shading, aa, background, head_depth)
 
