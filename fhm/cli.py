@@ -103,7 +103,7 @@ def _cmd_render(args) -> int:
     if camera == "auto":
         single = isinstance(obj, Groom) and obj.n_bundles == 1 and obj.head is None
         camera = "fig1" if single else "paper"
-    cam = fhm.render.Camera.fig1() if camera == "fig1" else fhm.render.Camera.paper()
+    cam = fhm.render.Camera.named(camera)
     if args.guides_only and not isinstance(obj, Groom):
         raise FhmError("--guides-only needs a groom file; this one holds explicit strands", file=args.input)
     img = fhm.render.render(obj, camera=cam, width=args.size, height=args.size, aa=not args.no_aa,
@@ -233,8 +233,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--guides-only", action="store_true", help="draw only the guides of a groom (Fig. 3, 4)")
     sp.add_argument("--space", choices=("screen", "object"), default="screen",
                     help="where branches are generated: screen (the paper, default) or object")
-    sp.add_argument("--camera", choices=("auto", "paper", "fig1"), default="auto",
-                    help="paper: the figures' frontal view; fig1: a close view of one bundle; auto picks")
+    sp.add_argument("--camera", choices=("auto", "paper", "fig1", "front", "side", "back", "three-quarter", "top"),
+                    default="auto", help="paper (= front): the figures' view; fig1: a close view of one bundle; "
+                                         "side, back, three-quarter, top: other views of the paper head; auto picks "
+                                         "fig1 for a single headless bundle, else paper")
     sp.add_argument("--frame", type=float, help="frame of an animation file")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")

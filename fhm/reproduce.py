@@ -41,7 +41,24 @@ def _storage(out: Path, quick: bool) -> str:
     ])
 
 
-SECTIONS = (("storage", _storage),)
+def _figures(out: Path, quick: bool) -> str:
+    from . import figures
+
+    fig_dir = out / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    lines = ["## Figures", "",
+             "Every figure of the paper, regenerated. Each shows the paper's caption (in English), what fhm "
+             "adds, and the command that makes it (after `fhm groom --preset paper -o paper.usdc`). "
+             f"{figures.SIZE} x {figures.SIZE} pixels, rendered by `fhm.render` (thin-cylinder specular shading, "
+             "analytic area anti-aliasing).", ""]
+    for fig in tqdm(figures.FIGURES, desc="figures", unit="fig", leave=False, disable=None):
+        path = figures.make(fig, fig_dir)
+        lines += [f"### {fig.caption}", "", f"![{fig.name}](figures/{path.name})", "", fig.note, "",
+                  f"`{fig.command}`", ""]
+    return "\n".join(lines)
+
+
+SECTIONS = (("storage", _storage), ("figures", _figures))
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True) -> Path:

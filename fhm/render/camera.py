@@ -126,6 +126,31 @@ class Camera:
         target = np.array([0.0, 0.02, 0.0])
         return cls(eye=target + np.array([0.0, 0.0, 0.6]), target=target, fov_y=30.0, width=width, height=height)
 
+    @classmethod
+    def orbit(cls, azimuth: float, elevation: float = 12.0, width: int = 512, height: int = 512) -> Camera:
+        """The paper view turned about the head's vertical axis by ``azimuth`` degrees.
+
+        Same target, distance and field of view as :meth:`paper`; ``azimuth`` 0 is the paper's
+        frontal view, 90 looks from the head's left side (+X), 180 from behind.
+        """
+        target = np.array([0.0, -0.1, 0.0])
+        az, el = np.radians(azimuth), np.radians(elevation)
+        eye = target + np.array([np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)])
+        return cls(eye=eye, target=target, fov_y=30.0, width=width, height=height)
+
+    @classmethod
+    def named(cls, name: str, width: int = 512, height: int = 512) -> Camera:
+        """A preset view by name: paper, fig1, front (= paper), side, back, three-quarter, top."""
+        views = {"paper": lambda: cls.paper(width, height), "front": lambda: cls.paper(width, height),
+                 "fig1": lambda: cls.fig1(width, height), "side": lambda: cls.orbit(90.0, 0.0, width, height),
+                 "back": lambda: cls.orbit(180.0, 12.0, width, height),
+                 "three-quarter": lambda: cls.orbit(40.0, 12.0, width, height),
+                 "top": lambda: cls(eye=(0.0, 0.9, 0.35), target=(0.0, 0.0, 0.0), fov_y=30.0, width=width,
+                                    height=height)}
+        if name not in views:
+            raise ValidationError(f"unknown view {name!r}: use one of {', '.join(views)}", attribute="camera")
+        return views[name]()
+
     def with_size(self, width: int, height: int) -> Camera:
         """The same view at another image size (same vertical field of view)."""
         return Camera(eye=self.eye, target=self.target, up=self.up, fov_y=self.fov_y, width=width, height=height)
