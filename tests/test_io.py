@@ -371,6 +371,27 @@ def test_third_party_curves_import_as_strands(tmp_path):
     assert (s.bundle_id == -1).all() and not s.is_guide.any()
 
 
+def test_guide_copies_are_read_once(tmp_path):
+    """A curves prim with ``fhm:guidesOf`` copying curves of another prim read with it is skipped."""
+    stage, _ = _foreign_stage()
+    hair = UsdGeom.BasisCurves.Define(stage, "/World/Hair")
+    hair.CreateTypeAttr("linear")
+    hair.CreateCurveVertexCountsAttr(Vt.IntArray([2, 2]))
+    hair.CreatePointsAttr(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0), (1, 0, 0), (1, 1, 0)]))
+    guides = UsdGeom.BasisCurves.Define(stage, "/World/Guides")
+    guides.CreateTypeAttr("linear")
+    guides.CreateCurveVertexCountsAttr(Vt.IntArray([2]))
+    guides.CreatePointsAttr(Vt.Vec3fArray([(0, 0, 0), (0, 1, 0)]))
+    rel = guides.GetPrim().CreateRelationship(S.GUIDES_OF)
+    rel.SetTargets([hair.GetPath()])
+    path = tmp_path / "copies.usda"
+    stage.GetRootLayer().Export(str(path))
+    assert fhm.io.load(path).n_strands == 2
+    stage.RemovePrim(hair.GetPath())  # the copied prim is gone: the copies are all there is, so they are read
+    stage.GetRootLayer().Export(str(path))
+    assert fhm.io.load(path).n_strands == 1
+
+
 def test_third_party_units_axes_and_transforms(tmp_path):
     stage, xf = _foreign_stage(up="Z", mpu=0.01)  # centimetres, Z up, translated by 10 cm in x
     xf.AddTranslateOp().Set((10.0, 0.0, 0.0))

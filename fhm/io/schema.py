@@ -32,6 +32,14 @@ HEAD = "Head"
 GUIDES = "Guides"
 STRANDS = "Strands"
 
+GUIDES_OF = "fhm:guidesOf"
+"""Relationship on a BasisCurves prim whose curves are copies of curves of another prim.
+
+Pipeline files (usd_exporters) hold every hair, guides included, in one prim and the guides
+again in a second prim for the DCC; the second prim says ``rel fhm:guidesOf = </Groom/Hair>``
+so that the generic importer reads each hair once (see :func:`fhm.io.usd.load`).
+"""
+
 ELLIPSOID_RADII = "fhm:ellipsoidRadii"
 ELLIPSOID_CENTER = "fhm:ellipsoidCenter"
 

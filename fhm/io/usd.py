@@ -216,7 +216,9 @@ def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Stra
     Native fhm files (``fhm:schemaVersion`` in the layer metadata) give a Groom (a
     ``Guides`` prim) or Strands (a ``Strands`` prim). Any other USD file with BasisCurves is
     imported as Strands: every linear BasisCurves prim on the stage, world transforms applied,
-    and - when ``convert_units`` - converted to fhm's metres and Y-up. Cubic or periodic
+    and - when ``convert_units`` - converted to fhm's metres and Y-up. A prim whose
+    ``fhm:guidesOf`` relationship targets another BasisCurves prim of the stage holds copies of
+    that prim's guides (usd_exporters' pipeline files) and is skipped, so each hair is read once. Cubic or periodic
     curves are refused with a FileFormatError (resample them to linear first).
     ``.hair`` (cyHair, :func:`fhm.io.cyhair.read_hair`: no units in the format, read as they are)
     and ``.tfx`` (TressFX 3/4, :func:`fhm.io.tfx.read_tfx`: centimetres, converted to metres when
@@ -493,10 +495,18 @@ _Z_UP_TO_Y_UP = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float64)
 """Row-vector matrix taking (x, y, z) Z-up to (x, z, -y) Y-up (-90 degrees about X)."""
 
 
+def _is_guide_copy(prim: Usd.Prim, curve_paths: set) -> bool:
+    """True when ``prim`` says (``fhm:guidesOf``) it copies curves of another curves prim being read."""
+    rel = prim.GetRelationship(S.GUIDES_OF)
+    return bool(rel) and any(t != prim.GetPath() and t in curve_paths for t in rel.GetTargets())
+
+
 def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool) -> Strands:
     prims = [p for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)]
     if not prims:
         raise FileFormatError("no BasisCurves prims: nothing that fhm can read as hair", file=source)
+    paths = {p.GetPath() for p in prims}
+    prims = [p for p in prims if not _is_guide_copy(p, paths)]
     scale = UsdGeom.GetStageMetersPerUnit(stage) if convert_units else 1.0
     rotate = convert_units and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     pts, cnts, bids, guides, widths = [], [], [], [], []
