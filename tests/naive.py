@@ -225,3 +225,15 @@ def supersampled(segments, colors, width, height, samples=16, background=None) -
     full[covered, :3] = rgb[covered]
     full[covered, 3] = 1.0
     return full.reshape(height, samples, width, samples, 4).mean(axis=(1, 3))
+
+
+def guide_segment_source(strands) -> np.ndarray:
+    """(S,) for every segment the segment whose shading it takes: its bundle guide's of the same index."""
+    src = []
+    guide_of = {int(b): i for i, b in enumerate(strands.bundle_id) if strands.is_guide[i] and b >= 0}
+    first = strands.offsets[:-1] - np.arange(strands.n_strands)
+    for i in range(strands.n_strands):
+        g = guide_of.get(int(strands.bundle_id[i]), -1)
+        base = first[g] if g >= 0 and strands.counts[g] == strands.counts[i] else first[i]
+        src.extend(int(base) + k for k in range(int(strands.counts[i]) - 1))
+    return np.array(src, np.int64)

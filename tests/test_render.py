@@ -9,6 +9,7 @@ from fhm.render import _kernels as K
 from fhm.render.image import read_image
 from fhm.render.pipeline import guide_segment_source, raster, segment_starts
 
+import naive
 from naive import composite, coverage, shade, supersampled
 
 
@@ -168,6 +169,14 @@ def test_branches_take_their_guides_shading():
     np.testing.assert_array_equal(src, np.tile(np.arange(seg_per_hair), s.n_strands))
     imported = fhm.Strands(s.points)  # no bundles: every hair shades itself
     np.testing.assert_array_equal(guide_segment_source(imported), np.arange(len(segment_starts(s.counts))))
+
+
+def test_guide_source_matches_the_oracle_on_random_strands():
+    rng = np.random.default_rng(5)
+    counts = rng.choice([3, 4, 5], 200)
+    s = fhm.Strands(rng.normal(size=(int(counts.sum()), 3)), counts, bundle_id=rng.integers(-1, 30, 200),
+                    is_guide=rng.random(200) < 0.2)
+    np.testing.assert_array_equal(guide_segment_source(s), naive.guide_segment_source(s))
 
 
 def test_render_is_deterministic(paper):

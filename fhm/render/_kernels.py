@@ -65,20 +65,6 @@ def shade_segments(points, seg_a, eye, light, ambient, specular, gloss, hair_rgb
             out_rgb[s, k] = ambient * hair_rgb[k] + specular * d * highlight_rgb[k]
 
 
-@numba.njit(**INLINE)
-def _tile_range(xy, depth, wpx, a, width, height, tile, ntx, nty):
-    """Tiles (tx0, ty0, tx1, ty1) touched by segment a's bounding box; tx0 > tx1 when invisible."""
-    if not (depth[a] > NEAR and depth[a + 1] > NEAR):
-        return 1, 0, 0, 0
-    x0, y0, x1, y1 = xy[a, 0], xy[a, 1], xy[a + 1, 0], xy[a + 1, 1]
-    r = 0.5 * max(wpx[a], wpx[a + 1]) + 1.0
-    bx0, by0, bx1, by1 = min(x0, x1) - r, min(y0, y1) - r, max(x0, x1) + r, max(y0, y1) + r
-    if not (bx1 >= 0.0 and by1 >= 0.0 and bx0 < width and by0 < height):
-        return 1, 0, 0, 0  # off screen, or NaN
-    return (max(int(bx0) // tile, 0), max(int(by0) // tile, 0),
-            min(int(bx1) // tile, ntx - 1), min(int(by1) // tile, nty - 1))
-
-
 SEG_FIELDS = 8
 """Columns of the per-segment array: x0, y0, x1, y1 (pixels), z0, z1 (depth), w (pixel width), key."""
 
@@ -113,6 +99,31 @@ def project_segments(points, seg_a, widths, basis, focal, cx, cy, out):
         z0, z1 = out[s, 4], out[s, 5]
         out[s, 6] = 0.5 * focal * (widths[a] / z0 + widths[a + 1] / z1) if z0 > NEAR and z1 > NEAR else 0.0
         out[s, 7] = 0.5 * (z0 + z1)
+
+
+@numba.njit(**JIT)
+def guide_source(counts, offsets, bundle_id, is_guide):
+    """(S,) int64: the segment whose shading each segment takes (its bundle guide's, same index).
+
+    Hairs of a bundle whose guide is present (``is_guide``, same ``bundle_id`` >= 0) with the same
+    point count take the guide's segment of the same index; all other hairs shade themselves.
+    """
+    n = counts.shape[0]
+    top = -1
+    for i in range(n):
+        top = max(top, bundle_id[i])
+    guide_of = np.full(top + 1, -1, np.int64)
+    for i in range(n):
+        if is_guide[i] and bundle_id[i] >= 0:
+            guide_of[bundle_id[i]] = i
+    src = np.empty(offsets[n] - n, np.int64)
+    for i in range(n):
+        first = offsets[i] - i  # index of hair i's first segment
+        g = guide_of[bundle_id[i]] if bundle_id[i] >= 0 else -1
+        base = offsets[g] - g if g >= 0 and counts[g] == counts[i] else first
+        for k in range(counts[i] - 1):
+            src[first + k] = base + k
+    return src
 
 
 @numba.njit(**INLINE)
@@ -336,11 +347,11 @@ def balanced_tile_order(tile_start, threads):
 
 
 @numba.njit(**FAST)
-def raster_tiles(seg, seg_rgb, tile_start, tile_segs, tile_order, background, head_depth, tile, aa, out):
+def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, background, head_depth, tile, aa, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
-    ``seg`` is :func:`project_segments`' output, ``seg_rgb`` (S, 3) the shaded colours,
-    ``background`` (H, W, 4) what lies behind all hair (the shaded head, premultiplied) and
+    ``seg`` is :func:`project_segments`' output; segment s has colour ``colors[color_index[s]]``
+    (so that branches can share their guide's shading without an (S, 3) copy); ``background`` (H, W, 4) what lies behind all hair (the shaded head, premultiplied) and
     ``head_depth`` (H, W) its depth (inf where there is no head).
 
     ``aa``: each tile's segments are sorted near to far and composited front to back ("under")
@@ -377,8 +388,9 @@ def raster_tiles(seg, seg_rgb, tile_start, tile_segs, tile_order, background, he
             s = ids[i]
             for k in range(7):
                 loc[i, k] = seg[s, k]
+            c = color_index[s]
             for k in range(3):
-                loc[i, 7 + k] = seg_rgb[s, k]
+                loc[i, 7 + k] = colors[c, k]
         order = _near_to_far(seg, ids) if aa and n > 1 else np.arange(n)
         opaque = 0
         for oi in range(n):

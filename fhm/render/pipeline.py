@@ -73,23 +73,7 @@ def guide_segment_source(strands: Strands) -> np.ndarray:
     same point count takes the guide's segment of the same index; every other hair (imported
     hair, bundle id -1, guides themselves) shades itself.
     """
-    n = strands.n_strands
-    counts = strands.counts.astype(np.int64)
-    src_hair = np.arange(n)
-    bid = strands.bundle_id.astype(np.int64)
-    guides = np.flatnonzero(strands.is_guide & (bid >= 0))
-    if len(guides):
-        lut = np.full(int(bid.max()) + 1, -1, np.int64)
-        lut[bid[guides]] = guides
-        has = bid >= 0
-        g = np.where(has, lut[np.where(has, bid, 0)], -1)
-        ok = (g >= 0) & (counts[np.maximum(g, 0)] == counts)
-        src_hair = np.where(ok, g, src_hair)
-    seg_off = strands.offsets[:-1] - np.arange(n)  # first segment index of each hair
-    per_hair = counts - 1
-    hair_of_seg = np.repeat(np.arange(n), per_hair)
-    local = np.arange(int(per_hair.sum())) - np.repeat(seg_off, per_hair)
-    return seg_off[src_hair[hair_of_seg]] + local
+    return K.guide_source(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
 
 
 def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: bool = False,
@@ -169,28 +153,37 @@ def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, backgrou
     seg_a = segment_starts(strands.counts)
     seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
     K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy, seg)
-    seg_rgb = np.empty((len(seg_a), 3), np.float32)
-    K.shade_segments(pts, seg_a, camera.eye, _unit(shading.light), float(shading.ambient), float(shading.specular),
-                     float(shading.gloss), np.asarray(shading.hair_color, np.float64),
-                     np.asarray(shading.highlight_color, np.float64), seg_rgb)
-    if shading.shade_branches_by_guide:
-        seg_rgb = np.ascontiguousarray(seg_rgb[guide_segment_source(strands)])
-    return raster(seg, seg_rgb, camera.width, camera.height, background, head_depth, aa=aa)
+    if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
+        src = guide_segment_source(strands)
+        shaded = np.flatnonzero(src == np.arange(len(src)))
+        rank = np.cumsum(src == np.arange(len(src))) - 1
+        color_index = rank[src]
+    else:
+        shaded = np.arange(len(seg_a))
+        color_index = shaded
+    colors = np.empty((len(shaded), 3), np.float32)
+    K.shade_segments(pts, seg_a[shaded], camera.eye, _unit(shading.light), float(shading.ambient),
+                     float(shading.specular), float(shading.gloss), np.asarray(shading.hair_color, np.float64),
+                     np.asarray(shading.highlight_color, np.float64), colors)
+    return raster(seg, colors, camera.width, camera.height, background, head_depth, aa=aa, color_index=color_index)
 
 
-def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=None, *, aa: bool = True) -> np.ndarray:
+def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=None, *, aa: bool = True,
+           color_index=None) -> np.ndarray:
     """Rasterize pixel-space segments: the last stage of :func:`render`, usable on its own.
 
     Parameters
     ----------
     seg : (S, 7) or (S, 8) float32
         Per segment x0, y0, x1, y1 (pixels, y down), z0, z1 (depth), w (pixel width)[, key].
-    seg_rgb : (S, 3) float32
-        Segment colours (linear RGB).
+    seg_rgb : (S, 3) or (C, 3) float32
+        Segment colours (linear RGB), or a table of C colours indexed by ``color_index``.
     background : (H, W, 4) float32, optional
         Premultiplied RGBA behind all hair (default transparent).
     head_depth : (H, W) float32, optional
         Depth of an opaque occluder (default none): fragments at or behind it are hidden.
+    color_index : (S,) int, optional
+        Row of ``seg_rgb`` for each segment (default: segment s has colour ``seg_rgb[s]``).
 
     Returns
     -------
@@ -203,6 +196,11 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
         seg = np.concatenate([seg, 0.5 * (seg[:, 4:5] + seg[:, 5:6])], axis=1)
     seg = np.ascontiguousarray(seg)
     seg_rgb = np.ascontiguousarray(seg_rgb, np.float32)
+    if color_index is None:
+        color_index = np.arange(len(seg))
+    color_index = np.ascontiguousarray(color_index, np.int64)
+    if len(color_index) != len(seg) or (len(seg) and (color_index.min() < 0 or color_index.max() >= len(seg_rgb))):
+        raise ValidationError("color_index must give a row of seg_rgb for every segment", attribute="color_index")
     if background is None:
         background = np.zeros((height, width, 4), np.float32)
     if head_depth is None:
@@ -211,7 +209,7 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     chunks = max(1, min(4 * threads, len(seg) // 4096 + 1))
     start, segs = K.bin_segments(seg, width, height, K.TILE, chunks)
     out = np.empty((height, width, 4), np.float32)
-    K.raster_tiles(seg, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
+    K.raster_tiles(seg, color_index, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
                    np.ascontiguousarray(background, np.float32), np.ascontiguousarray(head_depth, np.float32),
                    K.TILE, bool(aa), out)
     return out
