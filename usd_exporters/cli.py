@@ -1,0 +1,70 @@
+"""``fhm export``: argument parser and runner, wired into :mod:`fhm.cli` by the lead.
+
+Exit status of :func:`run`: 0 written (and, with ``--check``, no error findings); 1 the check
+found errors (the file was still written); bad input raises :class:`fhm.errors.FhmError`, which
+``fhm`` prints as ``error: ...`` with status 2. Like linters, 1 means "ran fine, the file fails".
+"""
+
+from __future__ import annotations
+
+import sys
+
+from fhm.errors import FhmError
+
+from .targets import TARGETS
+
+
+def add_arguments(parser) -> None:
+    """Add ``fhm export``'s arguments to ``parser`` (an argparse (sub)parser)."""
+    parser.add_argument("input", metavar="IN", help="groom or strands file (.usda/.usdc/.usd, .hair, .tfx); "
+                        "with --check and no -o: the pipeline file to lint")
+    parser.add_argument("-o", "--output", metavar="OUT", help="output .usda, .usdc or .usd")
+    parser.add_argument("--target", choices=tuple(TARGETS), default="generic",
+                        help="; ".join(f"{t.name}: {t.summary}" for t in TARGETS.values()) + " (default generic)")
+    parser.add_argument("--check", action="store_true",
+                        help="lint the written file (or IN, without -o) against the target's rules; "
+                             "exit 1 when there are errors")
+    parser.add_argument("--space", choices=("object", "screen"), default="object",
+                        help="expansion space of a groom (default object: view-independent)")
+    parser.add_argument("--no-head", action="store_true", help="leave the head mesh out")
+
+
+def _print_findings(findings, quiet: bool) -> None:
+    for f in findings:
+        if quiet and f.severity != "error":
+            continue
+        sys.stdout.write(f"{f}\n")
+
+
+def run(args) -> int:
+    """Run ``fhm export`` with parsed ``args``; returns the exit status (see module notes)."""
+    from . import check, errors, export
+
+    quiet = getattr(args, "quiet", False)
+    if args.output is None:
+        if not args.check:
+            raise FhmError("-o OUT is required (or give --check to lint IN itself)")
+        findings = check(args.input, args.target)
+    else:
+        import fhm.io
+
+        obj = fhm.io.load(args.input)
+        export(obj, args.output, args.target, space=args.space, head=not args.no_head)
+        if not quiet:
+            sys.stdout.write(f"wrote {args.output} for {args.target}: {_summary(obj)}\n")
+        if not args.check:
+            return 0
+        findings = check(args.output, args.target)
+    _print_findings(findings, quiet)
+    bad = errors(findings)
+    if not quiet:
+        sys.stdout.write(f"check ({args.target}): {len(bad)} errors, {len(findings) - len(bad)} warnings\n")
+    return 1 if bad else 0
+
+
+def _summary(obj) -> str:
+    from fhm.model import Groom
+
+    if isinstance(obj, Groom):
+        return f"{obj.total_hairs:,} hairs from {obj.n_bundles:,} bundles"
+    return f"{obj.n_strands:,} hairs"
