@@ -199,7 +199,8 @@ def test_area_antialiasing_beats_aliasing_against_a_supersampled_reference(paper
                           widths=strands.widths)  # hair only: the reference ray-casts no head
     seg_a = segment_starts(strands.counts)
     seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
-    K.project_segments(strands.flat_points, seg_a, strands.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, seg)
+    K.project_segments(strands.flat_points, seg_a, strands.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, False,
+                       np.zeros(3), np.ones(3), seg)
     rgb = np.empty((len(seg_a), 3), np.float32)
     K.shade_segments(strands.flat_points, seg_a, cam.eye, np.array([-0.35, 0.75, 0.55]) / 1.0, 1.0, 0.55, 60.0,
                      np.array([0.1, 0.065, 0.045]), np.array([1.0, 0.92, 0.82]), rgb)
@@ -234,3 +235,19 @@ def test_write_image_errors(tmp_path):
         write_image(np.full((2, 2, 4), np.nan), tmp_path / "x.png")
     with pytest.raises(fhm.FhmError, match="does not exist"):
         write_image(np.zeros((2, 2, 4)), tmp_path / "nope" / "x.png")
+
+
+def test_culling_hair_behind_the_head_does_not_change_the_image(paper):
+    from fhm.render import pipeline
+
+    cam = Camera.paper().with_size(160, 160)
+    strands = fhm.generate.expand(paper, space="object", bundles=np.arange(0, 1722, 3))
+    shading = Shading()
+    background, head_depth = pipeline._background(paper.head, cam, shading, 3)
+    culled = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=paper.head)
+    full = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=None)
+    diff = np.abs(culled - full).max(axis=-1)
+    # only pixels on the head's silhouette differ (there the depth buffer keeps hair where under
+    # half the pixel is head, while culling uses the exact ellipsoid), and by little
+    assert (diff > 1e-4).mean() < 0.02 and diff.max() < 0.05
+    assert np.sqrt(np.mean((culled - full) ** 2)) < 1e-3

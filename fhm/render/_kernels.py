@@ -71,21 +71,41 @@ SEG_FIELDS = 8
 TILE_DEPTH_BUCKETS = 4096
 
 
+@numba.njit(**INLINE)
+def _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
+    """True when the sight line from the eye to point p meets the ellipsoid before p (p hidden)."""
+    ox, oy, oz = (ex - center[0]) / radii[0], (ey - center[1]) / radii[1], (ez - center[2]) / radii[2]
+    dx, dy, dz = (px - ex) / radii[0], (py - ey) / radii[1], (pz - ez) / radii[2]
+    a = dx * dx + dy * dy + dz * dz
+    b = ox * dx + oy * dy + oz * dz
+    c = ox * ox + oy * oy + oz * oz - 1.0
+    disc = b * b - a * c
+    if disc < 0.0:
+        return False
+    t = (-b - math.sqrt(disc)) / a  # first intersection along eye -> p (p at t = 1)
+    return 0.0 < t < 1.0
+
+
 @numba.njit(**PARALLEL)
-def project_segments(points, seg_a, widths, basis, focal, cx, cy, out):
+def project_segments(points, seg_a, widths, basis, focal, cx, cy, occluder, center, radii, out):
     """Project every segment ``points[a] -> points[a + 1]`` into ``out`` (S, 8) float32.
 
     Columns: pixel x0, y0, x1, y1 (y down), camera depths z0, z1, the pixel width (the mean of
     the two endpoint diameters, perspective-scaled) and the sort key (mean depth). A segment
-    with an endpoint behind the camera gets NaN pixels and is never drawn.
+    with an endpoint behind the camera gets NaN pixels and is never drawn. With ``occluder``,
+    a segment whose two endpoints are both hidden by the ellipsoid (``center``, ``radii``) is
+    culled the same way: the head is convex, so its front surface depth is a convex function
+    over its silhouette and a segment whose ends lie behind it lies behind it everywhere.
     """
     ex, ey, ez = basis[0, 0], basis[0, 1], basis[0, 2]
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
+        hidden = 0
         for e in range(2):
-            dx = points[a + e, 0] - ex
-            dy = points[a + e, 1] - ey
-            dz = points[a + e, 2] - ez
+            px, py, pz = points[a + e, 0], points[a + e, 1], points[a + e, 2]
+            dx = px - ex
+            dy = py - ey
+            dz = pz - ez
             x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
             y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
             z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
@@ -96,6 +116,10 @@ def project_segments(points, seg_a, widths, basis, focal, cx, cy, out):
             else:
                 out[s, 2 * e] = np.nan
                 out[s, 2 * e + 1] = np.nan
+            if occluder and _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
+                hidden += 1
+        if hidden == 2:
+            out[s, 0] = np.nan  # never drawn (binning drops NaN)
         z0, z1 = out[s, 4], out[s, 5]
         out[s, 6] = 0.5 * focal * (widths[a] / z0 + widths[a + 1] / z1) if z0 > NEAR and z1 > NEAR else 0.0
         out[s, 7] = 0.5 * (z0 + z1)

@@ -128,8 +128,9 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
     camera = (camera or Camera.paper()).with_size(width, height)
     strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
                               translate_axis=translate_axis)
-    background, head_depth = _background(obj.head if head else None, camera, shading, head_samples)
-    return _draw(strands, camera, shading, aa, background, head_depth)
+    occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
+    background, head_depth = _background(occluder, camera, shading, head_samples)
+    return _draw(strands, camera, shading, aa, background, head_depth, occluder)
 
 
 def _background(head, camera: Camera, shading: Shading, samples: int):
@@ -148,11 +149,15 @@ def _background(head, camera: Camera, shading: Shading, samples: int):
     return bg, depth
 
 
-def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth) -> np.ndarray:
+def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth,
+          occluder=None) -> np.ndarray:
     pts = strands.flat_points
     seg_a = segment_starts(strands.counts)
     seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
-    K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy, seg)
+    center = np.zeros(3) if occluder is None else occluder.ellipsoid_center.astype(np.float64)
+    radii = np.ones(3) if occluder is None else occluder.ellipsoid_radii.astype(np.float64)
+    K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
+                       occluder is not None, center, radii, seg)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         src = guide_segment_source(strands)
         shaded = np.flatnonzero(src == np.arange(len(src)))
