@@ -330,6 +330,17 @@ def _args(*argv):
     return parser.parse_args(argv)
 
 
+def test_cli_parser_is_cheap_and_lists_the_targets():
+    import subprocess
+    import sys
+
+    code = ("import sys, argparse, usd_exporters.cli as c; c.add_arguments(argparse.ArgumentParser()); "
+            "print('pxr' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    assert cli.TARGET_NAMES == tuple(ux.TARGETS)
+
+
 def test_cli_export_and_check(tmp_path, fig1f, capsys):
     src = tmp_path / "fig1f.usda"
     fhm.io.save(fig1f, src)

@@ -14,10 +14,25 @@
 
 ``fhm.io.load`` reads an exported file back as the same hairs (the guides prim is marked as a
 copy with ``rel fhm:guidesOf`` and skipped).
+
+The names below are imported lazily (they need ``pxr``), so ``usd_exporters.cli`` - which
+``fhm --help`` imports - stays cheap.
 """
 
-from .checker import Finding, check, errors
-from .targets import TARGETS, Target, get_target
-from .writer import export, write_stage
+from __future__ import annotations
 
-__all__ = ["export", "write_stage", "check", "errors", "Finding", "TARGETS", "Target", "get_target"]
+import importlib
+
+_EXPORTS = {
+    "export": "writer", "write_stage": "writer",
+    "check": "checker", "errors": "checker", "Finding": "checker",
+    "TARGETS": "targets", "Target": "targets", "get_target": "targets",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'usd_exporters' has no attribute {name!r}")

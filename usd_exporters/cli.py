@@ -11,7 +11,12 @@ import sys
 
 from fhm.errors import FhmError
 
-from .targets import TARGETS
+TARGET_NAMES = ("generic", "blender", "houdini", "unreal")
+"""The ``--target`` choices (the keys of :data:`usd_exporters.targets.TARGETS`; spelled here so
+that building the parser does not import pxr)."""
+
+_TARGET_HELP = ("generic: usdview/renderers, metres, Y up; blender: metres, Z up; houdini: metres, Y up, rest "
+                "on the guides, head as skin; unreal: centimetres, GroomAPI, groom_* primvars (default generic)")
 
 
 def add_arguments(parser) -> None:
@@ -19,8 +24,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("input", metavar="IN", help="groom or strands file (.usda/.usdc/.usd, .hair, .tfx); "
                         "with --check and no -o: the pipeline file to lint")
     parser.add_argument("-o", "--output", metavar="OUT", help="output .usda, .usdc or .usd")
-    parser.add_argument("--target", choices=tuple(TARGETS), default="generic",
-                        help="; ".join(f"{t.name}: {t.summary}" for t in TARGETS.values()) + " (default generic)")
+    parser.add_argument("--target", choices=TARGET_NAMES, default="generic", help=_TARGET_HELP)
     parser.add_argument("--check", action="store_true",
                         help="lint the written file (or IN, without -o) against the target's rules; "
                              "exit 1 when there are errors")
