@@ -70,5 +70,5 @@ def _summary(obj) -> str:
     from fhm.model import Groom
 
     if isinstance(obj, Groom):
-        return f"{obj.total_hairs:,} hairs from {obj.n_bundles:,} bundles"
+        return f"{obj.total_hairs:,} hairs from {obj.n_bundles:,} bundle{'' if obj.n_bundles == 1 else 's'}"
     return f"{obj.n_strands:,} hairs"
