@@ -18,7 +18,7 @@ from .errors import FhmError, NotImplementedYet
 BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
 
 _NOT_BUILT = {
-    "animate": 5, "inspect": 6, "export": 7, "fit": 9,
+    "animate": 5, "inspect": 6, "fit": 9,
 }
 
 
@@ -112,6 +112,12 @@ def _cmd_render(args) -> int:
     fhm.render.write_image(img, args.output)
     _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
     return 0
+
+
+def _cmd_export(args) -> int:
+    from usd_exporters import cli as export_cli
+
+    return export_cli.run(args)
 
 
 def _cmd_bench(args) -> int:
@@ -254,11 +260,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--screenshot", metavar="OUT.png")
     sp.add_argument("--color-by", choices=("bundle", "branchCount", "thickness", "randomness"), default="bundle")
 
-    sp = cmd("export", "write pipeline-ready USD for a DCC", _not_built("export"))
-    sp.add_argument("input", metavar="IN")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT")
-    sp.add_argument("--target", choices=("generic", "blender", "houdini", "unreal"), default="generic")
-    sp.add_argument("--check", action="store_true")
+    from usd_exporters.cli import add_arguments as add_export_arguments
+
+    sp = cmd("export", "write pipeline-ready USD for a DCC (Blender, Houdini, Unreal, usdview)", _cmd_export)
+    add_export_arguments(sp)
 
     sp = cmd("import", "convert third-party hair (.hair, .tfx, .usd) to a strands file", _cmd_import)
     sp.add_argument("input", metavar="IN", help="cyHair .hair, TressFX .tfx (v3/v4), or USD with BasisCurves")
