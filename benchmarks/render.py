@@ -31,7 +31,9 @@ from ._common import result, timeit, write_json
 def _vtk_frame(strands, camera, size: int):
     """A callable drawing ``strands`` with VTK (PyVista offscreen) and reading back the image."""
     import pyvista as pv
+    import vtk
 
+    vtk.vtkObject.GlobalWarningDisplayOff()  # no "bad X server connection" chatter: we render offscreen
     n = strands.n_strands
     offsets = strands.offsets
     cells = np.empty(n + strands.n_points, np.int64)

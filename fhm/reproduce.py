@@ -58,7 +58,47 @@ def _figures(out: Path, quick: bool) -> str:
     return "\n".join(lines)
 
 
-SECTIONS = (("storage", _storage), ("figures", _figures))
+def _timings(out: Path, quick: bool) -> str:
+    import platform
+
+    from benchmarks import generate, io, render
+    from benchmarks._common import machine, write_json
+
+    rows = ["| benchmark | case | fhm (s) | peer | peer (s) | ratio (peer / fhm) |", "|---|---|---:|---|---:|---:|"]
+    docs = {}
+    for name, module in (("generate", generate), ("render", render), ("io", io)):
+        doc = module.run(quick=True) if quick else module.run()
+        docs[name] = doc
+        write_json(doc, out / f"bench-{name}.json")
+        for c in doc["cases"]:
+            if "ratio" in c:
+                rows.append(f"| {name} | {c['name']} | {c['median_s']:.4f} | {c['peer']} | {c['peer_median_s']:.4f} | "
+                            f"{c['ratio']:.2f}x |")
+    info = machine()
+    lines = ["## Timings", "",
+             "Every time is a median over repeated runs after JIT warm-up, next to a peer measured in the same run "
+             "(ratio = peer time / fhm time: above 1, fhm is faster). Data: "
+             + ", ".join(f"[bench-{n}.json](bench-{n}.json)" for n in docs) + ".", "",
+             *rows, "",
+             "For the memory-floor rows the peer is a plain copy of an array the size of the output, the fastest "
+             "anything can write it: a ratio of 0.25x means 4x the floor.", "",
+             f"Machine: {info.get('processor', platform.machine())}, {info.get('cpu_count')} cores, "
+             f"{info.get('memory_gib', '?')} GiB, Python {info.get('python')}, numpy {info.get('numpy')}, "
+             f"numba {info.get('numba')}, usd-core {info.get('pxr')}, vtk {info.get('vtk')}.", "",
+             "Commands: `fhm bench generate`, `fhm bench render`, `fhm bench io` (each with `--json OUT`)."]
+    extra = {n: d.get("warmup_s") for n, d in docs.items() if "warmup_s" in d}
+    if extra:
+        lines += ["", "JIT warm-up (a fresh process loading the numba cache): "
+                  + ", ".join(f"{n} {v:.2f} s" for n, v in extra.items()) + "."]
+    big = [c for c in docs["render"]["cases"] if c["name"] == "million/strands"]
+    if big:
+        c = big[0]
+        lines += ["", f"A 1,000,000-hair groom renders at 512 x 512 in {c['median_s']:.2f} s, peak traced memory "
+                  f"{c['peak_bytes'] / 2**20:.0f} MiB for {c['input_bytes'] / 2**20:.0f} MiB of input points."]
+    return "\n".join(lines)
+
+
+SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings))
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True) -> Path:
