@@ -384,3 +384,29 @@ def test_no_display_without_screenshot_is_a_clear_error(monkeypatch, groom, tmp_
     with pytest.raises(FhmError, match="no display"):
         fhm.inspect.show(groom)
     assert "DISPLAY" not in os.environ
+
+
+def test_window_controls_keys_and_right_click(groom):
+    """The interactive wiring, driven offscreen through the interactor (no window is opened)."""
+    ins = Inspector(groom, size=(400, 400), camera="paper", off_screen=True, branches=False)
+    try:
+        ins.image()
+        ins._install_controls()
+        iren = ins.plotter.iren
+
+        def press(key):
+            iren.interactor.SetKeySym(key)
+            iren.interactor.InvokeEvent("KeyPressEvent")
+
+        for key, layer in (("b", "branches"), ("g", "guides"), ("h", "head"), ("n", "envelopes")):
+            before = ins.visible[layer]
+            press(key)
+            assert ins.visible[layer] is (not before), key
+        press("g")  # guides back on, for the pick
+        press("m")
+        assert ins.mode == "branch_count"
+        (x, y), _ = Camera.paper(400, 400).project(groom.guides[2, 10])
+        iren._mouse_right_button_click(int(round(x)), int(round(400 - y)))
+        assert ins.picked is not None and ins.picked["bundle_id"] == 2
+    finally:
+        ins.close()

@@ -458,7 +458,8 @@ class Inspector:
         for key, layer in (("g", "guides"), ("b", "branches"), ("h", "head"), ("n", "envelopes")):
             p.add_key_event(key, lambda layer=layer: self.toggle(layer))
         p.add_key_event("m", self._next_color)
-        p.track_click_position(callback=lambda pos: self.pick(*pos), side="right")
+        # pyvista passes the clicked world point; the pick needs the display pixel of the click
+        p.track_click_position(callback=lambda _world: self.pick(*p.iren.interactor.GetEventPosition()), side="right")
         p.add_text(_HELP, position="lower_left", font_size=8, color="white", name="help")
         if self.n_frames is not None and self.n_frames > 1:
             p.add_slider_widget(lambda value: self.set_frame(int(round(value))), rng=(0, self.n_frames - 1),
