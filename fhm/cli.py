@@ -18,7 +18,7 @@ from .errors import FhmError, NotImplementedYet
 BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
 
 _NOT_BUILT = {
-    "animate": 5, "inspect": 6, "fit": 9,
+    "animate": 5, "fit": 9,
 }
 
 
@@ -112,6 +112,12 @@ def _cmd_render(args) -> int:
     fhm.render.write_image(img, args.output)
     _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
     return 0
+
+
+def _cmd_inspect(args) -> int:
+    from .inspect import cli as inspect_cli
+
+    return inspect_cli.run(args)
 
 
 def _cmd_export(args) -> int:
@@ -255,10 +261,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--randomness-gain", type=float, default=0.0, metavar="K")
     sp.add_argument("--fps", type=float, default=24.0)
 
-    sp = cmd("inspect", "look at bundles in PyVista (interactive, or --screenshot offscreen)", _not_built("inspect"))
-    sp.add_argument("input", metavar="IN")
-    sp.add_argument("--screenshot", metavar="OUT.png")
-    sp.add_argument("--color-by", choices=("bundle", "branchCount", "thickness", "randomness"), default="bundle")
+    from .inspect.cli import add_arguments as add_inspect_arguments
+
+    sp = cmd("inspect", "look at bundles in PyVista (interactive, or --screenshot offscreen)", _cmd_inspect)
+    add_inspect_arguments(sp)
 
     from usd_exporters.cli import add_arguments as add_export_arguments
 

@@ -29,7 +29,6 @@ def test_help_works_for_each_subcommand(command, capsys):
 
 @pytest.mark.parametrize("argv,issue", [
     (["animate", "x.usda", "-o", "y.usdc"], 5),
-    (["inspect", "x.usda"], 6),
     (["fit", "x.usda", "-o", "y.usda", "--bundles", "10"], 9),
 ])
 def test_not_yet_built_commands_say_so_and_exit_2(argv, issue, capsys):
