@@ -98,6 +98,9 @@ def project_segments(points, seg_a, widths, basis, focal, cx, cy, occluder, cent
     over its silhouette and a segment whose ends lie behind it lies behind it everywhere.
     """
     ex, ey, ez = basis[0, 0], basis[0, 1], basis[0, 2]
+    # nothing nearer than the head's nearest possible depth can be hidden by it
+    near_head = ((center[0] - ex) * basis[3, 0] + (center[1] - ey) * basis[3, 1] + (center[2] - ez) * basis[3, 2]
+                 - max(radii[0], max(radii[1], radii[2])))
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
         hidden = 0
@@ -116,13 +119,35 @@ def project_segments(points, seg_a, widths, basis, focal, cx, cy, occluder, cent
             else:
                 out[s, 2 * e] = np.nan
                 out[s, 2 * e + 1] = np.nan
-            if occluder and _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
+            if occluder and z > near_head and _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
                 hidden += 1
         if hidden == 2:
             out[s, 0] = np.nan  # never drawn (binning drops NaN)
         z0, z1 = out[s, 4], out[s, 5]
         out[s, 6] = 0.5 * focal * (widths[a] / z0 + widths[a + 1] / z1) if z0 > NEAR and z1 > NEAR else 0.0
         out[s, 7] = 0.5 * (z0 + z1)
+
+
+@numba.njit(**JIT)
+def guide_color_index(src):
+    """From :func:`guide_source`: the segments to shade (those that are their own source) and, per
+    segment, the row of its colour among them."""
+    n = src.shape[0]
+    index = np.empty(n, np.int64)
+    count = 0
+    for s in range(n):
+        if src[s] == s:
+            count += 1
+    shaded = np.empty(count, np.int64)
+    k = 0
+    for s in range(n):
+        if src[s] == s:
+            shaded[k] = s
+            index[s] = k
+            k += 1
+    for s in range(n):
+        index[s] = index[src[s]]  # src[s] is a source (it shades itself), set above
+    return shaded, index
 
 
 @numba.njit(**JIT)
@@ -202,35 +227,33 @@ def bin_segments(seg, width, height, tile, chunks):
     return start, out
 
 
-@numba.njit(**JIT)
-def _near_to_far(seg, ids):
-    """Positions 0..n-1 of ``ids`` ordered by increasing depth key (counting sort, 4096 buckets).
+@numba.njit(**INLINE)
+def _near_to_far(loc, n, key, bucket, order, count):
+    """Order of the first n rows of ``loc`` by increasing depth key (counting sort, 4096 buckets).
 
-    Exact up to 1/4096 of the tile's depth range; ties keep the input (segment index) order.
+    Writes the order into ``order[:n]``, using ``key``, ``bucket`` (>= n) and ``count``
+    (TILE_DEPTH_BUCKETS + 1) as scratch. Exact up to 1/4096 of the tile's depth range; ties keep
+    the input (segment index) order.
     """
-    n = ids.shape[0]
-    key = np.empty(n, np.float32)
     lo, hi = np.inf, -np.inf
     for i in range(n):
-        k = seg[ids[i], 7]
+        k = 0.5 * (loc[i, 4] + loc[i, 5])
         key[i] = k
         lo = min(lo, k)
         hi = max(hi, k)
     scale = (TILE_DEPTH_BUCKETS - 1) / (hi - lo) if hi > lo else 0.0
-    count = np.zeros(TILE_DEPTH_BUCKETS + 1, np.int64)
-    bucket = np.empty(n, np.int32)
+    for b in range(TILE_DEPTH_BUCKETS + 1):
+        count[b] = 0
     for i in range(n):
         b = int((key[i] - lo) * scale)
         bucket[i] = b
         count[b + 1] += 1
     for b in range(TILE_DEPTH_BUCKETS):
         count[b + 1] += count[b]
-    order = np.empty(n, np.int64)
     for i in range(n):
         b = bucket[i]
         order[count[b]] = i
         count[b] += 1
-    return order
 
 
 @numba.njit(**INLINE)
@@ -269,15 +292,20 @@ OPAQUE = 1.0 / 2048.0
 than 1/2048, under half a step of an 8-bit image. Front-to-back compositing stops there."""
 
 
+BLOCK = 8
+"""Side of the pixel blocks whose opacity each tile tracks, to skip segments hidden behind them."""
+
+
 @numba.njit(**INLINE)
-def _deposit(buf, zb, hd, i, z, c, r, g, b, aa):
-    """Composite one fragment (coverage c, depth z) into tile pixel i (flat index).
+def _deposit(buf, zb, hd, blk, nbx, tw, lx, ly, z, c, r, g, b, aa):
+    """Composite one fragment (coverage c, depth z) into tile pixel (lx, ly).
 
     Anti-aliased: front-to-back "under" compositing on premultiplied colour, ``buf[4i:4i+3]``
-    the colour so far and ``buf[4i+3]`` the transmittance T left for what lies behind; returns 1
-    when this fragment made the pixel opaque (T < OPAQUE), else 0. Aliased: z-buffered opaque
-    writes. Fragments behind the head are hidden.
+    the colour so far and ``buf[4i+3]`` the transmittance T left for what lies behind; when this
+    fragment makes the pixel opaque (T < OPAQUE) it counts it in its block of ``blk`` and returns
+    1, else 0. Aliased: z-buffered opaque writes. Fragments behind the head are hidden.
     """
+    i = ly * tw + lx
     if z >= hd[i]:
         return 0
     j = 4 * i
@@ -293,7 +321,10 @@ def _deposit(buf, zb, hd, i, z, c, r, g, b, aa):
         buf[j + 2] += wgt * b
         tr -= wgt
         buf[j + 3] = tr
-        return 1 if tr < OPAQUE else 0
+        if tr < OPAQUE:
+            blk[(ly // BLOCK) * nbx + lx // BLOCK] += 1
+            return 1
+        return 0
     if z < zb[i]:
         zb[i] = z
         buf[j] = r
@@ -304,7 +335,23 @@ def _deposit(buf, zb, hd, i, z, c, r, g, b, aa):
 
 
 @numba.njit(**INLINE)
-def _line(buf, zb, hd, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa):
+def _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
+    """True when every block the segment's bounding box touches is entirely opaque."""
+    r = 0.5 * w + 1.0
+    bx0 = max(int(min(x0, x1) - r) - ox, 0) // BLOCK
+    bx1 = min(int(max(x0, x1) + r) - ox, tw - 1) // BLOCK
+    by0 = max(int(min(y0, y1) - r) - oy, 0) // BLOCK
+    by1 = min(int(max(y0, y1) + r) - oy, th - 1) // BLOCK
+    for by in range(by0, by1 + 1):
+        for bx in range(bx0, bx1 + 1):
+            k = by * nbx + bx
+            if blk[k] < cap[k]:
+                return False
+    return True
+
+
+@numba.njit(**INLINE)
+def _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa):
     """Deposit one strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
     ``buf`` is the tile's flat (th * tw * 4) RGBA, ``zb`` its z-buffer (aliased mode) and ``hd``
@@ -350,11 +397,12 @@ def _line(buf, zb, hd, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa):
             if r0 != r1:
                 f = (float(max(r0, r1)) - v0) / (v1 - v0)
                 if 0 <= r1 < vmax:
-                    opaque += _deposit(buf, zb, hd, r1 * tw + col if xmajor else col * tw + r1, zc,
+                    opaque += _deposit(buf, zb, hd, blk, nbx, tw, col if xmajor else r1, r1 if xmajor else col, zc,
                                        amount * (1.0 - f), r, g, b, aa)
                 amount *= f
             if 0 <= r0 < vmax:
-                opaque += _deposit(buf, zb, hd, r0 * tw + col if xmajor else col * tw + r0, zc, amount, r, g, b, aa)
+                opaque += _deposit(buf, zb, hd, blk, nbx, tw, col if xmajor else r0, r0 if xmajor else col, zc,
+                                   amount, r, g, b, aa)
         col += 1
     return opaque
 
@@ -371,7 +419,8 @@ def balanced_tile_order(tile_start, threads):
 
 
 @numba.njit(**FAST)
-def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, background, head_depth, tile, aa, out):
+def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, background, head_depth, tile, aa,
+                 threads, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
     ``seg`` is :func:`project_segments`' output; segment s has colour ``colors[color_index[s]]``
@@ -388,6 +437,14 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
     """
     height, width = out.shape[0], out.shape[1]
     ntx = (width + tile - 1) // tile
+    most = 1
+    for t in range(tile_order.shape[0]):
+        most = max(most, tile_start[t + 1] - tile_start[t])
+    scratch = np.empty((threads, 2, most, 10), np.float32)  # per thread (threads = numba.get_num_threads())
+    key_scratch = np.empty((threads, most), np.float32)
+    bucket_scratch = np.empty((threads, most), np.int32)
+    order_scratch = np.empty((threads, most), np.int64)
+    count_scratch = np.empty((threads, TILE_DEPTH_BUCKETS + 1), np.int64)
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
         ty, tx = t // ntx, t % ntx
@@ -404,10 +461,17 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
                 hd[i * tw + j] = d
                 head_far = max(head_far, d)
                 buf[(i * tw + j) * 4 + 3] = 1.0 if aa else -1.0  # transmittance / "nothing drawn"
+        nbx, nby = (tw + BLOCK - 1) // BLOCK, (th + BLOCK - 1) // BLOCK
+        blk = np.zeros(nbx * nby, np.int32)  # opaque pixels per block
+        cap = np.empty(nbx * nby, np.int32)  # pixels per block
+        for by in range(nby):
+            for bx in range(nbx):
+                cap[by * nbx + bx] = (min(BLOCK, th - by * BLOCK)) * (min(BLOCK, tw - bx * BLOCK))
         ids = tile_segs[tile_start[t]:tile_start[t + 1]]
         n = ids.shape[0]
+        me = numba.get_thread_id()
+        loc = scratch[me, 0]  # this thread's scratch: no allocation per tile
         # gather the tile's segments (increasing index: a streaming read), then order them
-        loc = np.empty((n, 10), np.float32)
         for i in range(n):
             s = ids[i]
             for k in range(7):
@@ -415,19 +479,27 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
             c = color_index[s]
             for k in range(3):
                 loc[i, 7 + k] = colors[c, k]
-        order = _near_to_far(seg, ids) if aa and n > 1 else np.arange(n)
+        if aa and n > 1:  # put the tile's segments in near-to-far order, contiguous for the walk below
+            order = order_scratch[me]
+            _near_to_far(loc, n, key_scratch[me], bucket_scratch[me], order, count_scratch[me])
+            sorted_loc = scratch[me, 1]
+            for i in range(n):
+                for k in range(10):
+                    sorted_loc[i, k] = loc[order[i], k]
+            loc = sorted_loc
         opaque = 0
-        for oi in range(n):
+        for i in range(n):
             if opaque >= npx:
                 break  # every pixel of the tile is opaque: nothing farther can show
-            i = order[oi]
             x0, y0, x1, y1 = loc[i, 0], loc[i, 1], loc[i, 2], loc[i, 3]
             z0, z1, w = loc[i, 4], loc[i, 5], loc[i, 6]
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
+            if aa and _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
+                continue  # every pixel it could touch is already opaque
             r, g, b = loc[i, 7], loc[i, 8], loc[i, 9]
             if not aa or w <= 1.0:
-                opaque += _line(buf, zb, hd, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa)
+                opaque += _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa)
             else:
                 strips = int(math.ceil(w))
                 dx, dy = x1 - x0, y1 - y0
@@ -437,7 +509,7 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
                 nx, ny = -dy / ln, dx / ln
                 for k in range(strips):
                     off = ((k + 0.5) / strips - 0.5) * w
-                    opaque += _line(buf, zb, hd, tw, th, ox, oy, x0 + nx * off, y0 + ny * off, x1 + nx * off,
+                    opaque += _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0 + nx * off, y0 + ny * off, x1 + nx * off,
                                     y1 + ny * off, z0, z1, w / strips, r, g, b, aa)
         for i in range(th):
             for j in range(tw):

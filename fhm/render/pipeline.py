@@ -8,6 +8,7 @@ head -> RGBA.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -18,6 +19,22 @@ from . import _kernels as K
 from .camera import Camera
 
 __all__ = ["Shading", "render", "raster", "prepare_strands", "segment_starts", "guide_segment_source"]
+
+
+_WORK = threading.local()
+
+
+def _workspace(name: str, shape: tuple, dtype) -> np.ndarray:
+    """A scratch array reused across renders in this thread (fresh memory costs page faults:
+    tens of milliseconds per frame for the paper head's 46 MB of projected segments)."""
+    cache = getattr(_WORK, "arrays", None)
+    if cache is None:
+        cache = _WORK.arrays = {}
+    size = int(np.prod(shape))
+    buf = cache.get(name)
+    if buf is None or buf.dtype != np.dtype(dtype) or buf.size < size:
+        buf = cache[name] = np.empty(size, dtype)
+    return buf[:size].reshape(shape)
 
 
 def _unit(v) -> np.ndarray:
@@ -97,7 +114,7 @@ def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: 
 
 def render(obj, camera: Camera | None = None, width: int = 512, height: int = 512, aa: bool = True,
            space: str = "screen", guides_only: bool = False, shading: Shading | None = None,
-           head: bool = True, head_samples: int = 3, translate_axis=None) -> np.ndarray:
+           head: bool = True, head_samples: int = 2, translate_axis=None) -> np.ndarray:
     """Render a Groom or Strands to a (height, width, 4) float32 linear RGBA image.
 
     Parameters
@@ -153,16 +170,13 @@ def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, backgrou
           occluder=None) -> np.ndarray:
     pts = strands.flat_points
     seg_a = segment_starts(strands.counts)
-    seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
+    seg = _workspace("seg", (len(seg_a), K.SEG_FIELDS), np.float32)
     center = np.zeros(3) if occluder is None else occluder.ellipsoid_center.astype(np.float64)
     radii = np.ones(3) if occluder is None else occluder.ellipsoid_radii.astype(np.float64)
     K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
                        occluder is not None, center, radii, seg)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
-        src = guide_segment_source(strands)
-        shaded = np.flatnonzero(src == np.arange(len(src)))
-        rank = np.cumsum(src == np.arange(len(src))) - 1
-        color_index = rank[src]
+        shaded, color_index = K.guide_color_index(guide_segment_source(strands))
     else:
         shaded = np.arange(len(seg_a))
         color_index = shaded
@@ -216,7 +230,7 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     out = np.empty((height, width, 4), np.float32)
     K.raster_tiles(seg, color_index, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
                    np.ascontiguousarray(background, np.float32), np.ascontiguousarray(head_depth, np.float32),
-                   K.TILE, bool(aa), out)
+                   K.TILE, bool(aa), threads, out)
     return out
 
 
