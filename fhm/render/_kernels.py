@@ -297,7 +297,7 @@ BLOCK = 8
 
 
 @numba.njit(**INLINE)
-def _deposit(buf, zb, hd, blk, nbx, tw, lx, ly, z, c, r, g, b, aa):
+def _deposit(buf, zb, hd, has_head, blk, nbx, tw, lx, ly, z, c, r, g, b, aa):
     """Composite one fragment (coverage c, depth z) into tile pixel (lx, ly).
 
     Anti-aliased: front-to-back "under" compositing on premultiplied colour, ``buf[4i:4i+3]``
@@ -306,7 +306,7 @@ def _deposit(buf, zb, hd, blk, nbx, tw, lx, ly, z, c, r, g, b, aa):
     1, else 0. Aliased: z-buffered opaque writes. Fragments behind the head are hidden.
     """
     i = ly * tw + lx
-    if z >= hd[i]:
+    if has_head and z >= hd[i]:
         return 0
     j = 4 * i
     if aa:
@@ -351,7 +351,7 @@ def _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
 
 
 @numba.njit(**INLINE)
-def _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa):
+def _line(buf, zb, hd, has_head, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa):
     """Deposit one strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
     ``buf`` is the tile's flat (th * tw * 4) RGBA, ``zb`` its z-buffer (aliased mode) and ``hd``
@@ -384,12 +384,12 @@ def _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g
     col = max(int(math.floor(ua)), 0)
     last = min(int(math.floor(ub)), umax - 1)
     opaque = 0
+    c0 = max(ua, float(col))
+    v0 = va + (c0 - ua) * slope
     while col <= last:
-        c0 = max(ua, float(col))
         c1 = min(ub, float(col + 1))
+        v1 = va + (c1 - ua) * slope
         if c1 > c0:
-            v0 = va + (c0 - ua) * slope
-            v1 = va + (c1 - ua) * slope
             zc = za + (0.5 * (c0 + c1) - ua) * dz
             r0 = int(math.floor(v0))
             r1 = int(math.floor(v1))
@@ -397,12 +397,14 @@ def _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g
             if r0 != r1:
                 f = (float(max(r0, r1)) - v0) / (v1 - v0)
                 if 0 <= r1 < vmax:
-                    opaque += _deposit(buf, zb, hd, blk, nbx, tw, col if xmajor else r1, r1 if xmajor else col, zc,
+                    opaque += _deposit(buf, zb, hd, has_head, blk, nbx, tw, col if xmajor else r1, r1 if xmajor else col, zc,
                                        amount * (1.0 - f), r, g, b, aa)
                 amount *= f
             if 0 <= r0 < vmax:
-                opaque += _deposit(buf, zb, hd, blk, nbx, tw, col if xmajor else r0, r0 if xmajor else col, zc,
+                opaque += _deposit(buf, zb, hd, has_head, blk, nbx, tw, col if xmajor else r0, r0 if xmajor else col, zc,
                                    amount, r, g, b, aa)
+        c0 = c1  # the next column starts where this one ended
+        v0 = v1
         col += 1
     return opaque
 
@@ -455,11 +457,13 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
         zb = np.full(npx, np.inf, np.float32)
         hd = np.empty(npx, np.float32)
         head_far = -np.inf  # farthest head depth in the tile (inf if some pixel has no head)
+        has_head = False  # does the head cover any pixel of the tile?
         for i in range(th):
             for j in range(tw):
                 d = head_depth[oy + i, ox + j]
                 hd[i * tw + j] = d
                 head_far = max(head_far, d)
+                has_head = has_head or d < np.inf
                 buf[(i * tw + j) * 4 + 3] = 1.0 if aa else -1.0  # transmittance / "nothing drawn"
         nbx, nby = (tw + BLOCK - 1) // BLOCK, (th + BLOCK - 1) // BLOCK
         blk = np.zeros(nbx * nby, np.int32)  # opaque pixels per block
@@ -499,7 +503,7 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
                 continue  # every pixel it could touch is already opaque
             r, g, b = loc[i, 7], loc[i, 8], loc[i, 9]
             if not aa or w <= 1.0:
-                opaque += _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa)
+                opaque += _line(buf, zb, hd, has_head, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa)
             else:
                 strips = int(math.ceil(w))
                 dx, dy = x1 - x0, y1 - y0
@@ -509,7 +513,7 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
                 nx, ny = -dy / ln, dx / ln
                 for k in range(strips):
                     off = ((k + 0.5) / strips - 0.5) * w
-                    opaque += _line(buf, zb, hd, blk, nbx, tw, th, ox, oy, x0 + nx * off, y0 + ny * off, x1 + nx * off,
+                    opaque += _line(buf, zb, hd, has_head, blk, nbx, tw, th, ox, oy, x0 + nx * off, y0 + ny * off, x1 + nx * off,
                                     y1 + ny * off, z0, z1, w / strips, r, g, b, aa)
         for i in range(th):
             for j in range(tw):
