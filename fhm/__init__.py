@@ -13,14 +13,14 @@ from __future__ import annotations
 import importlib
 
 from .errors import FhmError, FileFormatError, LimitError, SchemaVersionError, ValidationError
-from .model import Groom, Head, Strands
+from .model import Animation, Groom, Head, Strands
 
 __version__ = "0.1.0"
 
 _LAZY = {"io", "generate", "render", "animate", "inspect", "fit", "model", "cli"}
 
 __all__ = ["FhmError", "ValidationError", "LimitError", "FileFormatError", "SchemaVersionError",
-           "Groom", "Head", "Strands", "__version__", *sorted(_LAZY)]
+           "Animation", "Groom", "Head", "Strands", "__version__", *sorted(_LAZY)]
 
 
 def __getattr__(name: str):
