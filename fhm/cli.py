@@ -18,7 +18,7 @@ from .errors import FhmError, NotImplementedYet
 BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
 
 _NOT_BUILT = {
-    "animate": 5, "fit": 9,
+    "fit": 9,
 }
 
 
@@ -47,7 +47,7 @@ def _cmd_expand(args) -> int:
     import fhm.io
     from fhm.model import Groom
 
-    groom = fhm.io.load(args.input)
+    groom = _pick_frame(fhm.io.load(args.input), args.frame, args.input)
     if not isinstance(groom, Groom):
         raise FhmError("is already explicit strands, not a groom: nothing to expand", file=args.input)
     import fhm.generate
@@ -96,9 +96,7 @@ def _cmd_render(args) -> int:
 
     if args.size < 1 or args.size > 16384:
         raise FhmError(f"--size must be in [1, 16384], got {args.size}")
-    if args.frame is not None:
-        raise NotImplementedYet("--frame needs animation files, which are not built yet (issue #5)")
-    obj = fhm.io.load(args.input)
+    obj = _pick_frame(fhm.io.load(args.input), args.frame, args.input)
     camera = args.camera
     if camera == "auto":
         single = isinstance(obj, Groom) and obj.n_bundles == 1 and obj.head is None
@@ -177,6 +175,42 @@ def _not_built(name: str):
     return run
 
 
+def _pick_frame(obj, frame: float | None, path: str):
+    """The groom of animation ``obj`` at time code ``frame`` (default: its first frame); others as they are."""
+    from fhm.model import Animation
+
+    if isinstance(obj, Animation):
+        return obj.frame(0) if frame is None else obj.frame_at_time(frame)
+    if frame is not None:
+        raise FhmError("--frame applies to animation files (fhm animate output); this file is not animated",
+                       file=path)
+    return obj
+
+
+def _cmd_animate(args) -> int:
+    import fhm.animate
+    import fhm.io
+    from fhm.model import Animation, Groom
+
+    groom = fhm.io.load(args.input)
+    if isinstance(groom, Animation):
+        groom = groom.frame(-1) if args.continue_ else groom.groom
+    if not isinstance(groom, Groom):
+        raise FhmError("holds explicit strands; animation moves the guides of a groom", file=args.input)
+    if not 1 <= args.frames <= 100_000:
+        raise FhmError(f"--frames must be in [1, 100000], got {args.frames}")
+    wind = _vector(args.wind, "--wind")
+    from tqdm import tqdm
+
+    with tqdm(total=args.frames, desc="simulating", unit="frame", disable=args.quiet or None) as bar:
+        anim = fhm.animate.simulate(groom, frames=args.frames, wind=wind, randomness_gain=args.randomness_gain,
+                                    fps=args.fps, progress=lambda done: bar.update(done - bar.n))
+    fhm.io.save(anim, args.output)
+    _say(args, f"wrote {args.output}: {anim.n_frames} frames of {_n(groom.n_bundles, 'guide')} at {anim.fps:g} fps "
+               f"(time codes {anim.time_codes[0]:g}-{anim.time_codes[-1]:g})")
+    return 0
+
+
 def _vector(text: str | None, flag: str):
     """``"X,Y,Z"`` -> a tuple of 3 finite floats (None stays None)."""
     if text is None:
@@ -234,6 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--space", choices=("object", "screen"), default="object",
                     help="object: view-independent 3D branches (default); screen: the paper's image-plane "
                          "branches for the paper camera")
+    sp.add_argument("--frame", type=float, help="time code of an animation file to expand (default: its first)")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
 
@@ -249,17 +284,21 @@ def build_parser() -> argparse.ArgumentParser:
                     default="auto", help="paper (= front): the figures' view; fig1: a close view of one bundle; "
                                          "side, back, three-quarter, top: other views of the paper head; auto picks "
                                          "fig1 for a single headless bundle, else paper")
-    sp.add_argument("--frame", type=float, help="frame of an animation file")
+    sp.add_argument("--frame", type=float, help="time code of an animation file to render (default: its first)")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
 
-    sp = cmd("animate", "simulate guides under wind and write a time-sampled USD file", _not_built("animate"))
-    sp.add_argument("input", metavar="IN")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT")
-    sp.add_argument("--frames", type=int, default=20)
-    sp.add_argument("--wind", default="1,0,0", metavar="X,Y,Z")
-    sp.add_argument("--randomness-gain", type=float, default=0.0, metavar="K")
-    sp.add_argument("--fps", type=float, default=24.0)
+    sp = cmd("animate", "simulate guides under wind and write a time-sampled USD file", _cmd_animate)
+    sp.add_argument("input", metavar="IN", help="groom file (an animation file restarts from its rest pose)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usdc/.usda/.usd (time-sampled)")
+    sp.add_argument("--frames", type=int, default=20, help="frames to write, the first one the rest pose (default 20)")
+    sp.add_argument("--wind", default="1,0,0", metavar="X,Y,Z",
+                    help="wind acceleration in m/s^2 (default 1,0,0: from the left of the paper's screen)")
+    sp.add_argument("--randomness-gain", type=float, default=0.0, metavar="K",
+                    help="randomness grows with deformation: r = r_rest (1 + K d); 0 keeps it constant (Fig. 8)")
+    sp.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
+    sp.add_argument("--continue", dest="continue_", action="store_true",
+                    help="with an animation file as IN: start from its last frame instead of its rest pose")
 
     from .inspect.cli import add_arguments as add_inspect_arguments
 

@@ -28,7 +28,6 @@ def test_help_works_for_each_subcommand(command, capsys):
 
 
 @pytest.mark.parametrize("argv,issue", [
-    (["animate", "x.usda", "-o", "y.usdc"], 5),
     (["fit", "x.usda", "-o", "y.usda", "--bundles", "10"], 9),
 ])
 def test_not_yet_built_commands_say_so_and_exit_2(argv, issue, capsys):
@@ -146,7 +145,7 @@ def test_render_writes_an_image(tmp_path, capsys):
 
 @pytest.mark.parametrize("extra,words", [
     (["--size", "0"], "--size must be in"),
-    (["--frame", "3"], "animation files"),
+    (["--frame", "3"], "--frame applies to animation files"),
 ])
 def test_render_bad_arguments(tmp_path, capsys, extra, words):
     groom_path = fhm.io.save(fhm.generate.fig1("a"), tmp_path / "a.usda")

@@ -450,3 +450,59 @@ def test_tressfx_like_real_curves_file(tmp_path):
     s = fhm.io.load(path)
     assert s.n_strands == 255 and s.points.shape == (255, 16, 3)
     np.testing.assert_allclose(s.flat_points, pts * np.float32(0.01), rtol=1e-6)
+
+
+# -- animation ---------------------------------------------------------------------------------
+def _animation(rng, frames=6, vary_randomness=True):
+    g = random_groom(rng, bundles=5)
+    pts = g.guides[None] + rng.normal(scale=0.01, size=(frames, *g.guides.shape)).astype(np.float32)
+    rnd = np.repeat(g.randomness[None], frames, 0) * (np.linspace(1, 2, frames)[:, None] if vary_randomness else 1)
+    return fhm.Animation(g, pts, rnd, fps=30.0, start_frame=0.0)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_animation_round_trip(tmp_path, fmt):
+    for vary in (True, False):
+        a = _animation(np.random.default_rng(20), vary_randomness=vary)
+        b = fhm.io.load(fhm.io.save(a, tmp_path / f"a{vary}.{fmt}"))
+        assert isinstance(b, fhm.Animation) and (b.fps, b.start_frame, b.n_frames) == (30.0, 0.0, 6)
+        assert b.points.tobytes() == a.points.tobytes() and b.randomness.tobytes() == a.randomness.tobytes()
+        assert_same_groom(a.groom, b.groom)  # the rest pose is the default value
+        assert_same_groom(a.frame(3), b.frame_at_time(3.0))
+
+
+def test_animation_time_samples_as_authored(tmp_path):
+    a = _animation(np.random.default_rng(21))
+    stage = write_stage(a)
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode(), stage.GetTimeCodesPerSecond()) == (0.0, 5.0, 30.0)
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Groom/Guides"))
+    assert list(curves.GetPointsAttr().GetTimeSamples()) == [0, 1, 2, 3, 4, 5]
+    assert list(curves.GetExtentAttr().GetTimeSamples()) == [0, 1, 2, 3, 4, 5]
+    pv = UsdGeom.PrimvarsAPI(curves).GetPrimvar("fhm:randomness")
+    assert pv.GetAttr().GetNumTimeSamples() == 6 and pv.GetInterpolation() == "uniform"
+    assert UsdGeom.PrimvarsAPI(curves).GetPrimvar("fhm:thickness").GetAttr().GetNumTimeSamples() == 0
+    static = write_stage(_animation(np.random.default_rng(21), vary_randomness=False))
+    pv = UsdGeom.PrimvarsAPI(static.GetPrimAtPath("/Groom/Guides")).GetPrimvar("fhm:randomness")
+    assert pv.GetAttr().GetNumTimeSamples() == 0  # constant randomness is not time-sampled
+
+
+def test_broken_animation_files(tmp_path):
+    a = _animation(np.random.default_rng(22))
+
+    def skipped_frame(s):
+        _guides(s).GetPointsAttr().Clear()
+        for t in (0.0, 1.0, 3.0):
+            _guides(s).GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(a.points[0].reshape(-1, 3)), t)
+    assert "consecutive time codes" in str(_load_error(_stage_file(tmp_path, skipped_frame, obj=a)))
+
+    def short_frame(s):
+        _guides(s).GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(a.points[2].reshape(-1, 3)[:-1]), 2.0)
+    err = _load_error(_stage_file(tmp_path, short_frame, obj=a, name="short.usda"))
+    assert "at time code 2" in str(err) and err.attribute == "points"
+
+    def nan_frame(s):
+        p = a.points[4].reshape(-1, 3).copy()
+        p[7, 1] = np.nan
+        _guides(s).GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(p), 4.0)
+    err = _load_error(_stage_file(tmp_path, nan_frame, obj=a, name="nan.usda"))
+    assert "at time code 4: point 7" in str(err) and err.index == 7

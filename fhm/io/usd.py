@@ -14,7 +14,7 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, Vt
 
 from ..errors import FhmError, FileFormatError, SchemaVersionError, ValidationError
-from ..model import DEFAULT_HAIR_WIDTH, Groom, Head, Strands
+from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands
 from ..model._validate import first_index
 from . import schema as S
 
@@ -42,10 +42,14 @@ def _author_stage_metadata(stage: Usd.Stage) -> None:
     layer.customLayerData = data
 
 
-def write_stage(obj: Groom | Strands, stage: Usd.Stage | None = None) -> Usd.Stage:
-    """Author ``obj`` (Groom or Strands) on ``stage`` (a new in-memory stage by default).
+def write_stage(obj: Groom | Strands | Animation, stage: Usd.Stage | None = None) -> Usd.Stage:
+    """Author ``obj`` (Groom, Strands or Animation) on ``stage`` (a new in-memory stage by default).
 
-    Returns the stage. The layout is the native schema (:mod:`fhm.io.schema`).
+    Returns the stage. The layout is the native schema (:mod:`fhm.io.schema`). An Animation is
+    its rest groom (default values) plus time samples: guide ``points`` and ``extent`` at every
+    frame, ``primvars:fhm:randomness`` at every frame when it changes; the stage's
+    ``timeCodesPerSecond``/``framesPerSecond`` are the animation's fps and its start/end time
+    codes its first and last frame.
     """
     if stage is None:
         stage = new_stage()
@@ -53,12 +57,15 @@ def write_stage(obj: Groom | Strands, stage: Usd.Stage | None = None) -> Usd.Sta
         _author_stage_metadata(stage)
     root = UsdGeom.Xform.Define(stage, f"/{S.ROOT}")
     stage.SetDefaultPrim(root.GetPrim())
-    if isinstance(obj, Groom):
+    if isinstance(obj, Animation):
+        _write_groom(stage, obj.groom)
+        _write_frames(stage, obj)
+    elif isinstance(obj, Groom):
         _write_groom(stage, obj)
     elif isinstance(obj, Strands):
         _write_strands(stage, obj)
     else:
-        raise ValidationError(f"can only save a Groom or Strands, got {type(obj).__name__}")
+        raise ValidationError(f"can only save a Groom, Strands or Animation, got {type(obj).__name__}")
     if obj.head is not None:
         _write_head(stage, obj.head)
     return stage
@@ -120,6 +127,28 @@ def _write_groom(stage: Usd.Stage, groom: Groom) -> None:
         value = getattr(groom, spec.field)
         if value is not None:
             _set_primvar(api, spec, value)
+
+
+def _write_frames(stage: Usd.Stage, anim: Animation) -> None:
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/{S.ROOT}/{S.GUIDES}"))
+    points, extent = curves.GetPointsAttr(), curves.GetExtentAttr()
+    half = 0.5 * anim.groom.hair_width
+    times = anim.time_codes
+    for t, pts in zip(times, anim.points):
+        flat = pts.reshape(-1, 3)
+        points.Set(Vt.Vec3fArray.FromNumpy(flat), Usd.TimeCode(float(t)))
+        extent.Set(Vt.Vec3fArray.FromNumpy(_extent(flat, half)), Usd.TimeCode(float(t)))
+    if (anim.randomness != anim.groom.randomness).any():
+        pv = UsdGeom.PrimvarsAPI(curves).GetPrimvar(_RANDOMNESS.name)
+        for t, r in zip(times, anim.randomness):
+            pv.Set(Vt.FloatArray.FromNumpy(r), Usd.TimeCode(float(t)))
+    stage.SetTimeCodesPerSecond(anim.fps)
+    stage.SetFramesPerSecond(anim.fps)
+    stage.SetStartTimeCode(float(times[0]))
+    stage.SetEndTimeCode(float(times[-1]))
+
+
+_RANDOMNESS = next(spec for spec in S.GROOM_PRIMVARS if spec.field == "randomness")
 
 
 def _write_strands(stage: Usd.Stage, strands: Strands) -> None:
@@ -261,7 +290,10 @@ def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bo
     guides = root.GetChild(S.GUIDES)
     strands = root.GetChild(S.STRANDS)
     if guides:
-        return _read_groom(guides, source, head)
+        groom = _read_groom(guides, source, head)
+        if guides.GetAttribute("points").GetNumTimeSamples():
+            return _read_animation(stage, guides, source, groom)
+        return groom
     if strands:
         return _read_native_strands(strands, source, head)
     raise FileFormatError(f"native fhm file has neither {root.GetPath()}/{S.GUIDES} nor "
@@ -281,8 +313,11 @@ def _schema_version(stage: Usd.Stage, source: str) -> int | None:
 
 
 def _time(attr: Usd.Attribute) -> Usd.TimeCode:
-    """Default time, or the first time sample when the attribute only has samples."""
-    return Usd.TimeCode.EarliestTime() if attr.GetNumTimeSamples() else Usd.TimeCode.Default()
+    """Default time when the attribute has a default value, else its first time sample."""
+    if not attr.GetNumTimeSamples():
+        return Usd.TimeCode.Default()
+    source = attr.GetResolveInfo(Usd.TimeCode.Default()).GetSource()
+    return Usd.TimeCode.Default() if source == Usd.ResolveInfoSourceDefault else Usd.TimeCode.EarliestTime()
 
 
 def _get(prim: Usd.Prim, name: str, source: str, *, required: bool = True):
@@ -480,6 +515,45 @@ def _read_groom(prim: Usd.Prim, source: str, head: Head | None) -> Groom:
                      head=head, **values)
     except ValidationError as exc:
         raise c.located(exc) from None
+
+
+def _read_animation(stage: Usd.Stage, prim: Usd.Prim, source: str, groom: Groom) -> Animation:
+    """The frames of a native file whose guide points are time-sampled (``groom`` is its rest pose)."""
+    where = dict(file=source, prim=str(prim.GetPath()))
+    points = prim.GetAttribute("points")
+    times = np.asarray(points.GetTimeSamples(), np.float64)
+    if len(times) > 1 and not np.allclose(np.diff(times), 1.0):
+        i = int(np.flatnonzero(~np.isclose(np.diff(times), 1.0))[0])
+        raise FileFormatError(f"guide points are sampled at time codes {times[i]:g} and {times[i + 1]:g}: an "
+                              "fhm animation has one sample per frame, at consecutive time codes",
+                              attribute="points", **where)
+    b, p = groom.n_bundles, groom.points_per_guide
+    frames = np.empty((len(times), b, p, 3), np.float32)
+    for i, t in enumerate(times):
+        value = np.asarray(points.Get(Usd.TimeCode(float(t))), np.float32)
+        if value.shape != (b * p, 3):
+            raise FileFormatError(f"at time code {t:g}: {len(value)} points, the {b} guides of {p} points need "
+                                  f"{b * p}", attribute="points", **where)
+        bad = ~np.isfinite(value).all(axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise FileFormatError(f"at time code {t:g}: point {k} is {value[k].tolist()}: NaN or inf",
+                                  attribute="points", index=k, **where)
+        frames[i] = value.reshape(b, p, 3)
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(_RANDOMNESS.name)
+    randomness = np.repeat(groom.randomness[None], len(times), axis=0)
+    if pv.GetAttr().GetNumTimeSamples():
+        for i, t in enumerate(times):
+            r = np.asarray(pv.Get(Usd.TimeCode(float(t))), np.float32)
+            if r.shape != (b,):
+                raise FileFormatError(f"at time code {t:g}: {r.size} values, expected {b} (one per bundle)",
+                                      attribute=_RANDOMNESS.attribute, **where)
+            randomness[i] = r
+    try:
+        return Animation(groom, frames, randomness, fps=stage.GetTimeCodesPerSecond(), start_frame=float(times[0]))
+    except ValidationError as exc:
+        raise type(exc)(exc.message, attribute=S.MODEL_ATTRIBUTE.get(exc.attribute, exc.attribute),
+                        index=exc.index, **where) from None
 
 
 def _read_native_strands(prim: Usd.Prim, source: str, head: Head | None) -> Strands:
