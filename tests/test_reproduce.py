@@ -1,0 +1,60 @@
+"""`fhm reproduce --quick` regenerates a complete report (issue #8)."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from fhm.cli import main
+from fhm.figures import FIGURES, SIZE
+from fhm.render.image import read_image
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reports")
+    assert main(["-q", "reproduce", "--quick", "--out", str(out)]) == 0
+    return out, (out / "REPORT.md").read_text()
+
+
+@pytest.mark.slow
+def test_every_section_is_present(report):
+    _, text = report
+    for heading in ("## Storage", "## Figures", "## Timings"):
+        assert heading in text
+
+
+@pytest.mark.slow
+def test_storage_numbers_are_exact(report):
+    out, text = report
+    doc = json.loads((out / "storage.json").read_text())
+    f1, head = doc["summary"]["fig1f"], doc["summary"]["paper-head"]
+    assert (f1["values_per_strand"], f1["values_fractional"]) == (6060, 66)
+    assert (head["hairs"], head["bundles"]) == (76_619, 1722)
+    assert "| fig1f | 101 | 1 | 6,060 | 66 | 91.8x |" in text
+    assert "| paper-head | 76,619 | 1,722 |" in text
+    assert "about 1/99" in text and "6,060/66 = 91.8" in text
+
+
+@pytest.mark.slow
+def test_every_figure_is_a_valid_image_of_the_right_size(report):
+    out, text = report
+    for fig in FIGURES:
+        path = out / "figures" / f"{fig.name}.png"
+        assert f"](figures/{fig.name}.png)" in text and fig.command in text
+        img = read_image(path)
+        assert img.shape == (SIZE, SIZE, 4)
+        assert img[..., :3].std() > 0.01  # not blank
+
+
+@pytest.mark.slow
+def test_every_timing_row_has_a_ratio(report):
+    _, text = report
+    table = text.split("## Timings", 1)[1]
+    rows = [r for r in table.splitlines() if r.startswith("| ") and not r.startswith("| benchmark")]
+    assert len(rows) >= 8
+    for row in rows:
+        assert re.search(r"\| [0-9.]+x \|$", row), row
+    assert "Machine:" in table
+    assert np.isfinite([float(r.split("|")[-2].strip()[:-1]) for r in rows]).all()
