@@ -98,7 +98,33 @@ def _timings(out: Path, quick: bool) -> str:
     return "\n".join(lines)
 
 
-SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings))
+def _scale(out: Path, quick: bool) -> str:
+    from benchmarks import scale
+    from benchmarks._common import write_json
+
+    doc = scale.run(quick=quick)
+    write_json(doc, out / "scale.json")
+    scale.plot(doc, out / "scale.png")
+    sl = doc["slopes"]
+    top = doc["cases"][-1]
+    return "\n".join([
+        "## Scale study", "",
+        "The paper head with N hairs, `paper(hairs=N, bundles=min(1722, N))`: the same 1722 bundles get more "
+        "branches as N grows. Times are medians; the per-strand baseline is written and rendered up to the size "
+        "where it still fits comfortably. Every file also holds the head mesh, which dominates the smallest "
+        "grooms. Data: [scale.json](scale.json).", "",
+        "![scale study](scale.png)", "",
+        scale.table(doc), "",
+        f"Fitted log-log slopes over N >= 10^4: expansion {sl.get('generate_s', float('nan')):.2f}, render "
+        f"{sl.get('render_s', float('nan')):.2f}, groom file {sl.get('bytes_groom', float('nan')):.2f}, "
+        f"per-strand file {sl.get('bytes_strands', float('nan')):.2f}. The fractional groom's size does not grow "
+        f"with the number of hairs (slope ~0: {top['values_groom']:,} values at {top['hairs']:,} hairs, against "
+        f"{top['values_strands']:,} as polylines); expanding and drawing hairs is linear in them.", "",
+        "Command: `fhm bench scale --json scale.json`",
+    ])
+
+
+SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings), ("scale", _scale))
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True) -> Path:

@@ -21,7 +21,7 @@ def report(tmp_path_factory):
 @pytest.mark.slow
 def test_every_section_is_present(report):
     _, text = report
-    for heading in ("## Storage", "## Figures", "## Timings"):
+    for heading in ("## Storage", "## Figures", "## Timings", "## Scale study"):
         assert heading in text
 
 
@@ -58,3 +58,13 @@ def test_every_timing_row_has_a_ratio(report):
         assert re.search(r"\| [0-9.]+x \|$", row), row
     assert "Machine:" in table
     assert np.isfinite([float(r.split("|")[-2].strip()[:-1]) for r in rows]).all()
+
+
+@pytest.mark.slow
+def test_scale_study_spans_three_decades_with_slopes(report):
+    out, text = report
+    doc = json.loads((out / "scale.json").read_text())
+    hairs = [c["hairs"] for c in doc["cases"]]
+    assert hairs[0] == 1000 and hairs[-1] >= 100_000
+    assert abs(doc["slopes"]["bytes_strands"] - 1) < 0.1 and abs(doc["slopes"]["bytes_groom"]) < 0.1
+    assert read_image(out / "scale.png").shape[2] in (3, 4)

@@ -1,0 +1,144 @@
+"""Scale study: hairs from 10^3 to 10^6 against generation time, render time and bytes.
+
+Each point is the paper head with N hairs: ``paper(hairs=N, bundles=min(1722, N))`` - the
+paper's 1722 bundles get more branches as N grows (below 1722 hairs, every hair is a guide).
+Measured per N, in the same run:
+
+- ``generate_s``: expanding the groom into explicit hairs (object space), median;
+- ``render_s``: ``fhm.render.render(groom)`` at 512 x 512, anti-aliased, branches expanded in
+  screen space inside the timed region (what ``fhm render`` does), median;
+- ``bytes_groom`` / ``bytes_strands``: the .usdc file of the groom and of its per-strand baseline
+  (the baseline only up to ``max_baseline`` hairs, where it still fits comfortably);
+- ``values_groom`` / ``values_strands``: the paper's value counts (§2.4).
+
+``slopes`` fits log10(y) = a + slope * log10(N) over N >= 10^4 (below that, fixed costs
+dominate): slope 1 is linear in the number of hairs, 0 constant.
+
+Run: ``python -m benchmarks.scale [--json OUT] [--quick]`` or ``fhm bench scale``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ._common import result, timeit, write_json
+
+FULL = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
+QUICK = (1_000, 10_000, 100_000)
+
+
+def run(*, quick: bool = False, sizes=None, max_baseline: int | None = None) -> dict:
+    import fhm
+    from fhm.render import Camera, render
+
+    sizes = tuple(sizes or (QUICK if quick else FULL))
+    max_baseline = max_baseline or (100_000 if quick else 300_000)
+    runs = 2 if quick else 3
+    cam = Camera.paper()
+    cases = []
+    with tempfile.TemporaryDirectory(prefix="fhm-scale-") as tmp:
+        for n in sizes:
+            groom = fhm.generate.paper(seed=0, hairs=n, bundles=min(1722, n))
+            gen, _ = timeit(lambda g=groom: fhm.generate.expand(g, space="object"), runs=runs)
+            ren, _ = timeit(lambda g=groom: render(g, camera=cam, width=512, height=512), runs=runs)
+            g_path = Path(tmp) / f"g{n}.usdc"
+            fhm.io.save(groom, g_path)
+            case = {"name": f"hairs-{n}", "hairs": groom.total_hairs, "bundles": groom.n_bundles,
+                    "generate_s": gen, "render_s": ren, "median_s": ren, "runs": runs,
+                    "bytes_groom": os.path.getsize(g_path), "values_groom": groom.storage_values,
+                    "values_strands": groom.total_hairs * groom.points_per_guide * 3}
+            if n <= max_baseline:
+                strands = fhm.generate.expand(groom, space="object")
+                s_path = Path(tmp) / f"s{n}.usdc"
+                fhm.io.save(strands, s_path)
+                case["bytes_strands"] = os.path.getsize(s_path)
+                case["render_strands_s"], _ = timeit(lambda s=strands: render(s, camera=cam, width=512, height=512),
+                                                     runs=runs)
+                del strands
+                s_path.unlink()
+            g_path.unlink()
+            cases.append(case)
+    return result("scale", cases, slopes=slopes(cases))
+
+
+def slopes(cases: list[dict], *, min_hairs: int = 10_000) -> dict:
+    """Fitted log-log slopes of every measured quantity against the number of hairs."""
+    out = {}
+    for key in ("generate_s", "render_s", "bytes_groom", "bytes_strands", "render_strands_s"):
+        pts = [(c["hairs"], c[key]) for c in cases if key in c and c["hairs"] >= min_hairs and c[key] > 0]
+        if len(pts) >= 2:
+            x, y = np.log10(np.array(pts, float)).T
+            out[key] = float(np.polyfit(x, y, 1)[0])
+    return out
+
+
+def table(doc: dict) -> str:
+    rows = ["| hairs | bundles | generate (s) | render (s) | render baseline (s) | groom .usdc (bytes) | "
+            "baseline .usdc (bytes) | values groom / baseline |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for c in doc["cases"]:
+        base_r = f"{c['render_strands_s']:.3f}" if "render_strands_s" in c else "-"
+        base_b = f"{c['bytes_strands']:,}" if "bytes_strands" in c else "-"
+        rows.append(f"| {c['hairs']:,} | {c['bundles']:,} | {c['generate_s']:.4f} | {c['render_s']:.3f} | {base_r} | "
+                    f"{c['bytes_groom']:,} | {base_b} | {c['values_groom']:,} / {c['values_strands']:,} |")
+    s = doc.get("slopes", {})
+    if s:
+        rows.append("\nlog-log slopes (N >= 10^4): " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()))
+    return "\n".join(rows)
+
+
+def plot(doc: dict, path: str | os.PathLike) -> Path:
+    """Log-log plots of time and bytes against hairs, with the fitted slopes, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = doc["cases"]
+    fig, (ax_t, ax_b) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
+    s = doc.get("slopes", {})
+    for ax, keys, ylabel in ((ax_t, (("generate_s", "expand (generate)"), ("render_s", "render groom 512^2"),
+                                     ("render_strands_s", "render baseline 512^2")), "seconds"),
+                             (ax_b, (("bytes_groom", "groom .usdc"), ("bytes_strands", "per-strand .usdc")), "bytes")):
+        for key, label in keys:
+            pts = [(c["hairs"], c[key]) for c in cases if key in c]
+            if not pts:
+                continue
+            x, y = np.array(pts, float).T
+            slope = f" (slope {s[key]:.2f})" if key in s else ""
+            ax.loglog(x, y, "o-", label=label + slope)
+        ax.set_xlabel("hairs")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    ax_t.set_title("time against hairs")
+    ax_b.set_title("file size against hairs")
+    fig.tight_layout()
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.scale", description=__doc__.splitlines()[0])
+    ap.add_argument("--json", metavar="OUT")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--plot", metavar="PNG")
+    args = ap.parse_args(argv)
+    doc = run(quick=args.quick)
+    print(table(doc))
+    if args.json:
+        write_json(doc, args.json)
+    if args.plot:
+        plot(doc, args.plot)
+
+
+if __name__ == "__main__":
+    main()
