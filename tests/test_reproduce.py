@@ -51,7 +51,7 @@ def test_every_figure_is_a_valid_image_of_the_right_size(report):
 @pytest.mark.slow
 def test_every_timing_row_has_a_ratio(report):
     _, text = report
-    table = text.split("## Timings", 1)[1]
+    table = text.split("## Timings", 1)[1].split("\n## ", 1)[0]
     rows = [r for r in table.splitlines() if r.startswith("| ") and not r.startswith("| benchmark")]
     assert len(rows) >= 8
     for row in rows:
