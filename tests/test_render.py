@@ -177,6 +177,9 @@ def test_guide_source_matches_the_oracle_on_random_strands():
     s = fhm.Strands(rng.normal(size=(int(counts.sum()), 3)), counts, bundle_id=rng.integers(-1, 30, 200),
                     is_guide=rng.random(200) < 0.2)
     np.testing.assert_array_equal(guide_segment_source(s), naive.guide_segment_source(s))
+    shaded, index = K.guide_colors(s.counts, s.offsets, s.bundle_id, s.is_guide)
+    np.testing.assert_array_equal(shaded[index], naive.guide_segment_source(s))  # each colour row: its source
+    assert len(np.unique(shaded)) == len(shaded)
 
 
 def test_render_is_deterministic(paper):

@@ -129,6 +129,43 @@ def project_segments(points, seg_a, widths, basis, focal, cx, cy, occluder, cent
 
 
 @numba.njit(**JIT)
+def guide_colors(counts, offsets, bundle_id, is_guide):
+    """The segments to shade and each segment's colour row, in one pass (see :func:`guide_source`).
+
+    Returns (shaded (C,), index (S,)): ``shaded`` the segments that shade themselves (guides and
+    hairs without a guide), ``index[s]`` the row of segment s's colour among them.
+    """
+    n = counts.shape[0]
+    top = -1
+    for i in range(n):
+        top = max(top, bundle_id[i])
+    guide_of = np.full(top + 1, -1, np.int64)
+    for i in range(n):
+        if is_guide[i] and bundle_id[i] >= 0:
+            guide_of[bundle_id[i]] = i
+    row = np.full(n, -1, np.int64)  # first colour row of each hair that shades itself
+    source = np.empty(n, np.int64)
+    rows = 0
+    for i in range(n):
+        g = guide_of[bundle_id[i]] if bundle_id[i] >= 0 else -1
+        source[i] = g if g >= 0 and counts[g] == counts[i] else i
+        if source[i] == i:
+            row[i] = rows
+            rows += counts[i] - 1
+    shaded = np.empty(rows, np.int64)
+    index = np.empty(offsets[n] - n, np.int64)
+    for i in range(n):
+        first = offsets[i] - i
+        r = row[source[i]]
+        for k in range(counts[i] - 1):
+            index[first + k] = r + k
+        if source[i] == i:
+            for k in range(counts[i] - 1):
+                shaded[r + k] = first + k
+    return shaded, index
+
+
+@numba.njit(**JIT)
 def guide_color_index(src):
     """From :func:`guide_source`: the segments to shade (those that are their own source) and, per
     segment, the row of its colour among them."""
@@ -188,24 +225,32 @@ def _tile_range(seg, s, width, height, tile, ntx, nty):
 
 
 @numba.njit(**PARALLEL)
-def bin_segments(seg, width, height, tile, chunks):
-    """Screen tiles of the segments: returns (tile_start (T + 1,), tile_segs).
-
-    ``tile_segs[tile_start[t]:tile_start[t + 1]]`` are the indices of the segments whose bounding
-    box (grown by half their width + 1 pixel) touches tile t, in increasing order. Parallel over
-    ``chunks`` contiguous ranges of segments: each chunk counts, then fills, its own slots.
-    """
+def bin_count(seg, width, height, tile, chunks):
+    """First pass of binning: (chunks, T) how many segments of each chunk touch each tile."""
     ntx = (width + tile - 1) // tile
     nty = (height + tile - 1) // tile
-    nt = ntx * nty
     n = seg.shape[0]
-    counts = np.zeros((chunks, nt), np.int64)
+    counts = np.zeros((chunks, ntx * nty), np.int64)
     for c in numba.prange(chunks):
         for s in range(c * n // chunks, (c + 1) * n // chunks):
             tx0, ty0, tx1, ty1 = _tile_range(seg, s, width, height, tile, ntx, nty)
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     counts[c, ty * ntx + tx] += 1
+    return counts
+
+
+@numba.njit(**PARALLEL)
+def bin_fill(seg, width, height, tile, counts, out):
+    """Second pass: segment indices per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
+
+    ``out[tile_start[t]:tile_start[t + 1]]`` are the segments whose bounding box (grown by half
+    their width + 1 pixel) touches tile t, in increasing order: each chunk fills its own slots.
+    """
+    ntx = (width + tile - 1) // tile
+    nty = (height + tile - 1) // tile
+    chunks, nt = counts.shape
+    n = seg.shape[0]
     start = np.zeros(nt + 1, np.int64)
     fill = np.empty((chunks, nt), np.int64)
     total = 0
@@ -215,7 +260,6 @@ def bin_segments(seg, width, height, tile, chunks):
             fill[c, t] = total
             total += counts[c, t]
     start[nt] = total
-    out = np.empty(total, np.int32)
     for c in numba.prange(chunks):
         for s in range(c * n // chunks, (c + 1) * n // chunks):
             tx0, ty0, tx1, ty1 = _tile_range(seg, s, width, height, tile, ntx, nty)
@@ -224,7 +268,20 @@ def bin_segments(seg, width, height, tile, chunks):
                     t = ty * ntx + tx
                     out[fill[c, t]] = s
                     fill[c, t] += 1
-    return start, out
+    return start
+
+
+def bin_segments(seg, width, height, tile, chunks, out=None):
+    """Screen tiles of the segments: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
+
+    ``out`` may be a reusable int32 buffer (grown when too small).
+    """
+    counts = bin_count(seg, width, height, tile, chunks)
+    total = int(counts.sum())
+    if out is None or out.size < total:
+        out = np.empty(total, np.int32)
+    tile_segs = out[:total]
+    return bin_fill(seg, width, height, tile, counts, tile_segs), tile_segs
 
 
 @numba.njit(**INLINE)

@@ -176,7 +176,7 @@ def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, backgrou
     K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
                        occluder is not None, center, radii, seg)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
-        shaded, color_index = K.guide_color_index(guide_segment_source(strands))
+        shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
     else:
         shaded = np.arange(len(seg_a))
         color_index = shaded
@@ -226,7 +226,8 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
         head_depth = np.full((height, width), np.inf, np.float32)
     threads = numba_threads()
     chunks = max(1, min(4 * threads, len(seg) // 4096 + 1))
-    start, segs = K.bin_segments(seg, width, height, K.TILE, chunks)
+    start, segs = K.bin_segments(seg, width, height, K.TILE, chunks, out=getattr(_WORK, "tile_segs", None))
+    _WORK.tile_segs = segs.base if segs.base is not None else segs
     out = np.empty((height, width, 4), np.float32)
     K.raster_tiles(seg, color_index, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
                    np.ascontiguousarray(background, np.float32), np.ascontiguousarray(head_depth, np.float32),
