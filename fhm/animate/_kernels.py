@@ -45,7 +45,7 @@ def _project_out(q0, q1, q2, center, radii, inv_radii):
 
 @njit(**JIT)
 def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
-                ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out):
+                ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift):
     """All substeps of guides ``lo .. hi - 1`` (serial; each guide touches only its own rows).
 
     The loops over points run outside the loop over the chunk's guides, so the sequential
@@ -159,14 +159,20 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
                     v[b, i, c] = vel * decay
                     x[b, i, c] = p[j, i, c]
     for b in range(lo, hi):
+        total = 0.0
         for i in range(n_pts):
             for c in range(3):
                 out[b, i, c] = x[b, i, c]
+            r0 = x[b, i, 0] - rest[b, i, 0]
+            r1 = x[b, i, 1] - rest[b, i, 1]
+            r2 = x[b, i, 2] - rest[b, i, 2]
+            total += math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        shift[b] = total
 
 
 @njit(**PARALLEL)
 def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping, decay,
-               center, radii, collide, collide_iterations, out):
+               center, radii, collide, collide_iterations, out, shift):
     """Advance every guide by one frame (``table.shape[0]`` substeps) in place; write the frame to ``out``.
 
     Parameters
@@ -204,6 +210,9 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
         Project / re-extend iterations that slide a colliding point onto the head at its segment length.
     out : (B, P, 3) float32
         The frame, written in place.
+    shift : (B,) float64
+        Sum over each guide's points of their distance from rest (m), written in place
+        (:func:`fhm.animate.deformation` divides it by P x the guide length).
     """
     inv_radii = 1.0 / radii
     n = x.shape[0]
@@ -212,4 +221,4 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
         lo = c * CHUNK_GUIDES
         hi = min(lo + CHUNK_GUIDES, n)
         _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping,
-                    decay, center, radii, inv_radii, collide, collide_iterations, out)
+                    decay, center, radii, inv_radii, collide, collide_iterations, out, shift)

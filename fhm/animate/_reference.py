@@ -38,7 +38,7 @@ def _extend(parent, q, length):
 
 
 def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping, decay,
-               center, radii, collide, collide_iterations, out):
+               center, radii, collide, collide_iterations, out, shift):
     """Advance every guide by one frame in place and write it to ``out`` (see the kernel for the arguments)."""
     n_pts = x.shape[1]
     n_gust = phase.shape[2] // 2
@@ -92,3 +92,4 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
         v[:] = vel * decay
         x[:, 1:] = p[:, 1:]
     out[...] = x
+    shift[:] = np.linalg.norm(x - rest, axis=-1).sum(axis=1)

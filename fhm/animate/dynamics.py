@@ -74,7 +74,7 @@ import numpy as np
 from ..errors import LimitError, ValidationError
 from ..model import Animation, Groom, limits
 from . import _kernels, _reference
-from .randomness import deformation, randomness_schedule
+from .randomness import randomness_schedule
 from .wind import DEFAULT_GUST, DEFAULT_WIND, WindField, _finite, arc_length
 
 __all__ = ["simulate", "Dynamics", "prepare", "MAX_FRAMES", "MAX_SUBSTEPS", "DEFAULT_SUBSTEPS", "DEFAULT_BEND_STIFFNESS", "GRAVITY", "PENDULUM_MIN_LENGTH",
@@ -149,8 +149,10 @@ class Dynamics:
         else:
             self.center = np.zeros(3)
             self.radii = np.ones(3)
+        self.length = self.seglen.sum(axis=1)
         self.x = rest.copy()
         self.v = np.zeros_like(rest)
+        self.shift = np.zeros(len(rest))
         self.frame = 0
 
     def table(self, frame: int) -> np.ndarray:
@@ -164,8 +166,13 @@ class Dynamics:
         mod = _reference if reference else _kernels
         mod.step_frame(self.x, self.v, self.rest, self.seglen, self.bendlen, self.restore, self.amp, self.phase,
                        self.wind, self.table(self.frame), self.dt, self.bend_stiffness, self.ftl_damping, self.decay,
-                       self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out)
+                       self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out, self.shift)
         return out
+
+    @property
+    def deformation(self) -> np.ndarray:
+        """(B,) float64 deformation of the current state (:func:`fhm.animate.deformation`, float64 points)."""
+        return self.shift / (self.rest.shape[1] * self.length)
 
 
 def _int(name: str, value, lo: int, hi: int) -> int:
@@ -276,7 +283,7 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
         progress(1)
     for f in range(1, frames):
         dyn.step(points[f])
-        deform[f] = deformation(points[f], groom.guides)
+        deform[f] = dyn.deformation
         if progress is not None:
             progress(f + 1)
     randomness = randomness_schedule(groom.randomness, deform, gain)
