@@ -199,12 +199,12 @@ def _cmd_animate(args) -> int:
         raise FhmError("holds explicit strands; animation moves the guides of a groom", file=args.input)
     if not 1 <= args.frames <= 100_000:
         raise FhmError(f"--frames must be in [1, 100000], got {args.frames}")
-    wind = _vector(args.wind, "--wind")
+    wind = _vector(args.wind, "--wind") if args.wind is not None else None
     from tqdm import tqdm
 
     with tqdm(total=args.frames, desc="simulating", unit="frame", disable=args.quiet or None) as bar:
         anim = fhm.animate.simulate(groom, frames=args.frames, wind=wind, randomness_gain=args.randomness_gain,
-                                    fps=args.fps, progress=lambda done: bar.update(done - bar.n))
+                                    fps=args.fps, start_frame=0.0, progress=lambda done: bar.update(done - bar.n))
     fhm.io.save(anim, args.output)
     _say(args, f"wrote {args.output}: {anim.n_frames} frames of {_n(groom.n_bundles, 'guide')} at {anim.fps:g} fps "
                f"(time codes {anim.time_codes[0]:g}-{anim.time_codes[-1]:g})")
@@ -291,11 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp = cmd("animate", "simulate guides under wind and write a time-sampled USD file", _cmd_animate)
     sp.add_argument("input", metavar="IN", help="groom file (an animation file restarts from its rest pose)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usdc/.usda/.usd (time-sampled)")
-    sp.add_argument("--frames", type=int, default=20, help="frames to write, the first one the rest pose (default 20)")
-    sp.add_argument("--wind", default="1,0,0", metavar="X,Y,Z",
-                    help="wind acceleration in m/s^2 (default 1,0,0: from the left of the paper's screen)")
+    sp.add_argument("--frames", type=int, default=21,
+                    help="frames to write: frame 0 (time code 0) is the rest pose (default 21: frames 0-20)")
+    sp.add_argument("--wind", default=None, metavar="X,Y,Z",
+                    help="wind acceleration in m/s^2 (default 4,0,0 = fhm.animate.DEFAULT_WIND: from the left of the "
+                         "paper's screen, with gusts)")
     sp.add_argument("--randomness-gain", type=float, default=0.0, metavar="K",
-                    help="randomness grows with deformation: r = r_rest (1 + K d); 0 keeps it constant (Fig. 8)")
+                    help="randomness grows with deformation: r = r_rest (1 + K d), d the guide's mean displacement "
+                         "over its length; 0 keeps it constant (Fig. 8), 20 is Fig. 9's")
     sp.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
     sp.add_argument("--continue", dest="continue_", action="store_true",
                     help="with an animation file as IN: start from its last frame instead of its rest pose")

@@ -61,12 +61,12 @@ def _figures(out: Path, quick: bool) -> str:
 def _timings(out: Path, quick: bool) -> str:
     import platform
 
-    from benchmarks import generate, io, render
+    from benchmarks import animate, generate, io, render
     from benchmarks._common import machine, write_json
 
     rows = ["| benchmark | case | fhm (s) | peer | peer (s) | ratio (peer / fhm) |", "|---|---|---:|---|---:|---:|"]
     docs = {}
-    for name, module in (("generate", generate), ("render", render), ("io", io)):
+    for name, module in (("generate", generate), ("render", render), ("animate", animate), ("io", io)):
         doc = module.run(quick=True) if quick else module.run()
         docs[name] = doc
         write_json(doc, out / f"bench-{name}.json")
@@ -85,7 +85,8 @@ def _timings(out: Path, quick: bool) -> str:
              f"Machine: {info.get('processor', platform.machine())}, {info.get('cpu_count')} cores, "
              f"{info.get('memory_gib', '?')} GiB, Python {info.get('python')}, numpy {info.get('numpy')}, "
              f"numba {info.get('numba')}, usd-core {info.get('pxr')}, vtk {info.get('vtk')}.", "",
-             "Commands: `fhm bench generate`, `fhm bench render`, `fhm bench io` (each with `--json OUT`)."]
+             "Commands: `fhm bench generate`, `fhm bench render`, `fhm bench animate`, `fhm bench io` "
+             "(each with `--json OUT`)."]
     extra = {n: d.get("warmup_s") for n, d in docs.items() if "warmup_s" in d}
     if extra:
         lines += ["", "JIT warm-up (a fresh process loading the numba cache): "

@@ -68,3 +68,10 @@ def test_scale_study_spans_three_decades_with_slopes(report):
     assert hairs[0] == 1000 and hairs[-1] >= 100_000
     assert abs(doc["slopes"]["bytes_strands"] - 1) < 0.1 and abs(doc["slopes"]["bytes_groom"]) < 0.1
     assert read_image(out / "scale.png").shape[2] in (3, 4)
+
+
+def test_fig9_gain_in_the_figures_is_the_library_constant():
+    from fhm.animate import FIG9_RANDOMNESS_GAIN
+
+    fig9 = [f for f in FIGURES if f.name.startswith("fig9")]
+    assert len(fig9) == 2 and all(f"--randomness-gain {FIG9_RANDOMNESS_GAIN:g}" in f.command for f in fig9)
