@@ -77,3 +77,16 @@ def write_json(doc: dict, path: str | os.PathLike) -> None:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, path)
+
+
+def fresh_process_seconds(setup: str, stmt: str) -> float:
+    """Seconds ``stmt`` takes in a new Python process after ``setup`` (JIT warm-up from numba's cache).
+
+    Warm-up measured inside a process that already ran the kernels would read as zero.
+    """
+    import subprocess
+
+    code = (f"{setup}\nimport time\nt = time.perf_counter()\n{stmt}\n"
+            "print(repr(time.perf_counter() - t))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])

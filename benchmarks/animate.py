@@ -23,12 +23,11 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-from ._common import result, timed_case, write_json
+from ._common import fresh_process_seconds, result, timed_case, write_json
 
 GOAL_FRAME_S = 0.005
 """Goal: one frame of the paper head in under 5 ms."""
@@ -48,12 +47,14 @@ def run(quick: bool = False) -> dict:
     b, p = groom.n_bundles, groom.points_per_guide
     cases = []
 
-    # JIT warm-up: the first frame of a fresh process
+    # JIT warm-up: the first frame of a fresh process (numba's cache on disk)
+    warm = fresh_process_seconds(
+        "import numpy as np, fhm\nfrom fhm.animate import prepare\ng = fhm.generate.fig1('f')\n"
+        "d = prepare(g)\no = np.empty(g.guides.shape, np.float32)", "d.step(o)")
+    cases.append({"name": "JIT warm-up (first frame, fresh process)", "median_s": warm, "runs": 1})
     dyn = prepare(groom)
     out = np.empty((b, p, 3), np.float32)
-    t0 = time.perf_counter()
     dyn.step(out)
-    cases.append({"name": "JIT warm-up (first frame)", "median_s": time.perf_counter() - t0, "runs": 1})
 
     # one frame, kernel vs NumPy, from the same state (a few frames into the wind)
     for _ in range(5):

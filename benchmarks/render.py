@@ -25,7 +25,7 @@ import tracemalloc
 
 import numpy as np
 
-from ._common import result, timeit, write_json
+from ._common import fresh_process_seconds, result, timeit, write_json
 
 
 def _vtk_frame(strands, camera, size: int):
@@ -73,10 +73,10 @@ def run(*, quick: bool = False) -> dict:
     cam = Camera.paper()
     cases = []
 
-    t0 = time.perf_counter()
-    render(fhm.generate.fig1("f"), camera=Camera.fig1(), width=32, height=32)
+    warmup = fresh_process_seconds(
+        "import fhm\nfrom fhm.render import Camera, render\ng = fhm.generate.fig1('f')",
+        "render(g, camera=Camera.fig1(), width=32, height=32)")
     render(fhm.generate.fig1("f"), camera=Camera.fig1(), width=32, height=32, aa=False)
-    warmup = time.perf_counter() - t0
 
     for size in (512,) if quick else (512, 1024):
         vtk_frame, plotter = _vtk_frame(strands, cam, size)

@@ -87,6 +87,10 @@ def _timings(out: Path, quick: bool) -> str:
              f"numba {info.get('numba')}, usd-core {info.get('pxr')}, vtk {info.get('vtk')}.", "",
              "Commands: `fhm bench generate`, `fhm bench render`, `fhm bench animate`, `fhm bench io` "
              "(each with `--json OUT`)."]
+    others = [(n, c) for n, d in docs.items() for c in d["cases"] if "ratio" not in c and c.get("median_s")]
+    if others:
+        lines += ["", "Measured without a peer:", ""]
+        lines += [f"- {n}: {c['name']}: {c['median_s']:.4f} s" for n, c in others]
     extra = {n: d.get("warmup_s") for n, d in docs.items() if "warmup_s" in d}
     if extra:
         lines += ["", "JIT warm-up (a fresh process loading the numba cache): "
