@@ -27,7 +27,7 @@ import tracemalloc
 
 import numpy as np
 
-from ._common import result, timed_case, write_json
+from ._common import fresh_process_seconds, result, timed_case, write_json
 
 
 def _floor_fn(shape):
@@ -72,11 +72,13 @@ def run(quick: bool = False) -> dict:
     shape = (groom.total_hairs, groom.points_per_guide, 3)
     out_bytes = int(np.prod(shape)) * 4
 
-    # JIT warm-up: first calls of each kernel in this process
+    # JIT warm-up: the first call of each kernel in a fresh process (numba's cache on disk)
     for space, kernel in (("object", _kernels.expand_object_parallel), ("screen", _kernels.expand_screen_parallel)):
-        t0 = time.perf_counter()
         G.expand_points(groom.with_(branch_count=np.minimum(groom.branch_count, 1)), space=space, camera=cam)
-        cases.append({"name": f"jit_warmup/{space}", "median_s": time.perf_counter() - t0, "runs": 1,
+        warm = fresh_process_seconds(
+            "import fhm\nfrom fhm.render import Camera\ng = fhm.generate.fig1('f')\nc = Camera.fig1()",
+            f"fhm.generate.expand_points(g, space={space!r}, camera=c)")
+        cases.append({"name": f"jit_warmup/{space}", "median_s": warm, "runs": 1,
                       "cache_hits": int(sum(kernel.stats.cache_hits.values())),
                       "cache_misses": int(sum(kernel.stats.cache_misses.values())),
                       "note": "first call: loads cached machine code (cache hit) or compiles it"})
