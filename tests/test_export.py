@@ -354,3 +354,16 @@ def test_cli_export_and_check(tmp_path, fig1f, capsys):
         cli.run(_args(str(src)))
     with pytest.raises(FileFormatError):
         cli.run(_args(str(tmp_path / "missing.usda"), "--check"))
+
+
+@pytest.mark.parametrize("target", ["generic", "unreal"])
+def test_simulated_animation_exports_time_sampled(tmp_path, target):
+    import fhm.animate
+
+    anim = fhm.animate.simulate(fhm.generate.fig1("e"), frames=4, start_frame=0.0)
+    path = ux.export(anim, tmp_path / f"anim-{target}.usdc", target=target)
+    assert not ux.errors(ux.check(path, target))
+    stage = Usd.Stage.Open(str(path))
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode(), stage.GetTimeCodesPerSecond()) == (0.0, 3.0, 24.0)
+    hair = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Groom/Hair"))
+    assert list(hair.GetPointsAttr().GetTimeSamples()) == [0.0, 1.0, 2.0, 3.0]

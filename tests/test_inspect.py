@@ -410,3 +410,17 @@ def test_window_controls_keys_and_right_click(groom):
         assert ins.picked is not None and ins.picked["bundle_id"] == 2
     finally:
         ins.close()
+
+
+def test_inspector_reads_a_real_animation_file(tmp_path):
+    import fhm.animate
+
+    anim = fhm.animate.simulate(fhm.generate.fig1("f"), frames=3, start_frame=0.0)
+    path = fhm.io.save(anim, tmp_path / "anim.usdc")
+    obj = fhm.io.load(path)
+    assert isinstance(obj, fhm.Animation)
+    rest, last = fhm.inspect.to_polydata(obj, frame=0), fhm.inspect.to_polydata(obj, frame=2)
+    assert rest.n_cells == last.n_cells == 101
+    assert not np.array_equal(np.asarray(rest.points), np.asarray(last.points))  # the wind moved the hair
+    shot = fhm.inspect.screenshot(obj, tmp_path / "f2.png", size=(160, 120), frame=2)
+    assert Path(shot).exists()

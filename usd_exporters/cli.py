@@ -67,8 +67,10 @@ def run(args) -> int:
 
 
 def _summary(obj) -> str:
-    from fhm.model import Groom
+    from fhm.model import Animation, Groom
 
+    if isinstance(obj, Animation):
+        return f"{obj.n_frames} frames of {_summary(obj.groom)}"
     if isinstance(obj, Groom):
         return f"{obj.total_hairs:,} hairs from {obj.n_bundles:,} bundle{'' if obj.n_bundles == 1 else 's'}"
     return f"{obj.n_strands:,} hairs"

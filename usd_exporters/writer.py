@@ -225,7 +225,7 @@ def _write_head(stage: Usd.Stage, head: Head, target: T.Target) -> None:
 
 
 def write_stage(obj, target: str = "generic", *, space: str = "object", camera=None, head: bool = True,
-                fps: float | None = None, start_frame: float = 1.0) -> Usd.Stage:
+                fps: float | None = None, start_frame: float | None = None) -> Usd.Stage:
     """Author ``obj`` as a pipeline stage for ``target`` on a new in-memory stage (see :func:`export`)."""
     tgt = T.get_target(target)
     if space not in ("object", "screen"):
@@ -233,6 +233,8 @@ def write_stage(obj, target: str = "generic", *, space: str = "object", camera=N
     raw, animated = _as_frames(obj)
     frames = [_Frame(f, space, camera) for f in raw]
     _check_same_topology(frames)
+    if start_frame is None:
+        start_frame = float(getattr(obj, "start_frame", 1.0))
     times = [float(start_frame) + i for i in range(len(frames))] if animated else None
     f0 = frames[0]
     s0 = f0.strands
@@ -312,7 +314,7 @@ def _unreal(curves, *, guide, ids, clump, uv) -> None:
 
 
 def export(obj, path: str | os.PathLike, target: str = "generic", *, space: str = "object", camera=None,
-           head: bool = True, fps: float | None = None, start_frame: float = 1.0) -> Path:
+           head: bool = True, fps: float | None = None, start_frame: float | None = None) -> Path:
     """Write ``obj`` as pipeline-ready USD for ``target``, atomically; returns the path.
 
     Parameters
@@ -338,7 +340,7 @@ def export(obj, path: str | os.PathLike, target: str = "generic", *, space: str 
     fps : float, optional
         Time codes per second of an animation (default ``obj.fps`` or 24).
     start_frame : float
-        Time code of the first frame of an animation (default 1).
+        Time code of the first frame of an animation (default: the animation's own ``start_frame``, else 1).
 
     Returns
     -------
