@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -90,3 +91,36 @@ def fresh_process_seconds(setup: str, stmt: str) -> float:
             "print(repr(time.perf_counter() - t))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
+
+
+QUICK = (("--quick",), {"action": "store_true", "help": "smaller cases, fewer repetitions"})
+
+
+def generic_table(doc: dict) -> str:
+    """A Markdown table of any benchmark result (timing cases with their peer and ratio)."""
+    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |",
+            "|---|---:|---:|---|---:|---:|"]
+    for c in doc["cases"]:
+        if c.get("median_s") is not None:
+            peer = (f"| {c['peer']} | {c['peer_median_s']:.4g} | {c['ratio']:.2f}x |" if "peer" in c else "| | | |")
+            rows.append(f"| {c['name']} | {c['median_s']:.4g} | {c['runs']} {peer}")
+        else:
+            rows.append(f"| {c['name']} | values {c.get('values', '')} | bytes {c.get('bytes', '')} | | | |")
+    return "\n".join(rows)
+
+
+def bench_main(name: str, description: str, run: Callable[[argparse.Namespace], dict],
+               table: Callable[[dict], str] = generic_table, argv=None, *, options=(QUICK,),
+               after: Callable[[dict, argparse.Namespace], None] | None = None) -> None:
+    """The ``python -m benchmarks.<name>`` command: run, print the table, optionally write JSON."""
+    ap = argparse.ArgumentParser(prog=f"python -m benchmarks.{name}", description=description.splitlines()[0])
+    ap.add_argument("--json", metavar="OUT", help="write the result as JSON (DESIGN.md's shape)")
+    for flags, kw in options:
+        ap.add_argument(*flags, **kw)
+    args = ap.parse_args(argv)
+    doc = run(args)
+    print(table(doc))  # noqa: T201 - a command's output
+    if args.json:
+        write_json(doc, args.json)
+    if after is not None:
+        after(doc, args)

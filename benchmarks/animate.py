@@ -21,13 +21,12 @@ Run: ``python -m benchmarks.animate [--quick] [--json OUT]`` or ``fhm bench anim
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ._common import fresh_process_seconds, result, timed_case, write_json
+from ._common import bench_main, fresh_process_seconds, result, timed_case
 
 GOAL_FRAME_S = 0.005
 """Goal: one frame of the paper head in under 5 ms."""
@@ -119,15 +118,7 @@ def table(doc: dict) -> str:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.animate", description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer runs")
-    ap.add_argument("--json", metavar="OUT", help="write the result as JSON")
-    args = ap.parse_args(argv)
-    doc = run(quick=args.quick)
-    print(table(doc))
-    if args.json:
-        write_json(doc, args.json)
-
+    bench_main("animate", __doc__, lambda a: run(quick=a.quick), table, argv)
 
 if __name__ == "__main__":
     main()

@@ -21,13 +21,12 @@ Run: ``python -m benchmarks.generate [--quick] [--json OUT]`` or ``fhm bench gen
 
 from __future__ import annotations
 
-import argparse
 import time
 import tracemalloc
 
 import numpy as np
 
-from ._common import fresh_process_seconds, result, timed_case, write_json
+from ._common import bench_main, fresh_process_seconds, result, timed_case
 
 
 def _floor_fn(shape):
@@ -150,15 +149,7 @@ def table(doc: dict) -> str:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.generate", description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer runs, 250k instead of 1M hairs")
-    ap.add_argument("--json", metavar="OUT", help="write the result as JSON")
-    args = ap.parse_args(argv)
-    doc = run(quick=args.quick)
-    print(table(doc))
-    if args.json:
-        write_json(doc, args.json)
-
+    bench_main("generate", __doc__, lambda a: run(quick=a.quick), table, argv)
 
 if __name__ == "__main__":
     main()

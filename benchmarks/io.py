@@ -12,11 +12,10 @@ Run: ``python -m benchmarks.io [--json OUT] [--quick]`` or ``fhm bench io``.
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from pathlib import Path
 
-from ._common import result, timed_case, write_json
+from ._common import bench_main, result, timed_case
 
 
 def run(*, quick: bool = False) -> dict:
@@ -43,17 +42,7 @@ def run(*, quick: bool = False) -> dict:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.io", description=__doc__.splitlines()[0])
-    ap.add_argument("--json", metavar="OUT")
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args(argv)
-    doc = run(quick=args.quick)
-    from fhm.cli import _generic_table
-
-    print(_generic_table(doc))
-    if args.json:
-        write_json(doc, args.json)
-
+    bench_main("io", __doc__, lambda a: run(quick=a.quick), argv=argv)
 
 if __name__ == "__main__":
     main()

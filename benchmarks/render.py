@@ -19,13 +19,12 @@ Run: ``python -m benchmarks.render [--json OUT] [--quick]`` or ``fhm bench rende
 
 from __future__ import annotations
 
-import argparse
 import time
 import tracemalloc
 
 import numpy as np
 
-from ._common import fresh_process_seconds, result, timeit, write_json
+from ._common import bench_main, fresh_process_seconds, result, timeit
 
 
 def _vtk_frame(strands, camera, size: int):
@@ -122,15 +121,7 @@ def table(doc: dict) -> str:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.render", description=__doc__.splitlines()[0])
-    ap.add_argument("--json", metavar="OUT")
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args(argv)
-    doc = run(quick=args.quick)
-    print(table(doc))
-    if args.json:
-        write_json(doc, args.json)
-
+    bench_main("render", __doc__, lambda a: run(quick=a.quick), table, argv)
 
 if __name__ == "__main__":
     main()

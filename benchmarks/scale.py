@@ -19,14 +19,14 @@ Run: ``python -m benchmarks.scale [--json OUT] [--quick]`` or ``fhm bench scale`
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ._common import result, timeit, write_json
+from ._common import QUICK as QUICK_FLAG
+from ._common import bench_main, result, timeit
 
 FULL = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
 QUICK = (1_000, 10_000, 100_000)
@@ -127,18 +127,9 @@ def plot(doc: dict, path: str | os.PathLike) -> Path:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.scale", description=__doc__.splitlines()[0])
-    ap.add_argument("--json", metavar="OUT")
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--plot", metavar="PNG")
-    args = ap.parse_args(argv)
-    doc = run(quick=args.quick)
-    print(table(doc))
-    if args.json:
-        write_json(doc, args.json)
-    if args.plot:
-        plot(doc, args.plot)
-
+    bench_main("scale", __doc__, lambda a: run(quick=a.quick), table, argv,
+               options=(QUICK_FLAG, (("--plot",), {"metavar": "PNG", "help": "also draw the log-log plots"})),
+               after=lambda doc, a: a.plot and plot(doc, a.plot))
 
 if __name__ == "__main__":
     main()

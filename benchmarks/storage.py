@@ -12,12 +12,11 @@ Run: ``python -m benchmarks.storage [--json OUT] [--no-head]`` or ``fhm bench st
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 from pathlib import Path
 
-from ._common import result, write_json
+from ._common import bench_main, result
 
 FORMATS = ("usda", "usdc")
 
@@ -95,15 +94,8 @@ def table(doc: dict) -> str:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.storage", description=__doc__.splitlines()[0])
-    ap.add_argument("--json", metavar="OUT", help="write the result as JSON")
-    ap.add_argument("--no-head", action="store_true", help="only the Fig. 1(f) bundle")
-    args = ap.parse_args(argv)
-    doc = run(head=not args.no_head)
-    print(table(doc))
-    if args.json:
-        write_json(doc, args.json)
-
+    bench_main("storage", __doc__, lambda a: run(head=not a.no_head), table, argv,
+               options=((("--no-head",), {"action": "store_true", "help": "only the Fig. 1(f) bundle"}),))
 
 if __name__ == "__main__":
     main()

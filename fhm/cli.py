@@ -139,7 +139,9 @@ def _cmd_bench(args) -> int:
         doc = module.run(**({"quick": True} if args.quick and "quick" in module.run.__code__.co_varnames else {}))
         docs.append(doc)
         print(f"## {name}")
-        print(module.table(doc) if hasattr(module, "table") else _generic_table(doc))
+        from benchmarks._common import generic_table
+
+        print(module.table(doc) if hasattr(module, "table") else generic_table(doc))
         print()
     if args.json:
         from benchmarks._common import write_json
@@ -147,17 +149,6 @@ def _cmd_bench(args) -> int:
         write_json(docs[0] if len(docs) == 1 else {"benchmark": "all", "results": docs}, args.json)
         _say(args, f"wrote {args.json}")
     return 0
-
-
-def _generic_table(doc: dict) -> str:
-    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |", "|---|---:|---:|---|---:|---:|"]
-    for c in doc["cases"]:
-        if "median_s" in c:
-            peer = (f"| {c['peer']} | {c['peer_median_s']:.4g} | {c['ratio']:.2f}x |" if "peer" in c else "| | | |")
-            rows.append(f"| {c['name']} | {c['median_s']:.4g} | {c['runs']} {peer}")
-        else:
-            rows.append(f"| {c['name']} | values {c.get('values', '')} | bytes {c.get('bytes', '')} | | | |")
-    return "\n".join(rows)
 
 
 def _cmd_reproduce(args) -> int:

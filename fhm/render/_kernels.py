@@ -129,6 +129,19 @@ def project_segments(points, seg_a, widths, basis, focal, cx, cy, occluder, cent
 
 
 @numba.njit(**JIT)
+def _guide_of(bundle_id, is_guide):
+    """Hair index of each bundle's guide (-1 where the bundle has none)."""
+    top = -1
+    for i in range(bundle_id.shape[0]):
+        top = max(top, bundle_id[i])
+    guide_of = np.full(top + 1, -1, np.int64)
+    for i in range(bundle_id.shape[0]):
+        if is_guide[i] and bundle_id[i] >= 0:
+            guide_of[bundle_id[i]] = i
+    return guide_of
+
+
+@numba.njit(**JIT)
 def guide_colors(counts, offsets, bundle_id, is_guide):
     """The segments to shade and each segment's colour row, in one pass (see :func:`guide_source`).
 
@@ -136,13 +149,7 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
     hairs without a guide), ``index[s]`` the row of segment s's colour among them.
     """
     n = counts.shape[0]
-    top = -1
-    for i in range(n):
-        top = max(top, bundle_id[i])
-    guide_of = np.full(top + 1, -1, np.int64)
-    for i in range(n):
-        if is_guide[i] and bundle_id[i] >= 0:
-            guide_of[bundle_id[i]] = i
+    guide_of = _guide_of(bundle_id, is_guide)
     row = np.full(n, -1, np.int64)  # first colour row of each hair that shades itself
     source = np.empty(n, np.int64)
     rows = 0
@@ -166,28 +173,6 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
 
 
 @numba.njit(**JIT)
-def guide_color_index(src):
-    """From :func:`guide_source`: the segments to shade (those that are their own source) and, per
-    segment, the row of its colour among them."""
-    n = src.shape[0]
-    index = np.empty(n, np.int64)
-    count = 0
-    for s in range(n):
-        if src[s] == s:
-            count += 1
-    shaded = np.empty(count, np.int64)
-    k = 0
-    for s in range(n):
-        if src[s] == s:
-            shaded[k] = s
-            index[s] = k
-            k += 1
-    for s in range(n):
-        index[s] = index[src[s]]  # src[s] is a source (it shades itself), set above
-    return shaded, index
-
-
-@numba.njit(**JIT)
 def guide_source(counts, offsets, bundle_id, is_guide):
     """(S,) int64: the segment whose shading each segment takes (its bundle guide's, same index).
 
@@ -195,13 +180,7 @@ def guide_source(counts, offsets, bundle_id, is_guide):
     point count take the guide's segment of the same index; all other hairs shade themselves.
     """
     n = counts.shape[0]
-    top = -1
-    for i in range(n):
-        top = max(top, bundle_id[i])
-    guide_of = np.full(top + 1, -1, np.int64)
-    for i in range(n):
-        if is_guide[i] and bundle_id[i] >= 0:
-            guide_of[bundle_id[i]] = i
+    guide_of = _guide_of(bundle_id, is_guide)
     src = np.empty(offsets[n] - n, np.int64)
     for i in range(n):
         first = offsets[i] - i  # index of hair i's first segment
