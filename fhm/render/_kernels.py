@@ -458,7 +458,7 @@ def balanced_tile_order(tile_start, threads):
 
 @numba.njit(**FAST)
 def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, background, head_depth, tile, aa,
-                 threads, out):
+                 scratch, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
     ``seg`` is :func:`project_segments`' output; segment s has colour ``colors[color_index[s]]``
@@ -469,16 +469,15 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
     with analytic coverage, the background last; a pixel stops taking fragments once its
     transmittance falls below OPAQUE, and a tile stops when all its pixels have. The result
     equals far-to-near "over" compositing up to that threshold. Otherwise: aliased 1-pixel
-    lines with a z-buffer over the background. Each tile is written by one thread only;
+    lines with a z-buffer over the background. ``scratch`` is (threads, 2, most, 10) float32 with
+    ``most`` >= the largest tile's segment count. Each tile is written by one thread only;
     ``tile_order`` (a permutation of the tiles, see :func:`balanced_tile_order`) spreads the
     heavy tiles over the threads' contiguous shares of the loop.
     """
     height, width = out.shape[0], out.shape[1]
     ntx = (width + tile - 1) // tile
-    most = 1
-    for t in range(tile_order.shape[0]):
-        most = max(most, tile_start[t + 1] - tile_start[t])
-    scratch = np.empty((threads, 2, most, 10), np.float32)  # per thread (threads = numba.get_num_threads())
+    # per-thread scratch (threads = numba.get_num_threads()): no allocation per tile
+    threads, most = scratch.shape[0], scratch.shape[2]
     key_scratch = np.empty((threads, most), np.float32)
     bucket_scratch = np.empty((threads, most), np.int32)
     order_scratch = np.empty((threads, most), np.int64)

@@ -229,9 +229,11 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     start, segs = K.bin_segments(seg, width, height, K.TILE, chunks, out=getattr(_WORK, "tile_segs", None))
     _WORK.tile_segs = segs.base if segs.base is not None else segs
     out = np.empty((height, width, 4), np.float32)
+    most = max(1, int(np.diff(start).max(initial=0)))
+    scratch = _workspace("raster_scratch", (threads, 2, most, 10), np.float32)
     K.raster_tiles(seg, color_index, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
                    np.ascontiguousarray(background, np.float32), np.ascontiguousarray(head_depth, np.float32),
-                   K.TILE, bool(aa), threads, out)
+                   K.TILE, bool(aa), scratch, out)
     return out
 
 
