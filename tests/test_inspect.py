@@ -424,3 +424,23 @@ def test_inspector_reads_a_real_animation_file(tmp_path):
     assert not np.array_equal(np.asarray(rest.points), np.asarray(last.points))  # the wind moved the hair
     shot = fhm.inspect.screenshot(obj, tmp_path / "f2.png", size=(160, 120), frame=2)
     assert Path(shot).exists()
+
+
+def test_frame_slider_on_a_real_animation_file(tmp_path):
+    import fhm.animate
+
+    anim = fhm.io.load(fhm.io.save(fhm.animate.simulate(fhm.generate.fig1("f"), frames=4, start_frame=0.0),
+                                   tmp_path / "anim.usda"))
+    ins = Inspector(anim, size=SIZE, camera="front", off_screen=True)
+    try:
+        ins._install_controls()
+        (slider,) = ins.plotter.widgets.slider_widgets
+        rep = slider.GetRepresentation()
+        assert (rep.GetMinimumValue(), rep.GetMaximumValue()) == (0, 3)
+        before = np.array(ins.hair["guides"].points)
+        rep.SetValue(3.0)
+        slider.InvokeEvent("EndInteractionEvent")  # what releasing the dragged slider does
+        np.testing.assert_allclose(np.array(ins.hair["guides"].points), anim.points[3].reshape(-1, 3), atol=1e-6)
+        assert not np.allclose(before, np.array(ins.hair["guides"].points))
+    finally:
+        ins.close()
