@@ -30,6 +30,11 @@ from .._numba import FAST, JIT, PARALLEL
 INLINE = {**JIT, "inline": "always"}
 """Small helpers inlined into the kernels that call them (no per-fragment call overhead)."""
 
+def threads() -> int:
+    """Threads the parallel kernels run on (``NUMBA_NUM_THREADS`` limits them)."""
+    return numba.get_num_threads()
+
+
 TILE = 32
 NEAR = 1e-4
 

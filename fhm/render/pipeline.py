@@ -224,7 +224,7 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
         background = np.zeros((height, width, 4), np.float32)
     if head_depth is None:
         head_depth = np.full((height, width), np.inf, np.float32)
-    threads = numba_threads()
+    threads = K.threads()
     chunks = max(1, min(4 * threads, len(seg) // 4096 + 1))
     start, segs = K.bin_segments(seg, width, height, K.TILE, chunks, out=getattr(_WORK, "tile_segs", None))
     _WORK.tile_segs = segs.base if segs.base is not None else segs
@@ -237,8 +237,3 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     return out
 
 
-def numba_threads() -> int:
-    """Threads the parallel kernels run on."""
-    import numba
-
-    return numba.get_num_threads()
