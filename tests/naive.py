@@ -237,3 +237,47 @@ def guide_segment_source(strands) -> np.ndarray:
         base = first[g] if g >= 0 and strands.counts[g] == strands.counts[i] else first[i]
         src.extend(int(base) + k for k in range(int(strands.counts[i]) - 1))
     return np.array(src, np.int64)
+
+
+# -- bundle fitting (fhm.fit) -------------------------------------------------------------------
+# resample_strand: np.interp on the cumulative arc length of one polyline; kmeans_assign: the full
+# (N, K) squared-distance matrix; nearest_strand_brute: the full (Nq, Nt) matrix of mean
+# point-to-point distances; ssim_loops: one window at a time with np.mean / np.var.
+def resample_strand(points, n_out: int) -> np.ndarray:
+    """One (c, 3) polyline resampled to ``n_out`` points equally spaced in arc length (float64)."""
+    p = np.asarray(points, np.float64)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    if cum[-1] <= 0:
+        return np.repeat(p[:1], n_out, axis=0)
+    t = np.linspace(0.0, cum[-1], n_out)
+    return np.stack([np.interp(t, cum, p[:, d]) for d in range(3)], axis=1)
+
+
+def kmeans_assign(x, centers) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest centre (lowest index on ties) and squared distance of every row."""
+    d2 = ((np.asarray(x, np.float64)[:, None, :] - np.asarray(centers, np.float64)[None]) ** 2).sum(-1)
+    return d2.argmin(1), d2.min(1)
+
+
+def nearest_strand_brute(queries, targets) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest target of every query under the mean point-to-point distance, by the full matrix."""
+    q = np.asarray(queries, np.float64)
+    t = np.asarray(targets, np.float64)
+    d = np.linalg.norm(q[:, None] - t[None], axis=-1).mean(-1)
+    return d.min(1), d.argmin(1)
+
+
+def ssim_loops(a, b, window: int = 8, data_range: float = 1.0) -> float:
+    """Mean SSIM over every window x window window, one window at a time."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
+    vals = []
+    for i in range(a.shape[0] - window + 1):
+        for j in range(a.shape[1] - window + 1):
+            x = a[i:i + window, j:j + window]
+            y = b[i:i + window, j:j + window]
+            mx, my = x.mean(), y.mean()
+            cov = ((x - mx) * (y - my)).mean()
+            vals.append(((2 * mx * my + c1) * (2 * cov + c2)) / ((mx * mx + my * my + c1) * (x.var() + y.var() + c2)))
+    return float(np.mean(vals))

@@ -15,16 +15,22 @@ from .._numba import JIT, PARALLEL
 
 
 @njit(**PARALLEL)
-def resample(flat_points, offsets, n_out, out):
+def resample(flat_points, offsets, n_out, keep_exact, out):
     """Resample every polyline to ``n_out`` points equally spaced in arc length.
 
     flat_points (M, 3) float32; offsets (N + 1,) int64; out (N, n_out, 3) float64.
-    A zero-length polyline (all points equal) becomes ``n_out`` copies of its root.
+    A zero-length polyline (all points equal) becomes ``n_out`` copies of its root. With
+    ``keep_exact``, polylines that already have ``n_out`` points are copied unchanged.
     """
     n = len(offsets) - 1
     for i in prange(n):
         a = offsets[i]
         c = offsets[i + 1] - a
+        if c == n_out and keep_exact:
+            for k in range(n_out):
+                for d in range(3):
+                    out[i, k, d] = flat_points[a + k, d]
+            continue
         cum = np.empty(c, np.float64)
         cum[0] = 0.0
         for j in range(1, c):

@@ -4,6 +4,7 @@ The steps (each a function below):
 
 1. **Resample** every strand by arc length to P points (:func:`resample`); P defaults to the
    most common point count of the input (imported cyHair strands may differ in length).
+   Strands that already have P points are kept unchanged.
 2. **Features** (:func:`features`): per strand, its root (weight :data:`ROOT_WEIGHT`) and
    :data:`SHAPE_SAMPLES` points spread evenly along it *relative to the root* (each weighted
    ``1 / sqrt(SHAPE_SAMPLES)``, so the shape term is the RMS offset of those points). Squared
@@ -93,14 +94,18 @@ def default_points(strands: Strands) -> int:
     return int(values[np.flatnonzero(freq == freq.max())[-1]])
 
 
-def resample(strands: Strands, points: int) -> np.ndarray:
-    """Every strand resampled to ``points`` points equally spaced in arc length: (N, P, 3) float64."""
+def resample(strands: Strands, points: int, *, keep_exact: bool = True) -> np.ndarray:
+    """Every strand resampled to ``points`` points equally spaced in arc length: (N, P, 3) float64.
+
+    With ``keep_exact`` (default) strands that already have ``points`` points are kept as they are,
+    so that hair made by expansion (whose guides need not be evenly spaced) is not reparameterised.
+    """
     if not isinstance(strands, Strands):
         raise ValidationError(f"needs fhm.Strands, got {type(strands).__name__}", attribute="strands")
     points = _check_int("points", points, 2)
     out = np.empty((strands.n_strands, points, 3), np.float64)
     _kernels.resample(np.ascontiguousarray(strands.flat_points), np.ascontiguousarray(strands.offsets, np.int64),
-                      points, out)
+                      points, bool(keep_exact), out)
     return out
 
 
