@@ -15,11 +15,8 @@ from pathlib import Path
 from . import __version__
 from .errors import FhmError, NotImplementedYet
 
-BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale")
+BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale", "fit")
 
-_NOT_BUILT = {
-    "fit": 9,
-}
 
 
 # --------------------------------------------------------------------------------------------
@@ -112,6 +109,12 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _cmd_fit(args) -> int:
+    from .fit import cli as fit_cli
+
+    return fit_cli.run(args)
+
+
 def _cmd_inspect(args) -> int:
     from .inspect import cli as inspect_cli
 
@@ -157,13 +160,6 @@ def _cmd_reproduce(args) -> int:
     path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet)
     _say(args, f"wrote {path}")
     return 0
-
-
-def _not_built(name: str):
-    def run(args) -> int:
-        raise NotImplementedYet(f"`fhm {name}` is not built yet (issue #{_NOT_BUILT[name]}); "
-                                "see README.md for what works today")
-    return run
 
 
 def _pick_frame(obj, frame: float | None, path: str):
@@ -312,11 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "converted from centimetres and USD by its metersPerUnit already")
     sp.add_argument("--z-up", action="store_true", help="the .hair file is Z-up: turn it to fhm's Y-up")
 
-    sp = cmd("fit", "fit bundles to measured hair", _not_built("fit"))
-    sp.add_argument("input", metavar="IN")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT")
-    sp.add_argument("--bundles", type=int, required=True, metavar="K")
-    sp.add_argument("--json", metavar="OUT")
+    from .fit.cli import add_arguments as add_fit_arguments
+
+    sp = cmd("fit", "fit bundles to measured hair (strands file, .hair, .tfx)", _cmd_fit)
+    add_fit_arguments(sp)
 
     sp = cmd("bench", "run benchmarks (each compared against a peer measured in the same run)", _cmd_bench)
     sp.add_argument("name", nargs="?", default="all", choices=(*BENCHMARKS, "all"))

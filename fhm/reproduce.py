@@ -129,7 +129,55 @@ def _scale(out: Path, quick: bool) -> str:
     ])
 
 
-SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings), ("scale", _scale))
+def _fitting(out: Path, quick: bool) -> str:
+    from benchmarks._common import write_json
+
+    from . import io
+    from .fit import study
+
+    data = Path(__file__).resolve().parents[1] / "tests" / "data" / "tressfx"  # the repository's real hair
+    names = ("tail", "back") if quick else ("tail", "back", "front_top", "side")
+    docs = []
+    for n in names:
+        path = data / f"ponytail_{n}.tfx"
+        if not path.exists():  # an installed package without the repository's test data
+            continue
+        docs.append(study.rate_distortion(io.load(path), name=f"ponytail_{n}"))
+    if not docs:
+        return "## Fitting real hair\n\nSkipped: the TressFX ponytails of tests/data are not present."
+    write_json({"benchmark": "fit-rate-distortion", "grooms": docs}, out / "fit.json")
+    study.plot(docs, out / "fit_rate_distortion.png")
+    paper_rows = []
+    for d in docs:
+        c = next(c for c in d["cases"] if c.get("paper_ratio"))
+        g = c["geometry"]
+        paper_rows.append(f"| {d['name']} | {d['strands']:,} | {c['bundles']} | {c['storage']['values_ratio']:.1f}x | "
+                          f"{g['relative_symmetric_mean']:.3f} | {g['relative_symmetric_p95']:.3f} | "
+                          f"{c.get('image', {}).get('ssim', float('nan')):.3f} |")
+    return "\n".join([
+        "## Fitting real hair: what the storage savings cost", "",
+        "Real third-party grooms (AMD TressFX ponytail guides, MIT licence) fitted into K bundles by "
+        "`fhm.fit.fit` (k-means on resampled strands, the guide a real member hair, thickness, randomness and "
+        "scalp direction estimated from the members), re-expanded with `fhm.generate.expand`, and compared with "
+        "the input: geometric error is the mean point-to-point distance from each input strand to its nearest "
+        "generated strand and back, relative to the mean strand length; image error is SSIM between renders "
+        "of input and reconstruction. Data: [fit.json](fit.json).", "",
+        "![error against storage](fit_rate_distortion.png)", "",
+        "At the paper's ratio (K = N / 44.5, 44.5 hairs per bundle as in Fig. 5):", "",
+        "| groom | strands | K | values saved | relative error mean | p95 | SSIM |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+        *paper_rows, "",
+        "Every K of the sweep:", "",
+        *[study.table(d) + "\n" for d in docs],
+        "The branches of the fractional model are rigid copies of their guide, so real hair whose strands "
+        "differ in shape within a bundle is reproduced only to about a tenth of its length at the paper's "
+        "ratio; hair that fhm generated itself comes back to about 0.5% (tests/test_fit.py).", "",
+        "Command: `fhm fit ponytail_back.tfx -o fitted.usda --bundles 12 --json fit.json`",
+    ])
+
+
+SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings), ("scale", _scale),
+            ("fitting", _fitting))
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True) -> Path:

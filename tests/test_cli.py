@@ -27,15 +27,6 @@ def test_help_works_for_each_subcommand(command, capsys):
     assert command in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv,issue", [
-    (["fit", "x.usda", "-o", "y.usda", "--bundles", "10"], 9),
-])
-def test_not_yet_built_commands_say_so_and_exit_2(argv, issue, capsys):
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert err.startswith(f"error: `fhm {argv[0]}` is not built yet (issue #{issue})")
-
-
 def test_usage_error_exits_2(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["groom", "--preset", "nonsense", "-o", "x.usda"])

@@ -21,7 +21,7 @@ def report(tmp_path_factory):
 @pytest.mark.slow
 def test_every_section_is_present(report):
     _, text = report
-    for heading in ("## Storage", "## Figures", "## Timings", "## Scale study"):
+    for heading in ("## Storage", "## Figures", "## Timings", "## Scale study", "## Fitting real hair"):
         assert heading in text
 
 
@@ -75,3 +75,13 @@ def test_fig9_gain_in_the_figures_is_the_library_constant():
 
     fig9 = [f for f in FIGURES if f.name.startswith("fig9")]
     assert len(fig9) == 2 and all(f"--randomness-gain {FIG9_RANDOMNESS_GAIN:g}" in f.command for f in fig9)
+
+
+@pytest.mark.slow
+def test_fitting_section_reports_the_paper_ratio_on_real_hair(report):
+    out, text = report
+    doc = json.loads((out / "fit.json").read_text())
+    assert {g["name"] for g in doc["grooms"]} >= {"ponytail_tail", "ponytail_back"}
+    for g in doc["grooms"]:
+        assert sum(c["paper_ratio"] for c in g["cases"]) == 1
+    assert "At the paper's ratio" in text and read_image(out / "fit_rate_distortion.png").ndim == 3
