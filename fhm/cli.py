@@ -157,7 +157,7 @@ def _cmd_bench(args) -> int:
 def _cmd_reproduce(args) -> int:
     from . import reproduce
 
-    path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet)
+    path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet, hair=args.hair)
     _say(args, f"wrote {path}")
     return 0
 
@@ -321,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = cmd("reproduce", "regenerate the paper's results as a report (reports/REPORT.md)", _cmd_reproduce)
     sp.add_argument("--out", default="reports", metavar="DIR", help="output directory (default: reports)")
     sp.add_argument("--quick", action="store_true", help="smaller studies, fewer repetitions")
+    sp.add_argument("--hair", action="append", default=[], metavar="FILE",
+                    help="also fit this hair file (.hair, .tfx, USD curves) in the fitting study; repeatable")
     return p
 
 

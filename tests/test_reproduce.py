@@ -2,6 +2,7 @@
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +15,12 @@ from fhm.render.image import read_image
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("reports")
-    assert main(["-q", "reproduce", "--quick", "--out", str(out)]) == 0
+    import fhm
+    from fhm.io.cyhair import write_hair
+
+    hair = write_hair(fhm.io.load(Path(__file__).parent / "data" / "tressfx" / "ponytail_tail.tfx"),
+                      tmp_path_factory.mktemp("hair") / "given.hair")  # "any .hair file given" (issue #9)
+    assert main(["-q", "reproduce", "--quick", "--out", str(out), "--hair", str(hair)]) == 0
     return out, (out / "REPORT.md").read_text()
 
 
@@ -81,7 +87,7 @@ def test_fig9_gain_in_the_figures_is_the_library_constant():
 def test_fitting_section_reports_the_paper_ratio_on_real_hair(report):
     out, text = report
     doc = json.loads((out / "fit.json").read_text())
-    assert {g["name"] for g in doc["grooms"]} >= {"ponytail_tail", "ponytail_back"}
+    assert {g["name"] for g in doc["grooms"]} >= {"ponytail_tail", "ponytail_back", "given.hair"}
     for g in doc["grooms"]:
         assert sum(c["paper_ratio"] for c in g["cases"]) == 1
     assert "At the paper's ratio" in text and read_image(out / "fit_rate_distortion.png").ndim == 3
