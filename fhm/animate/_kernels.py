@@ -44,6 +44,19 @@ def _project_out(q0, q1, q2, center, radii, inv_radii):
 
 
 @njit(**JIT)
+def _at_length(a0, a1, a2, q0, q1, q2, length):
+    """q moved along a -> q to distance ``length`` from a, and True; (a, False) when q coincides with a."""
+    r0 = q0 - a0
+    r1 = q1 - a1
+    r2 = q2 - a2
+    n = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if n > 0.0:
+        k = length / n
+        return a0 + r0 * k, a1 + r1 * k, a2 + r2 * k, True
+    return q0, q1, q2, False
+
+
+@njit(**JIT)
 def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
                 ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift):
     """All substeps of guides ``lo .. hi - 1`` (serial; each guide touches only its own rows).
@@ -111,16 +124,8 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
                 a1 = p[j, i, 1]
                 a2 = p[j, i, 2]
                 # 4a. follow the leader: put the point at the rest length from point i
-                r0 = q0 - a0
-                r1 = q1 - a1
-                r2 = q2 - a2
-                n = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-                if n > 0.0:
-                    k = L / n
-                    f0 = a0 + r0 * k
-                    f1 = a1 + r1 * k
-                    f2 = a2 + r2 * k
-                else:  # coincident points: fall back to the rest direction
+                f0, f1, f2, ok = _at_length(a0, a1, a2, q0, q1, q2, L)
+                if not ok:  # coincident points: fall back to the rest direction
                     k = L / seglen[b, i]
                     f0 = a0 + (rest[b, i + 1, 0] - rest[b, i, 0]) * k
                     f1 = a1 + (rest[b, i + 1, 1] - rest[b, i, 1]) * k
@@ -132,15 +137,7 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
                 if collide and _collides(f0, f1, f2, center, inv_radii):
                     for _ in range(collide_iterations):
                         f0, f1, f2 = _project_out(f0, f1, f2, center, radii, inv_radii)
-                        r0 = f0 - a0
-                        r1 = f1 - a1
-                        r2 = f2 - a2
-                        n = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-                        if n > 0.0:
-                            k = L / n
-                            f0 = a0 + r0 * k
-                            f1 = a1 + r1 * k
-                            f2 = a2 + r2 * k
+                        f0, f1, f2, _ = _at_length(a0, a1, a2, f0, f1, f2, L)
                         if not _collides(f0, f1, f2, center, inv_radii):
                             break
                     if _collides(f0, f1, f2, center, inv_radii):

@@ -98,18 +98,22 @@ def _branch_index(branch_count, bundles):
     return b, k, local
 
 
-def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
-                  ellipsoid, center, radii, collide, out):
-    """NumPy twin of :func:`fhm.generate._kernels.expand_object` (same arguments, fills ``out``)."""
+def _branch_chunks(guides, branch_count, bundles, hair_offsets, seed, out):
+    """Per chunk of bundles: copy the guides into ``out``, then yield (base, b, local, state) of its branches."""
     for lo, hi in _chunks(branch_count, bundles):
         sel = bundles[lo:hi]
         base = hair_offsets[lo]
         guide_rows = base + np.concatenate([[0], np.cumsum(branch_count[sel][:-1] + 1)]).astype(np.int64)
         out[guide_rows] = guides[sel]
         b, k, local = _branch_index(branch_count, sel)
-        if len(b) == 0:
-            continue
-        state = branch_state(seed, b, k)
+        if len(b):
+            yield base, b, local, branch_state(seed, b, k)
+
+
+def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
+                  ellipsoid, center, radii, collide, out):
+    """NumPy twin of :func:`fhm.generate._kernels.expand_object` (same arguments, fills ``out``)."""
+    for base, b, local, state in _branch_chunks(guides, branch_count, bundles, hair_offsets, seed, out):
         w = np.stack([truncated_normal(state, STREAM_ROTATION + i) for i in range(3)], axis=1)
         w *= randomness[b][:, None]
         rot = rotation_matrices(w)
@@ -138,15 +142,7 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
 def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
                   hair_offsets, seed, basis, focal, cx, cy, out):
     """NumPy twin of :func:`fhm.generate._kernels.expand_screen` (same arguments, fills ``out``)."""
-    for lo, hi in _chunks(branch_count, bundles):
-        sel = bundles[lo:hi]
-        base = hair_offsets[lo]
-        guide_rows = base + np.concatenate([[0], np.cumsum(branch_count[sel][:-1] + 1)]).astype(np.int64)
-        out[guide_rows] = guides[sel]
-        b, k, local = _branch_index(branch_count, sel)
-        if len(b) == 0:
-            continue
-        state = branch_state(seed, b, k)
+    for base, b, local, state in _branch_chunks(guides, branch_count, bundles, hair_offsets, seed, out):
         theta = randomness[b] * truncated_normal(state, STREAM_ROTATION)
         ct, st = np.cos(theta)[:, None], np.sin(theta)[:, None]
         za = truncated_normal(state, STREAM_TRANSLATION)[:, None]
