@@ -93,6 +93,10 @@ def _cmd_render(args) -> int:
 
     if args.size < 1 or args.size > 16384:
         raise FhmError(f"--size must be in [1, 16384], got {args.size}")
+    if args.frames is not None:
+        return _render_frames(args)
+    if args.workers is not None or args.scheduler is not None:
+        raise FhmError("--workers and --scheduler render a frame range: give --frames too")
     obj = _pick_frame(fhm.io.load(args.input), args.frame, args.input)
     camera = args.camera
     if camera == "auto":
@@ -125,6 +129,39 @@ def _cmd_export(args) -> int:
     from usd_exporters import cli as export_cli
 
     return export_cli.run(args)
+
+
+def _render_frames(args) -> int:
+    """``fhm render IN --frames A-B -o frames/name.####.png``: one Dask task per frame."""
+    from tqdm import tqdm
+
+    from . import farm
+    from . import io as fhm_io
+
+    if args.frame is not None:
+        raise FhmError("give --frame (one image) or --frames (a range), not both")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise FhmError(f"--workers must be in [1, 1024], got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise FhmError("--workers starts a local cluster; --scheduler uses a running one: give one of them")
+    frames = farm.parse_frames(args.frames)
+    farm.frame_path(args.output, frames[0])  # checks the pattern before any work
+    obj_kind = fhm_io.load(args.input)  # bad input fails here, with the file named
+    from fhm.model import Animation
+
+    if isinstance(obj_kind, Animation):
+        bad = [f for f in frames if f not in set(obj_kind.time_codes.tolist())]
+        if bad:
+            raise FhmError(f"frame {bad[0]:g} is not in the animation (time codes {obj_kind.time_codes[0]:g}-"
+                           f"{obj_kind.time_codes[-1]:g})", file=args.input)
+    with tqdm(total=len(frames), desc="frames", unit="frame", disable=args.quiet or None) as bar:
+        outs = farm.render_frames(args.input, frames, args.output, workers=args.workers, scheduler=args.scheduler,
+                                  overwrite=args.overwrite, progress=lambda done, total: bar.update(done - bar.n),
+                                  size=args.size, aa=not args.no_aa, space=args.space,
+                                  guides_only=args.guides_only, camera="paper" if args.camera == "auto"
+                                  else args.camera)
+    _say(args, f"wrote {len(outs)} frames: {outs[0]} .. {outs[-1]}")
+    return 0
 
 
 def _cmd_bench(args) -> int:
@@ -272,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
                                          "side, back, three-quarter, top: other views of the paper head; auto picks "
                                          "fig1 for a single headless bundle, else paper")
     sp.add_argument("--frame", type=float, help="time code of an animation file to render (default: its first)")
+    sp.add_argument("--frames", metavar="A-B", help="render a frame range (1-240, 1,5,10-20) on a Dask cluster; "
+                                                    "-o is then a pattern like frames/hair.####.png")
+    sp.add_argument("--workers", type=int, metavar="N", help="with --frames: local cluster of N processes "
+                                                             "(default: one per core)")
+    sp.add_argument("--scheduler", metavar="ADDRESS", help="with --frames: a running dask scheduler, tcp://host:port")
+    sp.add_argument("--overwrite", action="store_true", help="with --frames: re-render frames that exist")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
 

@@ -1,0 +1,132 @@
+"""Render farms: animation frames as tasks on a Dask (dask.distributed) cluster.
+
+``render_frames(path, frames, pattern)`` renders each frame of an animation file (or of a static
+groom/strands file) as one task. Work ships as the file path plus parameters - every worker
+reads the USD file itself (once per process) - and every worker writes its frame atomically
+(temp file + rename), so a task that is retried after a worker dies, or runs twice, leaves one
+complete file per frame, never a half-written one. Frames whose file already exists are skipped
+unless ``overwrite``.
+
+Clusters: ``scheduler="tcp://host:port"`` uses a running scheduler (``dask-scheduler`` plus
+``dask-worker`` processes, see the README); otherwise a ``LocalCluster`` of ``workers`` processes
+(one thread each: the numba kernels use the threads of their process) is started for the call.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import re
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from .errors import FhmError
+
+FRAME_TOKEN = re.compile(r"#+")
+
+
+def parse_frames(text: str) -> list[float]:
+    """``"1-240"``, ``"1,5,10-20"`` or ``"12"`` -> the frame numbers, in order, without repeats."""
+    frames: list[float] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(-?\d+)(?:-(-?\d+))?", part)
+        if not m:
+            raise FhmError(f"--frames takes numbers and ranges like 1-240 or 1,5,10-20, got {text!r}")
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) is not None else lo
+        if hi < lo:
+            raise FhmError(f"--frames range {part!r} runs backwards")
+        if hi - lo > 1_000_000:
+            raise FhmError(f"--frames range {part!r} is absurdly long")
+        frames += [float(f) for f in range(lo, hi + 1) if float(f) not in frames]
+    return frames
+
+
+def frame_path(pattern: str | os.PathLike, frame: float) -> Path:
+    """``frames/hair.####.png`` with frame 7 -> ``frames/hair.0007.png`` (the run of # sets the padding)."""
+    pattern = str(pattern)
+    tokens = FRAME_TOKEN.findall(pattern)
+    if len(tokens) != 1:
+        raise FhmError(f"the output pattern needs exactly one run of # for the frame number, got {pattern!r}")
+    width = len(tokens[0])
+    return Path(FRAME_TOKEN.sub(f"{int(frame):0{width}d}", pattern))
+
+
+@functools.lru_cache(maxsize=4)
+def _load(path: str, mtime_ns: int):
+    from . import io
+
+    return io.load(path)
+
+
+def render_frame(path: str, frame: float | None, out: str, options: dict) -> str:
+    """Render one frame of ``path`` to ``out`` (the task a worker runs); returns ``out``."""
+    from . import render as R
+    from .model import Animation
+
+    obj = _load(str(path), os.stat(path).st_mtime_ns)
+    if isinstance(obj, Animation):
+        obj = obj.frame_at_time(frame)
+    cam = R.Camera.named(options.get("camera", "paper"))
+    size = int(options.get("size", 512))
+    img = R.render(obj, camera=cam, width=size, height=size, aa=options.get("aa", True),
+                   space=options.get("space", "screen"), guides_only=options.get("guides_only", False))
+    R.write_image(img, out)
+    return out
+
+
+def render_frames(path: str | os.PathLike, frames: Iterable[float], pattern: str | os.PathLike, *,
+                  workers: int | None = None, scheduler: str | None = None, overwrite: bool = False,
+                  retries: int = 3, progress: Callable[[int, int], None] | None = None,
+                  **options) -> list[Path]:
+    """Render ``frames`` of ``path`` to files named by ``pattern`` on a Dask cluster.
+
+    Parameters
+    ----------
+    path : an animation (or groom/strands) file every worker can read at the same path
+    frames : time codes to render
+    pattern : output path with one run of ``#`` for the zero-padded frame number
+    workers : processes of the LocalCluster started when there is no ``scheduler`` (default: cores)
+    scheduler : address of a running dask scheduler (``tcp://host:port``)
+    overwrite : render frames whose file already exists (default: skip them)
+    retries : how often Dask retries a failed frame
+    progress : called with (done, total) as frames finish
+    options : size, aa, space, guides_only, camera (see ``fhm render``)
+
+    Returns the paths of all requested frames (rendered now or already there).
+    """
+    from distributed import Client, LocalCluster, as_completed
+
+    path = str(Path(path).resolve())
+    if not os.path.isfile(path):
+        raise FhmError("no such file", file=path)
+    frames = list(frames)
+    outs = [frame_path(pattern, f).resolve() for f in frames]
+    if len(set(outs)) != len(outs):
+        raise FhmError(f"the pattern {str(pattern)!r} gives two frames the same file name")
+    for o in {o.parent for o in outs}:
+        o.mkdir(parents=True, exist_ok=True)
+    todo = [(f, o) for f, o in zip(frames, outs) if overwrite or not o.exists()]
+    if progress:
+        progress(len(frames) - len(todo), len(frames))
+    if not todo:
+        return outs
+    cluster = None
+    if scheduler is None:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        with Client(scheduler or cluster) as client:
+            futures = [client.submit(render_frame, path, f, str(o), options, key=f"fhm-frame-{o.name}-{f:g}",
+                                     retries=retries, pure=False) for f, o in todo]
+            done = len(frames) - len(todo)
+            for future in as_completed(futures):
+                future.result()  # re-raises a frame's error here, with its message
+                done += 1
+                if progress:
+                    progress(done, len(frames))
+    finally:
+        if cluster is not None:
+            cluster.close()
+    return outs

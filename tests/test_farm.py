@@ -1,0 +1,88 @@
+"""Frames as tasks on a real Dask cluster (issue #10): same pixels as one process, survives a killed worker."""
+
+import os
+import signal
+
+import numpy as np
+import pytest
+
+import fhm
+import fhm.animate
+from fhm import farm
+from fhm.cli import main
+from fhm.errors import FhmError
+from fhm.render.image import read_image
+
+
+def test_parse_frames_and_patterns():
+    assert farm.parse_frames("1-4") == [1.0, 2.0, 3.0, 4.0]
+    assert farm.parse_frames("1,5,3-4,5") == [1.0, 5.0, 3.0, 4.0]
+    assert farm.frame_path("out/hair.####.png", 7).as_posix() == "out/hair.0007.png"
+    assert farm.frame_path("f#.exr", 12).as_posix() == "f12.exr"
+    for bad in ("1-", "a", "5-1", ""):
+        with pytest.raises(FhmError):
+            farm.parse_frames(bad)
+    for bad in ("hair.png", "a##b##.png"):
+        with pytest.raises(FhmError, match="one run of #"):
+            farm.frame_path(bad, 1)
+
+
+@pytest.fixture(scope="module")
+def anim_file(tmp_path_factory):
+    anim = fhm.animate.simulate(fhm.generate.fig1("f"), frames=12, start_frame=0.0)
+    return fhm.io.save(anim, tmp_path_factory.mktemp("anim") / "wind.usdc")
+
+
+def _reference(anim_file, frame, tmp_path):
+    out = tmp_path / f"ref{frame:g}.png"
+    farm.render_frame(str(anim_file), frame, str(out), {"size": 96, "camera": "fig1"})
+    return read_image(out)
+
+
+@pytest.mark.slow
+def test_cluster_frames_equal_single_process_renders(anim_file, tmp_path):
+    frames = [0.0, 3.0, 7.0, 11.0]
+    outs = farm.render_frames(anim_file, frames, tmp_path / "c" / "h.####.png", workers=2, size=96, camera="fig1")
+    assert [p.name for p in outs] == ["h.0000.png", "h.0003.png", "h.0007.png", "h.0011.png"]
+    for f, p in zip(frames, outs):
+        np.testing.assert_array_equal(read_image(p), _reference(anim_file, f, tmp_path))  # bit for bit
+    first = outs[0].stat().st_mtime_ns
+    farm.render_frames(anim_file, frames, tmp_path / "c" / "h.####.png", workers=1, size=96, camera="fig1")
+    assert outs[0].stat().st_mtime_ns == first  # existing frames are skipped...
+    farm.render_frames(anim_file, frames[:1], tmp_path / "c" / "h.####.png", workers=1, size=96, camera="fig1",
+                       overwrite=True)
+    assert outs[0].stat().st_mtime_ns != first  # ...unless overwrite
+
+
+@pytest.mark.slow
+def test_a_killed_worker_still_yields_every_frame_exactly_once(anim_file, tmp_path):
+    from distributed import Client, LocalCluster
+
+    frames = [float(f) for f in range(12)]
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+        killed = []
+
+        def kill_one(done, total):
+            if done >= 2 and not killed:  # mid-run: frames are still queued or running
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+
+        outs = farm.render_frames(anim_file, frames, tmp_path / "k" / "h.##.png", scheduler=cluster.scheduler_address,
+                                  progress=kill_one, size=96, camera="fig1")
+    assert killed
+    names = sorted(p.name for p in (tmp_path / "k").iterdir())
+    assert names == [f"h.{f:02d}.png" for f in range(12)]  # every frame, once, no temp files left
+    for f, p in zip(frames, outs):
+        np.testing.assert_array_equal(read_image(p), _reference(anim_file, f, tmp_path))
+
+
+def test_cli_frame_range_errors(anim_file, tmp_path, capsys):
+    assert main(["render", str(anim_file), "--frames", "0-20", "-o", str(tmp_path / "h.####.png")]) == 2
+    assert "frame 12 is not in the animation" in capsys.readouterr().err
+    assert main(["render", str(anim_file), "--frames", "0-2", "-o", str(tmp_path / "h.png")]) == 2
+    assert "one run of #" in capsys.readouterr().err
+    assert main(["render", str(anim_file), "-o", str(tmp_path / "x.png"), "--workers", "2"]) == 2
+    assert "give --frames too" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
