@@ -32,7 +32,7 @@ FULL = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
 QUICK = (1_000, 10_000, 100_000)
 
 
-def run(*, quick: bool = False, sizes=None, max_baseline: int | None = None) -> dict:
+def run(*, quick: bool = False, sizes=None, max_baseline: int | None = None, workers=None) -> dict:
     import fhm
     from fhm.render import Camera, render
 
@@ -63,7 +63,44 @@ def run(*, quick: bool = False, sizes=None, max_baseline: int | None = None) -> 
                 s_path.unlink()
             g_path.unlink()
             cases.append(case)
+    if workers:
+        cases += farm_cases(list(workers), quick=quick)
     return result("scale", cases, slopes=slopes(cases))
+
+
+def farm_cases(workers: list[int], *, frames: int = 24, size: int = 256, quick: bool = False) -> list[dict]:
+    """Frames per second rendering an animation of the paper head: Dask workers vs one process.
+
+    The peer is the single-process loop over the same frames (each frame rendered and written
+    with :func:`fhm.farm.render_frame`, what a worker does), measured in the same run; the
+    cluster time includes starting the LocalCluster, as a user pays it.
+    """
+    import time
+
+    import fhm
+    from fhm import farm
+
+    frames = 8 if quick else frames
+    with tempfile.TemporaryDirectory(prefix="fhm-farm-") as tmp:
+        anim = fhm.animate.simulate(fhm.generate.paper(seed=0), frames=frames, start_frame=0.0)
+        path = fhm.io.save(anim, Path(tmp) / "anim.usdc")
+        options = {"size": size}
+        farm.render_frame(str(path), 0.0, str(Path(tmp) / "warm.png"), options)  # JIT warm-up
+        t = time.perf_counter()
+        for f in anim.time_codes:
+            farm.render_frame(str(path), float(f), str(Path(tmp) / f"loop{int(f)}.png"), options)
+        loop = time.perf_counter() - t
+        cases = []
+        for w in workers:
+            t = time.perf_counter()
+            farm.render_frames(path, anim.time_codes.tolist(), Path(tmp) / f"w{w}" / "f.####.png", workers=w,
+                               size=size)
+            took = time.perf_counter() - t
+            cases.append({"name": f"farm/{w}-workers", "median_s": took, "runs": 1, "frames": frames,
+                          "frames_per_s": frames / took, "peer": "single-process loop",
+                          "peer_median_s": loop, "peer_frames_per_s": frames / loop, "ratio": loop / took,
+                          "note": f"{frames} frames of the paper head at {size}x{size}, cluster start-up included"})
+    return cases
 
 
 def slopes(cases: list[dict], *, min_hairs: int = 10_000) -> dict:
@@ -80,11 +117,16 @@ def slopes(cases: list[dict], *, min_hairs: int = 10_000) -> dict:
 def table(doc: dict) -> str:
     rows = ["| hairs | bundles | generate (s) | render (s) | render baseline (s) | groom .usdc (bytes) | "
             "baseline .usdc (bytes) | values groom / baseline |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for c in doc["cases"]:
+    for c in [c for c in doc["cases"] if "hairs" in c]:
         base_r = f"{c['render_strands_s']:.3f}" if "render_strands_s" in c else "-"
         base_b = f"{c['bytes_strands']:,}" if "bytes_strands" in c else "-"
         rows.append(f"| {c['hairs']:,} | {c['bundles']:,} | {c['generate_s']:.4f} | {c['render_s']:.3f} | {base_r} | "
                     f"{c['bytes_groom']:,} | {base_b} | {c['values_groom']:,} / {c['values_strands']:,} |")
+    farm_rows = [c for c in doc["cases"] if c["name"].startswith("farm/")]
+    if farm_rows:
+        rows += ["", "| frames on Dask | frames/s | single-process loop frames/s | ratio |", "|---|---:|---:|---:|"]
+        rows += [f"| {c['name']} ({c['frames']} frames) | {c['frames_per_s']:.2f} | {c['peer_frames_per_s']:.2f} | "
+                 f"{c['ratio']:.2f}x |" for c in farm_rows]
     s = doc.get("slopes", {})
     if s:
         rows.append("\nlog-log slopes (N >= 10^4): " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()))
@@ -98,7 +140,7 @@ def plot(doc: dict, path: str | os.PathLike) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cases = doc["cases"]
+    cases = [c for c in doc["cases"] if "hairs" in c]
     fig, (ax_t, ax_b) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
     s = doc.get("slopes", {})
     for ax, keys, ylabel in ((ax_t, (("generate_s", "expand (generate)"), ("render_s", "render groom 512^2"),
@@ -126,9 +168,24 @@ def plot(doc: dict, path: str | os.PathLike) -> Path:
     return path
 
 
+def _workers(text: str | None) -> list[int] | None:
+    if not text:
+        return None
+    try:
+        workers = [int(w) for w in text.split(",")]
+    except ValueError:
+        workers = []
+    if not workers or min(workers) < 1:
+        from fhm.errors import FhmError
+
+        raise FhmError(f"--workers takes worker counts like 1,2, got {text!r}")
+    return workers
+
+
 def main(argv=None) -> None:
-    bench_main("scale", __doc__, lambda a: run(quick=a.quick), table, argv,
-               options=(QUICK_FLAG, (("--plot",), {"metavar": "PNG", "help": "also draw the log-log plots"})),
+    bench_main("scale", __doc__, lambda a: run(quick=a.quick, workers=_workers(a.workers)), table, argv,
+               options=(QUICK_FLAG, (("--plot",), {"metavar": "PNG", "help": "also draw the log-log plots"}),
+                        (("--workers",), {"metavar": "N,M", "help": "also time frames on Dask with these workers"})),
                after=lambda doc, a: a.plot and plot(doc, a.plot))
 
 if __name__ == "__main__":

@@ -176,7 +176,14 @@ def _cmd_bench(args) -> int:
             if args.name == "all":
                 continue
             raise NotImplementedYet(f"`fhm bench {name}` is not built yet") from None
-        doc = module.run(**({"quick": True} if args.quick and "quick" in module.run.__code__.co_varnames else {}))
+        kwargs = {"quick": True} if args.quick and "quick" in module.run.__code__.co_varnames else {}
+        if args.workers:
+            if "workers" not in module.run.__code__.co_varnames:
+                raise FhmError(f"--workers applies to `fhm bench scale`, not `{name}`")
+            from benchmarks.scale import _workers
+
+            kwargs["workers"] = _workers(args.workers)
+        doc = module.run(**kwargs)
         docs.append(doc)
         print(f"## {name}")
         from benchmarks._common import generic_table
@@ -360,6 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("name", nargs="?", default="all", choices=(*BENCHMARKS, "all"))
     sp.add_argument("--json", metavar="OUT", help="write the result as JSON (DESIGN.md's shape)")
     sp.add_argument("--quick", action="store_true", help="smaller cases, fewer repetitions")
+    sp.add_argument("--workers", metavar="N,M", help="scale: also time rendering frames on Dask with these worker "
+                                                     "counts against the single-process loop")
 
     sp = cmd("reproduce", "regenerate the paper's results as a report (reports/REPORT.md)", _cmd_reproduce)
     sp.add_argument("--out", default="reports", metavar="DIR", help="output directory (default: reports)")
