@@ -32,40 +32,48 @@ FULL = (1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
 QUICK = (1_000, 10_000, 100_000)
 
 
-def run(*, quick: bool = False, sizes=None, max_baseline: int | None = None, workers=None) -> dict:
-    import fhm
-    from fhm.render import Camera, render
+def run(*, quick: bool = False, sizes=None, max_baseline: int | None = None, workers=None,
+        scheduler: str | None = None) -> dict:
+    """The scale study (see the module notes); ``workers`` adds the Dask frame-rate cases.
+
+    ``scheduler`` (a running dask scheduler's address) runs each size as one task on the cluster:
+    each time is then measured on the worker that ran it.
+    """
+    from fhm import farm
 
     sizes = tuple(sizes or (QUICK if quick else FULL))
     max_baseline = max_baseline or (100_000 if quick else 300_000)
     runs = 2 if quick else 3
-    cam = Camera.paper()
-    cases = []
-    with tempfile.TemporaryDirectory(prefix="fhm-scale-") as tmp:
-        for n in sizes:
-            groom = fhm.generate.paper(seed=0, hairs=n, bundles=min(1722, n))
-            gen, _ = timeit(lambda g=groom: fhm.generate.expand(g, space="object"), runs=runs)
-            ren, _ = timeit(lambda g=groom: render(g, camera=cam, width=512, height=512), runs=runs)
-            g_path = Path(tmp) / f"g{n}.usdc"
-            fhm.io.save(groom, g_path)
-            case = {"name": f"hairs-{n}", "hairs": groom.total_hairs, "bundles": groom.n_bundles,
-                    "generate_s": gen, "render_s": ren, "median_s": ren, "runs": runs,
-                    "bytes_groom": os.path.getsize(g_path), "values_groom": groom.storage_values,
-                    "values_strands": groom.total_hairs * groom.points_per_guide * 3}
-            if n <= max_baseline:
-                strands = fhm.generate.expand(groom, space="object")
-                s_path = Path(tmp) / f"s{n}.usdc"
-                fhm.io.save(strands, s_path)
-                case["bytes_strands"] = os.path.getsize(s_path)
-                case["render_strands_s"], _ = timeit(lambda s=strands: render(s, camera=cam, width=512, height=512),
-                                                     runs=runs)
-                del strands
-                s_path.unlink()
-            g_path.unlink()
-            cases.append(case)
+    cases = farm.map_tasks(scale_case, [(n, runs, max_baseline) for n in sizes], scheduler=scheduler)
     if workers:
         cases += farm_cases(list(workers), quick=quick)
     return result("scale", cases, slopes=slopes(cases))
+
+
+def scale_case(n: int, runs: int, max_baseline: int) -> dict:
+    """One point of the study: the paper head with ``n`` hairs (a task of its own on a cluster)."""
+    import fhm
+    from fhm.render import Camera, render
+
+    cam = Camera.paper()
+    with tempfile.TemporaryDirectory(prefix="fhm-scale-") as tmp:
+        groom = fhm.generate.paper(seed=0, hairs=n, bundles=min(1722, n))
+        gen, _ = timeit(lambda: fhm.generate.expand(groom, space="object"), runs=runs)
+        ren, _ = timeit(lambda: render(groom, camera=cam, width=512, height=512), runs=runs)
+        g_path = Path(tmp) / f"g{n}.usdc"
+        fhm.io.save(groom, g_path)
+        case = {"name": f"hairs-{n}", "hairs": groom.total_hairs, "bundles": groom.n_bundles,
+                "generate_s": gen, "render_s": ren, "median_s": ren, "runs": runs,
+                "bytes_groom": os.path.getsize(g_path), "values_groom": groom.storage_values,
+                "values_strands": groom.total_hairs * groom.points_per_guide * 3}
+        if n <= max_baseline:
+            strands = fhm.generate.expand(groom, space="object")
+            s_path = Path(tmp) / f"s{n}.usdc"
+            fhm.io.save(strands, s_path)
+            case["bytes_strands"] = os.path.getsize(s_path)
+            case["render_strands_s"], _ = timeit(lambda: render(strands, camera=cam, width=512, height=512),
+                                                 runs=runs)
+    return case
 
 
 def farm_cases(workers: list[int], *, frames: int = 24, size: int = 256, quick: bool = False) -> list[dict]:

@@ -201,7 +201,8 @@ def _cmd_bench(args) -> int:
 def _cmd_reproduce(args) -> int:
     from . import reproduce
 
-    path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet, hair=args.hair)
+    path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet, hair=args.hair,
+                         scheduler=args.scheduler)
     _say(args, f"wrote {path}")
     return 0
 
@@ -375,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quick", action="store_true", help="smaller studies, fewer repetitions")
     sp.add_argument("--hair", action="append", default=[], metavar="FILE",
                     help="also fit this hair file (.hair, .tfx, USD curves) in the fitting study; repeatable")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run the scale study and the fitting sweep on this dask scheduler (tcp://host:port)")
     return p
 
 

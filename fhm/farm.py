@@ -130,3 +130,25 @@ def render_frames(path: str | os.PathLike, frames: Iterable[float], pattern: str
         if cluster is not None:
             cluster.close()
     return outs
+
+
+def map_tasks(fn: Callable, args: list[tuple], *, scheduler: str | None = None, workers: int | None = None,
+              retries: int = 3) -> list:
+    """``[fn(*a) for a in args]``, as Dask tasks when a ``scheduler`` address or ``workers`` is given.
+
+    Without either, the calls run here, one after the other. Results come back in the order of
+    ``args``; a task's error is raised here.
+    """
+    if scheduler is None and workers is None:
+        return [fn(*a) for a in args]
+    from distributed import Client, LocalCluster
+
+    cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                 dashboard_address=None)
+    try:
+        with Client(scheduler or cluster) as client:
+            futures = [client.submit(fn, *a, retries=retries, pure=False) for a in args]
+            return client.gather(futures)
+    finally:
+        if cluster is not None:
+            cluster.close()

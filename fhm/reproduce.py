@@ -107,7 +107,7 @@ def _scale(out: Path, quick: bool) -> str:
     from benchmarks import scale
     from benchmarks._common import write_json
 
-    doc = scale.run(quick=quick)
+    doc = scale.run(quick=quick, scheduler=SCHEDULER[0])
     write_json(doc, out / "scale.json")
     scale.plot(doc, out / "scale.png")
     sl = doc["slopes"]
@@ -129,26 +129,33 @@ def _scale(out: Path, quick: bool) -> str:
     ])
 
 
+SCHEDULER: list[str | None] = [None]
+"""Address of the dask scheduler the scale and fitting sweeps run on (``fhm reproduce --scheduler``)."""
+
 EXTRA_HAIR: list[Path] = []
 """More hair files (.hair, .tfx, USD curves) for the fitting study: ``fhm reproduce --hair FILE``."""
+
+
+def _fit_study(path: str, name: str) -> dict:
+    """The rate-distortion study of one hair file (a task of its own on a cluster)."""
+    from . import io
+    from .fit import study
+
+    return study.rate_distortion(io.load(path), name=name)
 
 
 def _fitting(out: Path, quick: bool) -> str:
     from benchmarks._common import write_json
 
-    from . import io
+    from . import farm
     from .fit import study
 
     data = Path(__file__).resolve().parents[1] / "tests" / "data" / "tressfx"  # the repository's real hair
     names = ("tail", "back") if quick else ("tail", "back", "front_top", "side")
-    docs = []
-    for n in names:
-        path = data / f"ponytail_{n}.tfx"
-        if not path.exists():  # an installed package without the repository's test data
-            continue
-        docs.append(study.rate_distortion(io.load(path), name=f"ponytail_{n}"))
-    for path in EXTRA_HAIR:
-        docs.append(study.rate_distortion(io.load(path), name=Path(path).name))
+    jobs = [(str(data / f"ponytail_{n}.tfx"), f"ponytail_{n}") for n in names
+            if (data / f"ponytail_{n}.tfx").exists()]  # an installed package may lack the repository's data
+    jobs += [(str(p), Path(p).name) for p in EXTRA_HAIR]
+    docs = farm.map_tasks(_fit_study, jobs, scheduler=SCHEDULER[0])
     if not docs:
         return "## Fitting real hair\n\nSkipped: the TressFX ponytails of tests/data are not present."
     write_json({"benchmark": "fit-rate-distortion", "grooms": docs}, out / "fit.json")
@@ -186,11 +193,12 @@ SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings),
             ("fitting", _fitting))
 
 
-def run(out: Path, *, quick: bool = False, progress: bool = True, hair=()) -> Path:
+def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), scheduler: str | None = None) -> Path:
     """Regenerate the report in ``out``; returns the path of REPORT.md.
 
     ``hair``: more hair files (cyHair .hair, TressFX .tfx, USD curves) for the fitting study,
-    besides the repository's TressFX ponytails.
+    besides the repository's TressFX ponytails. ``scheduler``: a running dask scheduler's address;
+    the scale study and the fitting sweep then run there, one task per size and per hair file.
     """
     from .errors import FhmError
     from .io import load
@@ -203,6 +211,7 @@ def run(out: Path, *, quick: bool = False, progress: bool = True, hair=()) -> Pa
             raise FhmError("is not hair strands (a groom or animation): nothing to fit", file=str(path))
         extra.append(Path(path))
     EXTRA_HAIR[:] = extra
+    SCHEDULER[0] = scheduler
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     parts = [

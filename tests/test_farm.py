@@ -86,3 +86,22 @@ def test_cli_frame_range_errors(anim_file, tmp_path, capsys):
     assert main(["render", str(anim_file), "-o", str(tmp_path / "x.png"), "--workers", "2"]) == 2
     assert "give --frames too" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_sweeps_run_as_tasks_on_a_running_scheduler():
+    from distributed import LocalCluster
+
+    from benchmarks import scale
+    from fhm import reproduce
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        assert farm.map_tasks(pow, [(2, 3), (3, 2), (5, 1)], scheduler=address) == [8, 9, 5]  # in order
+        doc = scale.run(sizes=(1000, 2000), max_baseline=1000, scheduler=address)
+        assert [c["hairs"] for c in doc["cases"]] == [1000, 2000]
+        assert "bytes_strands" in doc["cases"][0] and "bytes_strands" not in doc["cases"][1]
+        tail = reproduce.Path(__file__).parent / "data" / "tressfx" / "ponytail_tail.tfx"
+        (fit_doc,) = farm.map_tasks(reproduce._fit_study, [(str(tail), "tail")], scheduler=address)
+        assert fit_doc["name"] == "tail" and fit_doc["strands"] == 255
+    assert farm.map_tasks(pow, [(2, 2)]) == [4]  # no cluster: plain calls
