@@ -95,8 +95,20 @@ def _cmd_render(args) -> int:
         raise FhmError(f"--size must be in [1, 16384], got {args.size}")
     if args.frames is not None:
         return _render_frames(args)
+    if args.tiles is not None:
+        from . import farm
+
+        if args.workers is not None and args.scheduler is not None:
+            raise FhmError("--workers starts a local cluster; --scheduler uses a running one: give one of them")
+        fhm.io.load(args.input)  # bad input fails here, with the file named
+        out = farm.render_tiled(args.input, args.output, size=args.size, tiles=args.tiles, frame=args.frame,
+                                workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler,
+                                aa=not args.no_aa, space=args.space, guides_only=args.guides_only,
+                                camera="paper" if args.camera == "auto" else args.camera)
+        _say(args, f"wrote {out}: {args.size}x{args.size} from {args.tiles}x{args.tiles} tiles")
+        return 0
     if args.workers is not None or args.scheduler is not None:
-        raise FhmError("--workers and --scheduler render a frame range: give --frames too")
+        raise FhmError("--workers and --scheduler render a frame range (--frames) or tiles (--tiles)")
     obj = _pick_frame(fhm.io.load(args.input), args.frame, args.input)
     camera = args.camera
     if camera == "auto":
@@ -323,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                              "(default: one per core)")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="with --frames: a running dask scheduler, tcp://host:port")
     sp.add_argument("--overwrite", action="store_true", help="with --frames: re-render frames that exist")
+    sp.add_argument("--tiles", type=int, metavar="T", help="render one huge frame as T x T tiles, one Dask task each")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
 

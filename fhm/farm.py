@@ -152,3 +152,42 @@ def map_tasks(fn: Callable, args: list[tuple], *, scheduler: str | None = None, 
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def render_tile(path: str, frame: float | None, x0: int, y0: int, w: int, h: int, size: int, options: dict):
+    """The (h, w, 4) float32 tile at (x0, y0) of the ``size`` x ``size`` render of ``path`` (a task)."""
+    from . import render as R
+    from .model import Animation
+
+    obj = _load(str(path), os.stat(path).st_mtime_ns)
+    if isinstance(obj, Animation):
+        obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
+    cam = R.Camera.named(options.get("camera", "paper"), size, size).tile(x0, y0, w, h)
+    return R.render(obj, camera=cam, width=w, height=h, aa=options.get("aa", True),
+                    space=options.get("space", "screen"), guides_only=options.get("guides_only", False))
+
+
+def render_tiled(path: str | os.PathLike, out: str | os.PathLike, *, size: int, tiles: int, frame: float | None = None,
+                 workers: int | None = None, scheduler: str | None = None, **options) -> Path:
+    """One huge frame as ``tiles`` x ``tiles`` Dask tasks, stitched and written atomically to ``out``.
+
+    Each tile is rendered with :meth:`fhm.render.Camera.tile` of the full view, so the stitched image
+    is the full render (screen-space branches are made in the full image's pixel frame).
+    """
+    import numpy as np
+
+    from .render import write_image
+
+    path = str(Path(path).resolve())
+    if not os.path.isfile(path):
+        raise FhmError("no such file", file=path)
+    if not 1 <= tiles <= min(size, 64):
+        raise FhmError(f"--tiles must be in [1, {min(size, 64)}], got {tiles}")
+    edges = [round(i * size / tiles) for i in range(tiles + 1)]
+    jobs = [(path, frame, edges[i], edges[j], edges[i + 1] - edges[i], edges[j + 1] - edges[j], size, options)
+            for j in range(tiles) for i in range(tiles)]
+    parts = map_tasks(render_tile, jobs, scheduler=scheduler, workers=workers)
+    img = np.empty((size, size, 4), np.float32)
+    for (_, _, x0, y0, w, h, _, _), part in zip(jobs, parts):
+        img[y0:y0 + h, x0:x0 + w] = part
+    return write_image(img, out)

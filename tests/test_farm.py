@@ -84,7 +84,7 @@ def test_cli_frame_range_errors(anim_file, tmp_path, capsys):
     assert main(["render", str(anim_file), "--frames", "0-2", "-o", str(tmp_path / "h.png")]) == 2
     assert "one run of #" in capsys.readouterr().err
     assert main(["render", str(anim_file), "-o", str(tmp_path / "x.png"), "--workers", "2"]) == 2
-    assert "give --frames too" in capsys.readouterr().err
+    assert "(--frames) or tiles (--tiles)" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
 
@@ -105,3 +105,17 @@ def test_sweeps_run_as_tasks_on_a_running_scheduler():
         (fit_doc,) = farm.map_tasks(reproduce._fit_study, [(str(tail), "tail")], scheduler=address)
         assert fit_doc["name"] == "tail" and fit_doc["strands"] == 255
     assert farm.map_tasks(pow, [(2, 2)]) == [4]  # no cluster: plain calls
+
+
+@pytest.mark.slow
+def test_a_huge_frame_as_tiles_on_a_cluster_equals_the_plain_render(tmp_path):
+    from fhm.render import Camera, render
+
+    groom = fhm.generate.paper(seed=0)
+    path = fhm.io.save(groom, tmp_path / "paper.usdc")
+    out = tmp_path / "big.exr"
+    assert main(["-q", "render", str(path), "-o", str(out), "--size", "192", "--tiles", "3", "--workers", "2"]) == 0
+    tiled = read_image(out)
+    plain = render(groom, camera=Camera.paper(192, 192), width=192, height=192)
+    assert tiled.shape == plain.shape
+    np.testing.assert_allclose(tiled, plain, atol=1e-4)  # the same image up to float rounding at tile seams

@@ -73,6 +73,7 @@ class Camera:
     fov_y: float = 30.0
     width: int = 512
     height: int = 512
+    window: tuple | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -102,9 +103,20 @@ class Camera:
         set_(self, "fov_y", fov)
         set_(self, "width", int(self.width))
         set_(self, "height", int(self.height))
-        set_(self, "focal_px", 0.5 * self.height / math.tan(math.radians(fov) / 2.0))
-        set_(self, "cx", 0.5 * self.width)
-        set_(self, "cy", 0.5 * self.height)
+        full_w, full_h, x0, y0 = self.width, self.height, 0, 0
+        if self.window is not None:  # this camera sees one tile of a larger image
+            try:
+                x0, y0, full_w, full_h = (int(v) for v in self.window)
+            except (TypeError, ValueError):
+                raise ValidationError(f"must be (x0, y0, full_width, full_height), got {self.window!r}",
+                                      attribute="window") from None
+            if not (0 <= x0 and 0 <= y0 and x0 + self.width <= full_w and y0 + self.height <= full_h):
+                raise ValidationError(f"tile {self.width}x{self.height} at ({x0}, {y0}) does not fit in "
+                                      f"{full_w}x{full_h}", attribute="window")
+            set_(self, "window", (x0, y0, full_w, full_h))
+        set_(self, "focal_px", 0.5 * full_h / math.tan(math.radians(fov) / 2.0))
+        set_(self, "cx", 0.5 * full_w - x0)
+        set_(self, "cy", 0.5 * full_h - y0)
 
     # -- presets ----------------------------------------------------------------------------
     @classmethod
@@ -151,8 +163,21 @@ class Camera:
             raise ValidationError(f"unknown view {name!r}: use one of {', '.join(views)}", attribute="camera")
         return views[name]()
 
+    def tile(self, x0: int, y0: int, width: int, height: int) -> Camera:
+        """The camera of the ``width`` x ``height`` tile at pixel (x0, y0) of this camera's image.
+
+        Rendering every tile and putting them side by side gives this camera's image: the tile
+        keeps the focal length and moves the principal point (``fhm render --tiles``).
+        """
+        if self.window is not None:
+            raise ValidationError("already a tile", attribute="window")
+        return Camera(eye=self.eye, target=self.target, up=self.up, fov_y=self.fov_y, width=width, height=height,
+                      window=(x0, y0, self.width, self.height))
+
     def with_size(self, width: int, height: int) -> Camera:
-        """The same view at another image size (same vertical field of view)."""
+        """The same view at another image size (same vertical field of view); ``self`` at its own size."""
+        if (int(width), int(height)) == (self.width, self.height):
+            return self
         return Camera(eye=self.eye, target=self.target, up=self.up, fov_y=self.fov_y, width=width, height=height)
 
     # -- transforms -------------------------------------------------------------------------
