@@ -195,6 +195,10 @@ def _cmd_bench(args) -> int:
             from benchmarks.scale import _workers
 
             kwargs["workers"] = _workers(args.workers)
+        if args.scheduler:
+            if "scheduler" not in module.run.__code__.co_varnames:
+                raise FhmError(f"--scheduler applies to `fhm bench scale`, not `{name}`")
+            kwargs["scheduler"] = args.scheduler
         doc = module.run(**kwargs)
         docs.append(doc)
         print(f"## {name}")
@@ -383,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quick", action="store_true", help="smaller cases, fewer repetitions")
     sp.add_argument("--workers", metavar="N,M", help="scale: also time rendering frames on Dask with these worker "
                                                      "counts against the single-process loop")
+    sp.add_argument("--scheduler", metavar="ADDRESS", help="scale: run each size as a task on this dask scheduler")
 
     sp = cmd("reproduce", "regenerate the paper's results as a report (reports/REPORT.md)", _cmd_reproduce)
     sp.add_argument("--out", default="reports", metavar="DIR", help="output directory (default: reports)")
