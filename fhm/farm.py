@@ -60,19 +60,24 @@ def _load(path: str, mtime_ns: int):
     return io.load(path)
 
 
-def render_frame(path: str, frame: float | None, out: str, options: dict) -> str:
-    """Render one frame of ``path`` to ``out`` (the task a worker runs); returns ``out``."""
+def _render(path: str, frame: float | None, camera, options: dict):
+    """Render ``frame`` of the file at ``path`` (read once per process) with ``camera`` and ``options``."""
     from . import render as R
     from .model import Animation
 
     obj = _load(str(path), os.stat(path).st_mtime_ns)
     if isinstance(obj, Animation):
-        obj = obj.frame_at_time(frame)
-    cam = R.Camera.named(options.get("camera", "paper"))
+        obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
+    return R.render(obj, camera=camera, width=camera.width, height=camera.height, aa=options.get("aa", True),
+                    space=options.get("space", "screen"), guides_only=options.get("guides_only", False))
+
+
+def render_frame(path: str, frame: float | None, out: str, options: dict) -> str:
+    """Render one frame of ``path`` to ``out`` (the task a worker runs); returns ``out``."""
+    from . import render as R
+
     size = int(options.get("size", 512))
-    img = R.render(obj, camera=cam, width=size, height=size, aa=options.get("aa", True),
-                   space=options.get("space", "screen"), guides_only=options.get("guides_only", False))
-    R.write_image(img, out)
+    R.write_image(_render(path, frame, R.Camera.named(options.get("camera", "paper"), size, size), options), out)
     return out
 
 
@@ -157,14 +162,9 @@ def map_tasks(fn: Callable, args: list[tuple], *, scheduler: str | None = None, 
 def render_tile(path: str, frame: float | None, x0: int, y0: int, w: int, h: int, size: int, options: dict):
     """The (h, w, 4) float32 tile at (x0, y0) of the ``size`` x ``size`` render of ``path`` (a task)."""
     from . import render as R
-    from .model import Animation
 
-    obj = _load(str(path), os.stat(path).st_mtime_ns)
-    if isinstance(obj, Animation):
-        obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
-    cam = R.Camera.named(options.get("camera", "paper"), size, size).tile(x0, y0, w, h)
-    return R.render(obj, camera=cam, width=w, height=h, aa=options.get("aa", True),
-                    space=options.get("space", "screen"), guides_only=options.get("guides_only", False))
+    return _render(path, frame, R.Camera.named(options.get("camera", "paper"), size, size).tile(x0, y0, w, h),
+                   options)
 
 
 def render_tiled(path: str | os.PathLike, out: str | os.PathLike, *, size: int, tiles: int, frame: float | None = None,
