@@ -7,7 +7,7 @@ import fhm
 from fhm.render import Camera, Shading, render, write_image
 from fhm.render import _kernels as K
 from fhm.render.image import read_image
-from fhm.render.pipeline import guide_segment_source, raster, segment_starts
+from fhm.render.pipeline import guide_segment_source, project_segments, raster, segment_starts, shade_values
 
 import naive
 from naive import composite, coverage, shade, supersampled
@@ -28,9 +28,9 @@ def test_shading_matches_the_oracle_on_random_segments():
     light = light / np.linalg.norm(light)
     params = dict(ambient=0.7, specular=0.6, gloss=37.0, hair_rgb=np.array([0.1, 0.06, 0.04]),
                   highlight_rgb=np.array([1.0, 0.9, 0.8]))
-    out = np.empty((n, 3), np.float32)
-    K.shade_segments(pts, seg_a, eye, light, params["ambient"], params["specular"], params["gloss"],
-                     params["hair_rgb"], params["highlight_rgb"], out)
+    d = np.empty(n, np.float32)
+    K.shade_segments(pts, seg_a, eye, light, params["gloss"], d)
+    out = params["ambient"] * params["hair_rgb"] + params["specular"] * d[:, None] * params["highlight_rgb"]
     expected = shade(pts[seg_a], pts[seg_a + 1], eye, light, **params)
     np.testing.assert_allclose(out, expected, rtol=2e-4, atol=2e-5)
     assert out[:, 0].max() > params["ambient"] * 0.1 + 0.3  # some segments do catch the highlight
@@ -40,8 +40,8 @@ def test_highlight_peaks_where_the_tangent_is_perpendicular_to_the_half_vector()
     eye = np.array([0.0, 0.0, 10.0])
     light = np.array([0.0, 0.0, 1.0])  # h = +z
     pts = np.array([[-0.5, 0, 0], [0.5, 0, 0], [0, 0, -0.5], [0, 0, 0.5]], np.float32)  # t = x (perp.), z (parallel)
-    out = np.empty((2, 3), np.float32)
-    K.shade_segments(pts, np.array([0, 2]), eye, light, 0.0, 1.0, 50.0, np.zeros(3), np.ones(3), out)
+    out = np.empty(2, np.float32)
+    K.shade_segments(pts, np.array([0, 2]), eye, light, 50.0, out)
     np.testing.assert_allclose(out[0], 1.0, atol=1e-3)  # D = cos^n(0) = 1
     np.testing.assert_allclose(out[1], 0.0, atol=1e-6)  # D = 0: tangent along h, no glint
 
@@ -178,7 +178,8 @@ def test_guide_source_matches_the_oracle_on_random_strands():
                     is_guide=rng.random(200) < 0.2)
     np.testing.assert_array_equal(guide_segment_source(s), naive.guide_segment_source(s))
     shaded, index = K.guide_colors(s.counts, s.offsets, s.bundle_id, s.is_guide)
-    np.testing.assert_array_equal(shaded[index], naive.guide_segment_source(s))  # each colour row: its source
+    seg_a = segment_starts(s.counts)
+    np.testing.assert_array_equal(shaded[index[seg_a]], naive.guide_segment_source(s))  # each row: its source
     assert len(np.unique(shaded)) == len(shaded)
 
 
@@ -200,14 +201,10 @@ def test_area_antialiasing_beats_aliasing_against_a_supersampled_reference(paper
     strands = fhm.render.pipeline.prepare_strands(paper, camera=cam, guides_only=True)
     strands = fhm.Strands(strands.points, bundle_id=strands.bundle_id, is_guide=strands.is_guide,
                           widths=strands.widths)  # hair only: the reference ray-casts no head
-    seg_a = segment_starts(strands.counts)
-    seg = np.empty((len(seg_a), K.SEG_FIELDS), np.float32)
-    K.project_segments(strands.flat_points, seg_a, strands.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, False,
-                       np.zeros(3), np.ones(3), seg)
-    rgb = np.empty((len(seg_a), 3), np.float32)
-    K.shade_segments(strands.flat_points, seg_a, cam.eye, np.array([-0.35, 0.75, 0.55]) / 1.0, 1.0, 0.55, 60.0,
-                     np.array([0.1, 0.065, 0.045]), np.array([1.0, 0.92, 0.82]), rgb)
-    reference = supersampled(seg[:, :7], rgb, 128, 128, samples=16)
+    seg = project_segments(strands, cam)
+    d = shade_values(strands, cam, shading)
+    base, highlight = shading.ambient * np.array(shading.hair_color), shading.specular * np.array(shading.highlight_color)
+    reference = supersampled(seg, base + d[:, None] * highlight, 128, 128, samples=16)
     aa = render(strands, camera=cam, width=128, height=128, aa=True, shading=shading)
     aliased = render(strands, camera=cam, width=128, height=128, aa=False, shading=shading)
     e_aa, e_alias = _rmse(aa, reference), _rmse(aliased, reference)

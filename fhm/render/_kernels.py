@@ -2,16 +2,22 @@
 
 Pipeline stages (each a module-level function on contiguous arrays):
 
-1. :func:`project_points` - world points -> pixel x, y and camera depth;
-2. :func:`shade_segments` - the paper's thin-cylinder shading per segment: constant ambient +
-   specular ``D = cos^n(alpha)`` with ``cos(alpha) = sqrt(1 - (t.h)^2)`` (the normal is the half
-   vector projected onto the plane perpendicular to the tangent ``t``);
+1. :func:`project_points` - world points -> pixel x, y, camera depth and pixel width, and
+   whether the ellipsoid head hides each point;
+2. :func:`shade_segments` - the paper's thin-cylinder shading per segment: the specular term
+   ``D = cos^n(alpha)`` with ``cos(alpha) = sqrt(1 - (t.h)^2)`` (the normal is the half vector
+   projected onto the plane perpendicular to the tangent ``t``). The colour of a segment is
+   ``base + D * highlight`` (constant ambient plus specular), so the rasterizer composites the
+   scalar D and forms colours once per pixel;
 3. :func:`bin_segments` - segments -> screen tiles (counting pass, prefix sum, fill pass);
 4. :func:`raster_tiles` - one ``prange`` iteration per tile, each writing only its own pixels
-   (no shared framebuffer): the tile's segments sorted far to near and composited with the
-   "over" operator, each depositing its analytic area coverage per pixel (width x length of
-   the centre line inside the pixel, sub-pixel widths), or, aliased, 1-pixel z-buffered lines;
+   (no shared framebuffer): the tile's segments sorted near to far and composited front to
+   back, each depositing its analytic area coverage per pixel (width x length of the centre
+   line inside the pixel, sub-pixel widths), or, aliased, 1-pixel z-buffered lines;
 5. :func:`head_ellipsoid` - the opaque ellipsoid head by per-sample ray casting.
+
+A hair is a run of points (``offsets``); its segments are the pairs of consecutive points, and a
+segment is named by the index ``a`` of its first point (points a and a + 1).
 
 Coverage of a segment of pixel width ``w <= 1`` in a pixel is ``w x`` the length of its centre
 line inside that pixel, so the coverage a segment deposits sums to exactly ``length x width``
@@ -30,6 +36,7 @@ from .._numba import FAST, JIT, PARALLEL
 INLINE = {**JIT, "inline": "always"}
 """Small helpers inlined into the kernels that call them (no per-fragment call overhead)."""
 
+
 def threads() -> int:
     """Threads the parallel kernels run on (``NUMBA_NUM_THREADS`` limits them)."""
     return numba.get_num_threads()
@@ -37,15 +44,20 @@ def threads() -> int:
 
 TILE = 32
 NEAR = 1e-4
+PROJ_FIELDS = 4
+"""Columns of the projected points: x, y (pixels, y down), z (camera depth), w (pixel diameter)."""
+
+TILE_DEPTH_BUCKETS = 4096
 
 
 @numba.njit(**PARALLEL)
-def shade_segments(points, seg_a, eye, light, ambient, specular, gloss, hair_rgb, highlight_rgb, out_rgb):
-    """Thin-cylinder shading of segments ``points[a] -> points[a + 1]`` for each a in ``seg_a``.
+def shade_segments(points, seg_a, eye, light, gloss, out):
+    """Specular term ``D = cos^gloss(alpha)`` of segments ``points[a] -> points[a + 1]``, a in ``seg_a``.
 
     ``light`` is the unit direction towards the light; the view vector runs from the segment's
-    midpoint to ``eye``. Colour = ambient * hair_rgb + specular * cos^gloss(alpha) * highlight_rgb.
-    A degenerate (zero-length) segment gets the ambient colour only.
+    midpoint to ``eye``; h is their normalised sum. A segment's colour is
+    ``ambient * hair_rgb + specular * D * highlight_rgb``. A degenerate (zero-length) segment
+    gets D = 0 (ambient only).
     """
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
@@ -66,14 +78,7 @@ def shade_segments(points, seg_a, eye, light, ambient, specular, gloss, hair_rgb
                 th = (tx * hx + ty * hy + tz * hz) / (tl * hl)
                 c2 = 1.0 - th * th
                 d = max(c2, 0.0) ** (0.5 * gloss)
-        for k in range(3):
-            out_rgb[s, k] = ambient * hair_rgb[k] + specular * d * highlight_rgb[k]
-
-
-SEG_FIELDS = 8
-"""Columns of the per-segment array: x0, y0, x1, y1 (pixels), z0, z1 (depth), w (pixel width), key."""
-
-TILE_DEPTH_BUCKETS = 4096
+        out[s] = d
 
 
 @numba.njit(**INLINE)
@@ -92,45 +97,39 @@ def _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
 
 
 @numba.njit(**PARALLEL)
-def project_segments(points, seg_a, widths, basis, focal, cx, cy, occluder, center, radii, out):
-    """Project every segment ``points[a] -> points[a + 1]`` into ``out`` (S, 8) float32.
+def project_points(points, widths, basis, focal, cx, cy, occluder, center, radii, out, hidden):
+    """Project every point into ``out`` (P, 4) float32 and flag the ones the head hides.
 
-    Columns: pixel x0, y0, x1, y1 (y down), camera depths z0, z1, the pixel width (the mean of
-    the two endpoint diameters, perspective-scaled) and the sort key (mean depth). A segment
-    with an endpoint behind the camera gets NaN pixels and is never drawn. With ``occluder``,
-    a segment whose two endpoints are both hidden by the ellipsoid (``center``, ``radii``) is
-    culled the same way: the head is convex, so its front surface depth is a convex function
-    over its silhouette and a segment whose ends lie behind it lies behind it everywhere.
+    Columns: pixel x, y (y down), camera depth z, pixel diameter w (the world width,
+    perspective-scaled). A point behind the camera gets NaN pixels and w = 0: its segments are
+    never drawn. With ``occluder``, ``hidden[p] = 1`` when the ellipsoid (``center``, ``radii``)
+    hides point p; binning drops a segment whose two points are hidden: the head is convex, so
+    its front surface depth is a convex function over its silhouette and a segment whose ends
+    lie behind it lies behind it everywhere.
     """
     ex, ey, ez = basis[0, 0], basis[0, 1], basis[0, 2]
     # nothing nearer than the head's nearest possible depth can be hidden by it
     near_head = ((center[0] - ex) * basis[3, 0] + (center[1] - ey) * basis[3, 1] + (center[2] - ez) * basis[3, 2]
                  - max(radii[0], max(radii[1], radii[2])))
-    for s in numba.prange(seg_a.shape[0]):
-        a = seg_a[s]
-        hidden = 0
-        for e in range(2):
-            px, py, pz = points[a + e, 0], points[a + e, 1], points[a + e, 2]
-            dx = px - ex
-            dy = py - ey
-            dz = pz - ez
-            x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
-            y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
-            z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
-            out[s, 4 + e] = z
-            if z > NEAR:
-                out[s, 2 * e] = cx + focal * x / z
-                out[s, 2 * e + 1] = cy - focal * y / z
-            else:
-                out[s, 2 * e] = np.nan
-                out[s, 2 * e + 1] = np.nan
-            if occluder and z > near_head and _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
-                hidden += 1
-        if hidden == 2:
-            out[s, 0] = np.nan  # never drawn (binning drops NaN)
-        z0, z1 = out[s, 4], out[s, 5]
-        out[s, 6] = 0.5 * focal * (widths[a] / z0 + widths[a + 1] / z1) if z0 > NEAR and z1 > NEAR else 0.0
-        out[s, 7] = 0.5 * (z0 + z1)
+    for p in numba.prange(points.shape[0]):
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        dx = px - ex
+        dy = py - ey
+        dz = pz - ez
+        x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
+        y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
+        z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
+        out[p, 2] = z
+        if z > NEAR:
+            scale = focal / z
+            out[p, 0] = cx + x * scale
+            out[p, 1] = cy - y * scale
+            out[p, 3] = widths[p] * scale
+        else:
+            out[p, 0] = np.nan
+            out[p, 1] = np.nan
+            out[p, 3] = 0.0
+        hidden[p] = 1 if occluder and z > near_head and _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii) else 0
 
 
 @numba.njit(**JIT)
@@ -148,14 +147,15 @@ def _guide_of(bundle_id, is_guide):
 
 @numba.njit(**JIT)
 def guide_colors(counts, offsets, bundle_id, is_guide):
-    """The segments to shade and each segment's colour row, in one pass (see :func:`guide_source`).
+    """The segments to shade and each segment's shading row, in one pass (see :func:`guide_source`).
 
-    Returns (shaded (C,), index (S,)): ``shaded`` the segments that shade themselves (guides and
-    hairs without a guide), ``index[s]`` the row of segment s's colour among them.
+    Returns (shaded (C,), index (P,)): ``shaded`` the segments (numbered 0..S-1 in hair order)
+    that shade themselves (guides and hairs without a guide); ``index[a]`` the row among them
+    whose shading the segment starting at point a takes (0 at each hair's last point).
     """
     n = counts.shape[0]
     guide_of = _guide_of(bundle_id, is_guide)
-    row = np.full(n, -1, np.int64)  # first colour row of each hair that shades itself
+    row = np.full(n, -1, np.int64)  # first shading row of each hair that shades itself
     source = np.empty(n, np.int64)
     rows = 0
     for i in range(n):
@@ -165,12 +165,14 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
             row[i] = rows
             rows += counts[i] - 1
     shaded = np.empty(rows, np.int64)
-    index = np.empty(offsets[n] - n, np.int64)
+    index = np.empty(offsets[n], np.int32)
     for i in range(n):
         first = offsets[i] - i
         r = row[source[i]]
         for k in range(counts[i] - 1):
-            index[first + k] = r + k
+            index[offsets[i] + k] = r + k
+        if counts[i] > 0:
+            index[offsets[i + 1] - 1] = 0
         if source[i] == i:
             for k in range(counts[i] - 1):
                 shaded[r + k] = first + k
@@ -197,44 +199,60 @@ def guide_source(counts, offsets, bundle_id, is_guide):
 
 
 @numba.njit(**INLINE)
-def _tile_range(seg, s, width, height, tile, ntx, nty):
-    """Tiles (tx0, ty0, tx1, ty1) touched by segment s's bounding box; tx0 > tx1 when invisible."""
-    x0, y0, x1, y1 = seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3]
-    r = 0.5 * seg[s, 6] + 1.0
+def _seg_tiles(proj, a, width, height, tile, ntx, nty):
+    """Tiles (tx0, ty0, tx1, ty1) touched by segment a's centre line (grown by half its width
+    when it is split into strips); tx0 > tx1 when it is off screen or behind the camera (NaN)."""
+    x0, y0, x1, y1 = proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1]
+    w = 0.5 * (proj[a, 3] + proj[a + 1, 3])
+    r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3  # a thin strip covers only pixels its centre line crosses
     bx0, by0, bx1, by1 = min(x0, x1) - r, min(y0, y1) - r, max(x0, x1) + r, max(y0, y1) + r
     if not (bx1 >= 0.0 and by1 >= 0.0 and bx0 < width and by0 < height):
-        return 1, 0, 0, 0  # off screen, or NaN (behind the camera)
+        return 1, 0, 0, 0
     return (max(int(bx0), 0) // tile, max(int(by0), 0) // tile,
             min(int(bx1) // tile, ntx - 1), min(int(by1) // tile, nty - 1))
 
 
 @numba.njit(**PARALLEL)
-def bin_count(seg, width, height, tile, chunks):
-    """First pass of binning: (chunks, T) how many segments of each chunk touch each tile."""
+def bin_count(proj, hidden, offsets, hair_bounds, width, height, tile, ranges):
+    """First pass of binning: (chunks, T) how many segments of each chunk of hairs touch each tile.
+
+    Chunk c is hairs ``hair_bounds[c]:hair_bounds[c + 1]``. ``ranges[a]`` (P,) int64 receives the
+    tile range of segment a packed into 16-bit fields (tx0, ty0, tx1, ty1), or -1 when it is not
+    drawn (off screen, behind the camera, hidden by the head, or a hair's last point).
+    """
     ntx = (width + tile - 1) // tile
     nty = (height + tile - 1) // tile
-    n = seg.shape[0]
+    chunks = hair_bounds.shape[0] - 1
     counts = np.zeros((chunks, ntx * nty), np.int64)
     for c in numba.prange(chunks):
-        for s in range(c * n // chunks, (c + 1) * n // chunks):
-            tx0, ty0, tx1, ty1 = _tile_range(seg, s, width, height, tile, ntx, nty)
-            for ty in range(ty0, ty1 + 1):
-                for tx in range(tx0, tx1 + 1):
-                    counts[c, ty * ntx + tx] += 1
+        for h in range(hair_bounds[c], hair_bounds[c + 1]):
+            lo, hi = offsets[h], offsets[h + 1]
+            for a in range(lo, hi - 1):
+                if hidden[a] and hidden[a + 1]:
+                    ranges[a] = -1
+                    continue
+                tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, tile, ntx, nty)
+                if tx0 > tx1:
+                    ranges[a] = -1
+                    continue
+                ranges[a] = tx0 | (ty0 << 16) | (tx1 << 32) | (ty1 << 48)
+                for ty in range(ty0, ty1 + 1):
+                    for tx in range(tx0, tx1 + 1):
+                        counts[c, ty * ntx + tx] += 1
+            if hi > lo:
+                ranges[hi - 1] = -1
     return counts
 
 
 @numba.njit(**PARALLEL)
-def bin_fill(seg, width, height, tile, counts, out):
-    """Second pass: segment indices per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
+def bin_fill(ranges, point_bounds, ntx, counts, out):
+    """Second pass: segments per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
 
-    ``out[tile_start[t]:tile_start[t + 1]]`` are the segments whose bounding box (grown by half
-    their width + 1 pixel) touches tile t, in increasing order: each chunk fills its own slots.
+    ``out[tile_start[t]:tile_start[t + 1]]`` are the segments (first point indices) touching
+    tile t, in increasing order: chunk c (points ``point_bounds[c]:point_bounds[c + 1]``) fills
+    its own slots.
     """
-    ntx = (width + tile - 1) // tile
-    nty = (height + tile - 1) // tile
     chunks, nt = counts.shape
-    n = seg.shape[0]
     start = np.zeros(nt + 1, np.int64)
     fill = np.empty((chunks, nt), np.int64)
     total = 0
@@ -245,56 +263,158 @@ def bin_fill(seg, width, height, tile, counts, out):
             total += counts[c, t]
     start[nt] = total
     for c in numba.prange(chunks):
-        for s in range(c * n // chunks, (c + 1) * n // chunks):
-            tx0, ty0, tx1, ty1 = _tile_range(seg, s, width, height, tile, ntx, nty)
+        for a in range(point_bounds[c], point_bounds[c + 1]):
+            r = ranges[a]
+            if r < 0:
+                continue
+            tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     t = ty * ntx + tx
-                    out[fill[c, t]] = s
+                    out[fill[c, t]] = a
                     fill[c, t] += 1
     return start
 
 
-def bin_segments(seg, width, height, tile, chunks, out=None):
-    """Screen tiles of the segments: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
+def bin_segments(proj, hidden, offsets, width, height, tile, chunks, ranges=None, out=None):
+    """Screen tiles of the segments of hairs ``offsets``: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
 
-    ``out`` may be a reusable int32 buffer (grown when too small).
+    ``ranges`` ((P,) int64) and ``out`` (int32) may be reusable buffers (grown when too small).
+    Chunks split the hairs into runs of about equal point counts.
     """
-    counts = bin_count(seg, width, height, tile, chunks)
+    n_points = proj.shape[0]
+    offsets = np.asarray(offsets, np.int64)
+    hair_bounds = np.searchsorted(offsets, np.linspace(0, n_points, chunks + 1).astype(np.int64))
+    hair_bounds = np.maximum.accumulate(np.clip(hair_bounds, 0, len(offsets) - 1))
+    hair_bounds[0], hair_bounds[-1] = 0, len(offsets) - 1
+    if ranges is None or ranges.size < n_points:
+        ranges = np.empty(n_points, np.int64)
+    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, tile, ranges)
     total = int(counts.sum())
     if out is None or out.size < total:
         out = np.empty(total, np.int32)
     tile_segs = out[:total]
-    return bin_fill(seg, width, height, tile, counts, tile_segs), tile_segs
+    ntx = (width + tile - 1) // tile
+    return bin_fill(ranges, offsets[hair_bounds], ntx, counts, tile_segs), tile_segs
+
+
+OPAQUE = 1.0 / 2048.0
+"""Transmittance below which a pixel counts as opaque: nothing behind it can change it by more
+than 1/2048, under half a step of an 8-bit image. Tiles and blocks of opaque pixels stop
+taking segments."""
+
+
+BLOCK = 8
+"""Side of the pixel blocks whose opacity each tile tracks, to skip segments hidden behind them."""
+
+@numba.njit(**INLINE)
+def _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
+    """True when every block the segment's bounding box touches is entirely opaque."""
+    r = 0.5 * w + 1.0
+    bx0 = max(int(min(x0, x1) - r) - ox, 0) // BLOCK
+    bx1 = min(int(max(x0, x1) + r) - ox, tw - 1) // BLOCK
+    by0 = max(int(min(y0, y1) - r) - oy, 0) // BLOCK
+    by1 = min(int(max(y0, y1) + r) - oy, th - 1) // BLOCK
+    for by in range(by0, by1 + 1):
+        for bx in range(bx0, bx1 + 1):
+            k = by * nbx + bx
+            if blk[k] < cap[k]:
+                return False
+    return True
 
 
 @numba.njit(**INLINE)
-def _near_to_far(loc, n, key, bucket, order, count):
-    """Order of the first n rows of ``loc`` by increasing depth key (counting sort, 4096 buckets).
+def _scan(buf, stride, tw, th, blk, nbx):
+    """Count the tile's opaque pixels (transmittance ``buf[2i]`` < OPAQUE), per block into ``blk``."""
+    for k in range(blk.shape[0]):
+        blk[k] = 0
+    total = 0
+    for i in range(th):
+        for j in range(tw):
+            if buf[2 * ((i + 1) * stride + j + 1)] < OPAQUE:
+                blk[(i // BLOCK) * nbx + j // BLOCK] += 1
+                total += 1
+    return total
 
-    Writes the order into ``order[:n]``, using ``key``, ``bucket`` (>= n) and ``count``
-    (TILE_DEPTH_BUCKETS + 1) as scratch. Exact up to 1/4096 of the tile's depth range; ties keep
-    the input (segment index) order.
+
+@numba.njit(**INLINE)
+def _put(buf, i, c, val):
+    """Front-to-back ("under") compositing of a fragment of coverage c and value val into pixel i.
+
+    ``buf[2i]`` is the transmittance T left for what lies behind, ``buf[2i + 1]`` the
+    accumulated value; the fragment adds T c val and leaves T (1 - c).
     """
-    lo, hi = np.inf, -np.inf
-    for i in range(n):
-        k = 0.5 * (loc[i, 4] + loc[i, 5])
-        key[i] = k
-        lo = min(lo, k)
-        hi = max(hi, k)
-    scale = (TILE_DEPTH_BUCKETS - 1) / (hi - lo) if hi > lo else 0.0
-    for b in range(TILE_DEPTH_BUCKETS + 1):
-        count[b] = 0
-    for i in range(n):
-        b = int((key[i] - lo) * scale)
-        bucket[i] = b
-        count[b + 1] += 1
-    for b in range(TILE_DEPTH_BUCKETS):
-        count[b + 1] += count[b]
-    for i in range(n):
-        b = bucket[i]
-        order[count[b]] = i
-        count[b] += 1
+    tr = buf[2 * i]
+    wgt = tr * min(c, 1.0)
+    buf[2 * i + 1] += wgt * val
+    buf[2 * i] = tr - wgt
+
+
+@numba.njit(**INLINE)
+def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+    """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
+
+    ``buf`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer of
+    (transmittance, value) pairs; its one-pixel ring is opaque, so fragments that rounding puts
+    just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
+    clipped to the tile and walked along its major axis one pixel column (or row) at a time;
+    within a column it lies in at most two pixels, and each gets coverage w x (length of the
+    centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` are
+    hidden. Returns the coverage deposited (w x the clipped length).
+    """
+    dx, dy = x1 - x0, y1 - y0
+    # Liang-Barsky clip to the tile, without branches (an axis-parallel line gets a huge inverse)
+    idx = 1.0 / dx if dx != 0.0 else 1e30
+    idy = 1.0 / dy if dy != 0.0 else 1e30
+    xa, xb = (ox - x0) * idx, (ox + tw - x0) * idx
+    ya, yb = (oy - y0) * idy, (oy + th - y0) * idy
+    t0 = max(max(0.0, min(xa, xb)), min(ya, yb))
+    t1 = min(min(1.0, max(xa, xb)), max(ya, yb))
+    if t0 >= t1:
+        return 0.0
+    length = math.sqrt(dx * dx + dy * dy)
+    xm = abs(dx) >= abs(dy)  # u: the walk axis (x or y), v: the cross axis, both tile-local
+    pu = x0 - ox if xm else y0 - oy
+    pv = y0 - oy if xm else x0 - ox
+    du = dx if xm else dy
+    dv = dy if xm else dx
+    umax = tw if xm else th
+    ustep = 1 if xm else stride
+    vstep = stride if xm else 1
+    ta = t1 if du < 0.0 else t0  # walk in increasing u
+    tb = t0 if du < 0.0 else t1
+    ua, ub = pu + ta * du, pu + tb * du
+    slope = dv / du
+    dz = (z1 - z0) / du
+    off = pv + ta * dv - ua * slope + 1024.0  # v(u) + 1024, positive: truncation is the floor
+    zoff = z0 + ta * (z1 - z0) - ua * dz  # depth z(u) = zoff + u dz
+    per_u = w * length / abs(du)  # coverage per unit of u: w x (centre-line length per unit u)
+    inv = 1.0 / slope if slope != 0.0 else 0.0
+    col = max(int(ua), 0)  # ua >= 0 up to rounding, so truncation is the floor
+    last = min(int(ub), umax - 1)
+    c0 = max(ua, float(col))
+    r0 = int(off + c0 * slope) - 1024
+    base = stride + 1
+    while col <= last:
+        c1 = min(ub, float(col + 1))
+        r1 = int(off + c1 * slope) - 1024
+        if c1 > c0:
+            i0 = base + col * ustep + r0 * vstep
+            zc = zoff + 0.5 * (c0 + c1) * dz
+            if r0 == r1:
+                if not (test_head and zc >= hd[i0]):
+                    _put(buf, i0, (c1 - c0) * per_u, val)
+            else:  # the centre line crosses into the next row inside this column, at u = uc
+                uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
+                i1 = base + col * ustep + r1 * vstep
+                if not (test_head and zc >= hd[i0]):
+                    _put(buf, i0, (uc - c0) * per_u, val)
+                if not (test_head and zc >= hd[i1]):
+                    _put(buf, i1, (c1 - uc) * per_u, val)
+        c0 = c1
+        r0 = r1
+        col += 1
+    return w * length * (t1 - t0)
 
 
 @numba.njit(**INLINE)
@@ -328,126 +448,61 @@ def _clip(x0, y0, dx, dy, xmin, ymin, xmax, ymax):
     return t0, t1
 
 
-OPAQUE = 1.0 / 2048.0
-"""Transmittance below which a pixel counts as opaque: nothing behind it can change it by more
-than 1/2048, under half a step of an 8-bit image. Front-to-back compositing stops there."""
-
-
-BLOCK = 8
-"""Side of the pixel blocks whose opacity each tile tracks, to skip segments hidden behind them."""
-
-
 @numba.njit(**INLINE)
-def _deposit(buf, zb, hd, has_head, blk, nbx, tw, lx, ly, z, c, r, g, b, aa):
-    """Composite one fragment (coverage c, depth z) into tile pixel (lx, ly).
+def _line_aliased(buf, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val):
+    """Draw one aliased 1-pixel line into a tile, z-buffered (``zb``), opaque.
 
-    Anti-aliased: front-to-back "under" compositing on premultiplied colour, ``buf[4i:4i+3]``
-    the colour so far and ``buf[4i+3]`` the transmittance T left for what lies behind; when this
-    fragment makes the pixel opaque (T < OPAQUE) it counts it in its block of ``blk`` and returns
-    1, else 0. Aliased: z-buffered opaque writes. Fragments behind the head are hidden.
-    """
-    i = ly * tw + lx
-    if has_head and z >= hd[i]:
-        return 0
-    j = 4 * i
-    if aa:
-        tr = buf[j + 3]
-        if tr < OPAQUE:
-            return 0
-        if c > 1.0:
-            c = 1.0
-        wgt = tr * c
-        buf[j] += wgt * r
-        buf[j + 1] += wgt * g
-        buf[j + 2] += wgt * b
-        tr -= wgt
-        buf[j + 3] = tr
-        if tr < OPAQUE:
-            blk[(ly // BLOCK) * nbx + lx // BLOCK] += 1
-            return 1
-        return 0
-    if z < zb[i]:
-        zb[i] = z
-        buf[j] = r
-        buf[j + 1] = g
-        buf[j + 2] = b
-        buf[j + 3] = 0.0
-    return 0
-
-
-@numba.njit(**INLINE)
-def _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
-    """True when every block the segment's bounding box touches is entirely opaque."""
-    r = 0.5 * w + 1.0
-    bx0 = max(int(min(x0, x1) - r) - ox, 0) // BLOCK
-    bx1 = min(int(max(x0, x1) + r) - ox, tw - 1) // BLOCK
-    by0 = max(int(min(y0, y1) - r) - oy, 0) // BLOCK
-    by1 = min(int(max(y0, y1) + r) - oy, th - 1) // BLOCK
-    for by in range(by0, by1 + 1):
-        for bx in range(bx0, bx1 + 1):
-            k = by * nbx + bx
-            if blk[k] < cap[k]:
-                return False
-    return True
-
-
-@numba.njit(**INLINE)
-def _line(buf, zb, hd, has_head, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa):
-    """Deposit one strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
-
-    ``buf`` is the tile's flat (th * tw * 4) RGBA, ``zb`` its z-buffer (aliased mode) and ``hd``
-    the head depth under it, (ox, oy) the tile origin in pixels. The centre line is clipped to
-    the tile and walked along its major axis one pixel column (or row) at a time; within a column
-    it lies in at most two pixels, and each gets coverage = w x (length of the centre line inside
-    it). Aliased mode writes the same pixels opaque, z-buffered. Fragments farther than the head
-    are hidden. Returns how many pixels became opaque.
+    The same pixels as :func:`_line_aa` (those the centre line crosses); a drawn pixel gets
+    transmittance 0 and the line's value. Fragments at or behind the head (``hd``) are hidden.
     """
     dx, dy = x1 - x0, y1 - y0
     t0, t1 = _clip(x0, y0, dx, dy, float(ox), float(oy), float(ox + tw), float(oy + th))
     if t0 >= t1:
-        return 0
-    length = math.sqrt(dx * dx + dy * dy)
-    xmajor = abs(dx) >= abs(dy)
-    if xmajor:  # u: the walk axis, v: the cross axis, both tile-local
+        return
+    if abs(dx) >= abs(dy):
         ua, ub, va, du, dv = x0 + t0 * dx - ox, x0 + t1 * dx - ox, y0 + t0 * dy - oy, dx, dy
-        umax, vmax = tw, th
+        umax, ustep, vstep = tw, 1, stride
     else:
         ua, ub, va, du, dv = y0 + t0 * dy - oy, y0 + t1 * dy - oy, x0 + t0 * dx - ox, dy, dx
-        umax, vmax = th, tw
+        umax, ustep, vstep = th, stride, 1
     za = z0 + t0 * (z1 - z0)
     slope = dv / du
     dz = (z1 - z0) / du
-    if ub < ua:  # walk in increasing u: start from the other end
+    if ub < ua:  # walk in increasing u
         va = va + (ub - ua) * slope
         za = za + (ub - ua) * dz
         ua, ub = ub, ua
-    per_u = w * length / abs(du)  # coverage per unit of u: w x (centre-line length per unit u)
     col = max(int(math.floor(ua)), 0)
     last = min(int(math.floor(ub)), umax - 1)
-    opaque = 0
     c0 = max(ua, float(col))
-    v0 = va + (c0 - ua) * slope
+    base = stride + 1
     while col <= last:
         c1 = min(ub, float(col + 1))
-        v1 = va + (c1 - ua) * slope
         if c1 > c0:
             zc = za + (0.5 * (c0 + c1) - ua) * dz
-            r0 = int(math.floor(v0))
-            r1 = int(math.floor(v1))
-            amount = (c1 - c0) * per_u
-            if r0 != r1:
-                f = (float(max(r0, r1)) - v0) / (v1 - v0)
-                if 0 <= r1 < vmax:
-                    opaque += _deposit(buf, zb, hd, has_head, blk, nbx, tw, col if xmajor else r1, r1 if xmajor else col, zc,
-                                       amount * (1.0 - f), r, g, b, aa)
-                amount *= f
-            if 0 <= r0 < vmax:
-                opaque += _deposit(buf, zb, hd, has_head, blk, nbx, tw, col if xmajor else r0, r0 if xmajor else col, zc,
-                                   amount, r, g, b, aa)
-        c0 = c1  # the next column starts where this one ended
-        v0 = v1
+            r0 = int(math.floor(va + (c0 - ua) * slope))
+            r1 = int(math.floor(va + (c1 - ua) * slope))
+            for r in (r0, r1):
+                i = base + col * ustep + r * vstep
+                if zc < zb[i] and not (test_head and zc >= hd[i]):
+                    zb[i] = zc
+                    buf[2 * i] = 0.0
+                    buf[2 * i + 1] = val
+        c0 = c1
         col += 1
-    return opaque
+
+
+@numba.njit(**INLINE)
+def _gather(loc, pos, proj, a, color_index, values):
+    """Row ``pos`` of the tile's segment table: segment a's x0, y0, x1, y1, z0, z1, width, value."""
+    loc[pos, 0] = proj[a, 0]
+    loc[pos, 1] = proj[a, 1]
+    loc[pos, 2] = proj[a + 1, 0]
+    loc[pos, 3] = proj[a + 1, 1]
+    loc[pos, 4] = proj[a, 2]
+    loc[pos, 5] = proj[a + 1, 2]
+    loc[pos, 6] = 0.5 * (proj[a, 3] + proj[a + 1, 3])
+    loc[pos, 7] = values[color_index[a]]
 
 
 def balanced_tile_order(tile_start, threads):
@@ -462,88 +517,123 @@ def balanced_tile_order(tile_start, threads):
 
 
 @numba.njit(**FAST)
-def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, background, head_depth, tile, aa,
-                 scratch, out):
+def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, background, head_depth, tile, aa,
+                 base_rgb, value_rgb, scratch, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
-    ``seg`` is :func:`project_segments`' output; segment s has colour ``colors[color_index[s]]``
-    (so that branches can share their guide's shading without an (S, 3) copy); ``background`` (H, W, 4) what lies behind all hair (the shaded head, premultiplied) and
+    ``proj`` is :func:`project_points`' output and ``tile_segs`` :func:`bin_segments`'; segment a
+    carries the value ``values[color_index[a]]`` (the shading D, so that branches can share their
+    guide's shading without a per-segment copy) and has colour ``base_rgb + value * value_rgb``.
+    ``background`` (H, W, 4) is what lies behind all hair (the shaded head, premultiplied) and
     ``head_depth`` (H, W) its depth (inf where there is no head).
 
-    ``aa``: each tile's segments are sorted near to far and composited front to back ("under")
-    with analytic coverage, the background last; a pixel stops taking fragments once its
-    transmittance falls below OPAQUE, and a tile stops when all its pixels have. The result
-    equals far-to-near "over" compositing up to that threshold. Otherwise: aliased 1-pixel
-    lines with a z-buffer over the background. ``scratch`` is (threads, 2, most, 10) float32 with
-    ``most`` >= the largest tile's segment count. Each tile is written by one thread only;
-    ``tile_order`` (a permutation of the tiles, see :func:`balanced_tile_order`) spreads the
-    heavy tiles over the threads' contiguous shares of the loop.
+    ``aa``: each tile's segments are sorted near to far (counting sort on the mean depth, 4096
+    buckets over the tile's depth range, ties in segment order) and composited front to back
+    with analytic coverage, the background last. Every so often (after about half a pixel of
+    coverage per pixel) the tile counts its opaque pixels (transmittance < OPAQUE): segments whose
+    bounding box lies in opaque blocks are skipped, and the tile stops when all its pixels are
+    opaque. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
+    aliased 1-pixel lines with a z-buffer over the background.
+
+    ``scratch`` is (threads, most, 8) float32 with ``most`` >= the largest tile's segment count.
+    Each tile is written by one thread only; ``tile_order`` (a permutation of the tiles, see
+    :func:`balanced_tile_order`) spreads the heavy tiles over the threads' contiguous shares of
+    the loop.
     """
     height, width = out.shape[0], out.shape[1]
     ntx = (width + tile - 1) // tile
     # per-thread scratch (threads = numba.get_num_threads()): no allocation per tile
-    threads, most = scratch.shape[0], scratch.shape[2]
+    threads, most = scratch.shape[0], scratch.shape[1]
+    padded = (tile + 2) * (tile + 2)
+    nb = (tile + BLOCK - 1) // BLOCK
     key_scratch = np.empty((threads, most), np.float32)
     bucket_scratch = np.empty((threads, most), np.int32)
-    order_scratch = np.empty((threads, most), np.int64)
     count_scratch = np.empty((threads, TILE_DEPTH_BUCKETS + 1), np.int64)
+    buf_scratch = np.empty((threads, 2 * padded), np.float32)
+    zb_scratch = np.empty((threads, padded), np.float32)
+    hd_scratch = np.empty((threads, padded), np.float32)
+    blk_scratch = np.empty((threads, 2, nb * nb), np.int32)
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
+        me = numba.get_thread_id()
         ty, tx = t // ntx, t % ntx
         oy, ox = ty * tile, tx * tile
         th, tw = min(tile, height - oy), min(tile, width - ox)
+        stride = tw + 2
         npx = th * tw
-        buf = np.zeros(npx * 4, np.float32)
-        zb = np.full(npx, np.inf, np.float32)
-        hd = np.empty(npx, np.float32)
-        head_far = -np.inf  # farthest head depth in the tile (inf if some pixel has no head)
-        has_head = False  # does the head cover any pixel of the tile?
-        for i in range(th):
-            for j in range(tw):
-                d = head_depth[oy + i, ox + j]
-                hd[i * tw + j] = d
-                head_far = max(head_far, d)
-                has_head = has_head or d < np.inf
-                buf[(i * tw + j) * 4 + 3] = 1.0 if aa else -1.0  # transmittance / "nothing drawn"
+        buf, zb, hd = buf_scratch[me], zb_scratch[me], hd_scratch[me]
+        blk, cap = blk_scratch[me, 0], blk_scratch[me, 1]  # opaque pixels and pixels per block
         nbx, nby = (tw + BLOCK - 1) // BLOCK, (th + BLOCK - 1) // BLOCK
-        blk = np.zeros(nbx * nby, np.int32)  # opaque pixels per block
-        cap = np.empty(nbx * nby, np.int32)  # pixels per block
+        least = npx  # the smallest block
         for by in range(nby):
             for bx in range(nbx):
-                cap[by * nbx + bx] = (min(BLOCK, th - by * BLOCK)) * (min(BLOCK, tw - bx * BLOCK))
+                k = by * nbx + bx
+                blk[k] = 0
+                cap[k] = (min(BLOCK, th - by * BLOCK)) * (min(BLOCK, tw - bx * BLOCK))
+                least = min(least, cap[k])
+        for i in range((th + 2) * stride):  # the padding ring: opaque, nothing drawn, never nearer
+            buf[2 * i] = 0.0
+            buf[2 * i + 1] = 0.0
+            zb[i] = -np.inf
+            hd[i] = np.inf
+        head_far = -np.inf  # farthest head depth in the tile (inf if some pixel has no head)
+        head_near = np.inf  # nearest head depth in the tile (inf: no head)
+        for i in range(th):
+            for j in range(tw):
+                q = (i + 1) * stride + j + 1
+                d = head_depth[oy + i, ox + j]
+                hd[q] = d
+                head_far = max(head_far, d)
+                head_near = min(head_near, d)
+                buf[2 * q] = 1.0
+                zb[q] = np.inf
         ids = tile_segs[tile_start[t]:tile_start[t + 1]]
         n = ids.shape[0]
-        me = numba.get_thread_id()
-        loc = scratch[me, 0]  # this thread's scratch: no allocation per tile
-        # gather the tile's segments (increasing index: a streaming read), then order them
-        for i in range(n):
-            s = ids[i]
-            for k in range(7):
-                loc[i, k] = seg[s, k]
-            c = color_index[s]
-            for k in range(3):
-                loc[i, 7 + k] = colors[c, k]
-        if aa and n > 1:  # put the tile's segments in near-to-far order, contiguous for the walk below
-            order = order_scratch[me]
-            _near_to_far(loc, n, key_scratch[me], bucket_scratch[me], order, count_scratch[me])
-            sorted_loc = scratch[me, 1]
+        loc = scratch[me]
+        if aa and n > 1:  # counting sort near to far, gathering straight into sorted order
+            key, bucket, count = key_scratch[me], bucket_scratch[me], count_scratch[me]
+            lo, hi = np.inf, -np.inf
             for i in range(n):
-                for k in range(10):
-                    sorted_loc[i, k] = loc[order[i], k]
-            loc = sorted_loc
-        opaque = 0
+                a = ids[i]
+                kz = proj[a, 2] + proj[a + 1, 2]
+                key[i] = kz
+                lo = min(lo, kz)
+                hi = max(hi, kz)
+            scale = (TILE_DEPTH_BUCKETS - 1) / (hi - lo) if hi > lo else 0.0
+            for b in range(TILE_DEPTH_BUCKETS + 1):
+                count[b] = 0
+            for i in range(n):
+                b = int((key[i] - lo) * scale)
+                bucket[i] = b
+                count[b + 1] += 1
+            for b in range(TILE_DEPTH_BUCKETS):
+                count[b + 1] += count[b]
+            for i in range(n):
+                b = bucket[i]
+                _gather(loc, count[b], proj, ids[i], color_index, values)
+                count[b] += 1
+        else:
+            for i in range(n):
+                _gather(loc, i, proj, ids[i], color_index, values)
+        opaque = 0  # opaque pixels at the last scan
+        since = 0.0  # coverage deposited since then
         for i in range(n):
+            if aa and since > 0.5 * npx:
+                opaque = _scan(buf, stride, tw, th, blk, nbx)
+                since = 0.0
             if opaque >= npx:
                 break  # every pixel of the tile is opaque: nothing farther can show
             x0, y0, x1, y1 = loc[i, 0], loc[i, 1], loc[i, 2], loc[i, 3]
-            z0, z1, w = loc[i, 4], loc[i, 5], loc[i, 6]
+            z0, z1, w, val = loc[i, 4], loc[i, 5], loc[i, 6], loc[i, 7]
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
-            if aa and _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
+            if opaque >= least and _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
                 continue  # every pixel it could touch is already opaque
-            r, g, b = loc[i, 7], loc[i, 8], loc[i, 9]
-            if not aa or w <= 1.0:
-                opaque += _line(buf, zb, hd, has_head, blk, nbx, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, r, g, b, aa)
+            test_head = max(z0, z1) >= head_near
+            if not aa:
+                _line_aliased(buf, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
+            elif w <= 1.0:
+                since += _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
             else:
                 strips = int(math.ceil(w))
                 dx, dy = x1 - x0, y1 - y0
@@ -553,23 +643,16 @@ def raster_tiles(seg, color_index, colors, tile_start, tile_segs, tile_order, ba
                 nx, ny = -dy / ln, dx / ln
                 for k in range(strips):
                     off = ((k + 0.5) / strips - 0.5) * w
-                    opaque += _line(buf, zb, hd, has_head, blk, nbx, tw, th, ox, oy, x0 + nx * off, y0 + ny * off, x1 + nx * off,
-                                    y1 + ny * off, z0, z1, w / strips, r, g, b, aa)
+                    since += _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
+                                      x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val)
         for i in range(th):
             for j in range(tw):
-                p = (i * tw + j) * 4
-                if aa:
-                    tr = buf[p + 3]
-                    for k in range(3):
-                        out[oy + i, ox + j, k] = buf[p + k] + tr * background[oy + i, ox + j, k]
-                    out[oy + i, ox + j, 3] = 1.0 - tr * (1.0 - background[oy + i, ox + j, 3])
-                elif buf[p + 3] == 0.0:  # a hair was drawn here
-                    for k in range(3):
-                        out[oy + i, ox + j, k] = buf[p + k]
-                    out[oy + i, ox + j, 3] = 1.0
-                else:
-                    for k in range(4):
-                        out[oy + i, ox + j, k] = background[oy + i, ox + j, k]
+                q = (i + 1) * stride + j + 1
+                tr, acc = buf[2 * q], buf[2 * q + 1]
+                for k in range(3):
+                    out[oy + i, ox + j, k] = (base_rgb[k] * (1.0 - tr) + value_rgb[k] * acc
+                                              + tr * background[oy + i, ox + j, k])
+                out[oy + i, ox + j, 3] = 1.0 - tr * (1.0 - background[oy + i, ox + j, 3])
 
 
 @numba.njit(**FAST)

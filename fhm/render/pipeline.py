@@ -18,7 +18,8 @@ from ..model import Groom, Strands
 from . import _kernels as K
 from .camera import Camera
 
-__all__ = ["Shading", "render", "raster", "prepare_strands", "segment_starts", "guide_segment_source"]
+__all__ = ["Shading", "render", "raster", "prepare_strands", "project_segments", "shade_values",
+           "segment_starts", "guide_segment_source"]
 
 
 _WORK = threading.local()
@@ -166,25 +167,83 @@ def _background(head, camera: Camera, shading: Shading, samples: int):
     return bg, depth
 
 
-def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth,
-          occluder=None) -> np.ndarray:
-    pts = strands.flat_points
-    seg_a = segment_starts(strands.counts)
-    seg = _workspace("seg", (len(seg_a), K.SEG_FIELDS), np.float32)
+def _colour_basis(shading: Shading):
+    """(base_rgb, value_rgb): a segment with specular term D has colour base + D * value (§3)."""
+    return (float(shading.ambient) * np.asarray(shading.hair_color, np.float64),
+            float(shading.specular) * np.asarray(shading.highlight_color, np.float64))
+
+
+def _project(strands: Strands, camera: Camera, occluder=None):
+    """(P, 4) projected points (x, y, z, pixel width) and (P,) hidden-by-the-head flags, reused buffers."""
+    n = strands.n_points
+    proj = _workspace("proj", (n, K.PROJ_FIELDS), np.float32)
+    hidden = _workspace("hidden", (n,), np.uint8)
     center = np.zeros(3) if occluder is None else occluder.ellipsoid_center.astype(np.float64)
     radii = np.ones(3) if occluder is None else occluder.ellipsoid_radii.astype(np.float64)
-    K.project_segments(pts, seg_a, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
-                       occluder is not None, center, radii, seg)
+    K.project_points(strands.flat_points, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
+                     occluder is not None, center, radii, proj, hidden)
+    return proj, hidden
+
+
+def project_segments(strands: Strands, camera: Camera) -> np.ndarray:
+    """(S, 7) float32 pixel-space segments of ``strands``: x0, y0, x1, y1, z0, z1, w (see :func:`raster`).
+
+    Segments run between consecutive points of each hair, in hair order; w is the mean of the
+    two ends' perspective-scaled widths. Segments with an end behind the camera have NaN pixels.
+    """
+    camera = camera.with_size(camera.width, camera.height)
+    proj, _ = _project(strands, camera)
+    a = segment_starts(strands.counts)
+    return np.stack([proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1], proj[a, 2], proj[a + 1, 2],
+                     0.5 * (proj[a, 3] + proj[a + 1, 3])], axis=1).astype(np.float32)
+
+
+def shade_values(strands: Strands, camera: Camera, shading: Shading, seg_a=None) -> np.ndarray:
+    """(S,) float32 specular term D = cos^n(alpha) of every segment (or of the segments ``seg_a``).
+
+    A segment's colour is ``ambient * hair_color + specular * D * highlight_color``.
+    """
+    seg_a = segment_starts(strands.counts) if seg_a is None else np.asarray(seg_a, np.int64)
+    out = np.empty(len(seg_a), np.float32)
+    K.shade_segments(strands.flat_points, seg_a, camera.eye, _unit(shading.light), float(shading.gloss), out)
+    return out
+
+
+def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth,
+          occluder=None) -> np.ndarray:
+    proj, hidden = _project(strands, camera, occluder)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
+        values = shade_values(strands, camera, shading, segment_starts(strands.counts)[shaded])
     else:
-        shaded = np.arange(len(seg_a))
-        color_index = shaded
-    colors = np.empty((len(shaded), 3), np.float32)
-    K.shade_segments(pts, seg_a[shaded], camera.eye, _unit(shading.light), float(shading.ambient),
-                     float(shading.specular), float(shading.gloss), np.asarray(shading.hair_color, np.float64),
-                     np.asarray(shading.highlight_color, np.float64), colors)
-    return raster(seg, colors, camera.width, camera.height, background, head_depth, aa=aa, color_index=color_index)
+        values = shade_values(strands, camera, shading)
+        # the segment starting at point a of hair i is segment a - i (hairs' last points: unused)
+        hair = np.repeat(np.arange(strands.n_strands), strands.counts)
+        color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(values) - 1, 0)).astype(np.int32)
+    base, value_rgb = _colour_basis(shading)
+    return _raster(proj, hidden, strands.offsets, color_index, values, camera.width, camera.height, background,
+                   head_depth, aa, base, value_rgb)
+
+
+def _raster(proj, hidden, offsets, color_index, values, width, height, background, head_depth, aa, base, value_rgb):
+    if background is None:
+        background = np.zeros((height, width, 4), np.float32)
+    if head_depth is None:
+        head_depth = np.full((height, width), np.inf, np.float32)
+    threads = K.threads()
+    chunks = max(1, min(4 * threads, proj.shape[0] // 4096 + 1))
+    start, segs = K.bin_segments(proj, hidden, offsets, width, height, K.TILE, chunks,
+                                 ranges=_workspace("tile_ranges", (proj.shape[0],), np.int64),
+                                 out=getattr(_WORK, "tile_segs", None))
+    _WORK.tile_segs = segs.base if segs.base is not None else segs
+    out = np.empty((height, width, 4), np.float32)
+    most = max(1, int(np.diff(start).max(initial=0)))
+    scratch = _workspace("raster_scratch", (threads, most, 8), np.float32)
+    K.raster_tiles(proj, np.ascontiguousarray(color_index), np.ascontiguousarray(values, np.float32), start, segs,
+                   K.balanced_tile_order(start, threads), np.ascontiguousarray(background, np.float32),
+                   np.ascontiguousarray(head_depth, np.float32), K.TILE, bool(aa),
+                   np.asarray(base, np.float64), np.asarray(value_rgb, np.float64), scratch, out)
+    return out
 
 
 def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=None, *, aa: bool = True,
@@ -193,8 +252,9 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
 
     Parameters
     ----------
-    seg : (S, 7) or (S, 8) float32
-        Per segment x0, y0, x1, y1 (pixels, y down), z0, z1 (depth), w (pixel width)[, key].
+    seg : (S, 7) float32
+        Per segment x0, y0, x1, y1 (pixels, y down), z0, z1 (depth), w (pixel width), e.g. from
+        :func:`project_segments`. Segments are ordered by their mean depth.
     seg_rgb : (S, 3) or (C, 3) float32
         Segment colours (linear RGB), or a table of C colours indexed by ``color_index``.
     background : (H, W, 4) float32, optional
@@ -206,34 +266,34 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
 
     Returns
     -------
-    (H, W, 4) float32 premultiplied RGBA.
+    (H, W, 4) float32 premultiplied RGBA. Arbitrary colours cost three passes (one per channel:
+    the transmittance, and so the compositing weights, do not depend on colour); :func:`render`
+    needs one, its colours being ambient + D x highlight.
     """
     seg = np.asarray(seg, np.float32)
-    if seg.ndim != 2 or seg.shape[1] not in (7, K.SEG_FIELDS):
-        raise ValidationError(f"segments must be (S, 7) or (S, 8), got {seg.shape}", attribute="seg")
-    if seg.shape[1] == 7:
-        seg = np.concatenate([seg, 0.5 * (seg[:, 4:5] + seg[:, 5:6])], axis=1)
-    seg = np.ascontiguousarray(seg)
-    seg_rgb = np.ascontiguousarray(seg_rgb, np.float32)
-    if color_index is None:
-        color_index = np.arange(len(seg))
-    color_index = np.ascontiguousarray(color_index, np.int64)
-    if len(color_index) != len(seg) or (len(seg) and (color_index.min() < 0 or color_index.max() >= len(seg_rgb))):
+    if seg.ndim != 2 or seg.shape[1] not in (7, 8):
+        raise ValidationError(f"segments must be (S, 7), got {seg.shape}", attribute="seg")
+    seg_rgb = np.asarray(seg_rgb, np.float32)
+    if seg_rgb.ndim != 2 or seg_rgb.shape[1] != 3:
+        raise ValidationError(f"colours must be (C, 3), got {seg_rgb.shape}", attribute="seg_rgb")
+    n = len(seg)
+    color_index = np.arange(n) if color_index is None else np.asarray(color_index, np.int64)
+    if len(color_index) != n or (n and (color_index.min() < 0 or color_index.max() >= len(seg_rgb))):
         raise ValidationError("color_index must give a row of seg_rgb for every segment", attribute="color_index")
-    if background is None:
-        background = np.zeros((height, width, 4), np.float32)
-    if head_depth is None:
-        head_depth = np.full((height, width), np.inf, np.float32)
-    threads = K.threads()
-    chunks = max(1, min(4 * threads, len(seg) // 4096 + 1))
-    start, segs = K.bin_segments(seg, width, height, K.TILE, chunks, out=getattr(_WORK, "tile_segs", None))
-    _WORK.tile_segs = segs.base if segs.base is not None else segs
-    out = np.empty((height, width, 4), np.float32)
-    most = max(1, int(np.diff(start).max(initial=0)))
-    scratch = _workspace("raster_scratch", (threads, 2, most, 10), np.float32)
-    K.raster_tiles(seg, color_index, seg_rgb, start, segs, K.balanced_tile_order(start, threads),
-                   np.ascontiguousarray(background, np.float32), np.ascontiguousarray(head_depth, np.float32),
-                   K.TILE, bool(aa), scratch, out)
+    proj = np.empty((2 * n, K.PROJ_FIELDS), np.float32)  # every segment a two-point hair
+    proj[0::2, 0], proj[0::2, 1], proj[0::2, 2], proj[0::2, 3] = seg[:, 0], seg[:, 1], seg[:, 4], seg[:, 6]
+    proj[1::2, 0], proj[1::2, 1], proj[1::2, 2], proj[1::2, 3] = seg[:, 2], seg[:, 3], seg[:, 5], seg[:, 6]
+    hidden = np.zeros(2 * n, np.uint8)
+    offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
+    index = np.repeat(np.arange(n, dtype=np.int32), 2)
+    out = None
+    for k in range(3):
+        unit = np.zeros(3)
+        unit[k] = 1.0
+        img = _raster(proj, hidden, offsets, index, seg_rgb[color_index, k], width, height, background,
+                      head_depth, aa, np.zeros(3), unit)
+        if out is None:
+            out = img
+        else:
+            out[..., k] = img[..., k]
     return out
-
-
