@@ -179,7 +179,10 @@ def test_guide_source_matches_the_oracle_on_random_strands():
     np.testing.assert_array_equal(guide_segment_source(s), naive.guide_segment_source(s))
     shaded, index = K.guide_colors(s.counts, s.offsets, s.bundle_id, s.is_guide)
     seg_a = segment_starts(s.counts)
-    np.testing.assert_array_equal(shaded[index[seg_a]], naive.guide_segment_source(s))  # each row: its source
+    seg_of_point = np.full(s.n_points, -1)
+    seg_of_point[seg_a] = np.arange(len(seg_a))
+    # each segment's row holds the first point of the segment whose shading it takes
+    np.testing.assert_array_equal(seg_of_point[shaded[index[seg_a]]], naive.guide_segment_source(s))
     assert len(np.unique(shaded)) == len(shaded)
 
 

@@ -42,7 +42,9 @@ def threads() -> int:
     return numba.get_num_threads()
 
 
-TILE = 32
+TILE_SHIFT = 5
+TILE = 1 << TILE_SHIFT
+"""Side of the square screen tiles (pixels); a power of two, so that tile indices are shifts."""
 NEAR = 1e-4
 PROJ_FIELDS = 4
 """Columns of the projected points: x, y (pixels, y down), z (camera depth), w (pixel diameter)."""
@@ -149,9 +151,9 @@ def _guide_of(bundle_id, is_guide):
 def guide_colors(counts, offsets, bundle_id, is_guide):
     """The segments to shade and each segment's shading row, in one pass (see :func:`guide_source`).
 
-    Returns (shaded (C,), index (P,)): ``shaded`` the segments (numbered 0..S-1 in hair order)
-    that shade themselves (guides and hairs without a guide); ``index[a]`` the row among them
-    whose shading the segment starting at point a takes (0 at each hair's last point).
+    Returns (shaded (C,), index (P,)): ``shaded`` the first points of the segments that shade
+    themselves (guides and hairs without a guide); ``index[a]`` the row among them whose shading
+    the segment starting at point a takes (0 at each hair's last point).
     """
     n = counts.shape[0]
     guide_of = _guide_of(bundle_id, is_guide)
@@ -167,7 +169,6 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
     shaded = np.empty(rows, np.int64)
     index = np.empty(offsets[n], np.int32)
     for i in range(n):
-        first = offsets[i] - i
         r = row[source[i]]
         for k in range(counts[i] - 1):
             index[offsets[i] + k] = r + k
@@ -175,7 +176,7 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
             index[offsets[i + 1] - 1] = 0
         if source[i] == i:
             for k in range(counts[i] - 1):
-                shaded[r + k] = first + k
+                shaded[r + k] = offsets[i] + k
     return shaded, index
 
 
@@ -199,7 +200,7 @@ def guide_source(counts, offsets, bundle_id, is_guide):
 
 
 @numba.njit(**INLINE)
-def _seg_tiles(proj, a, width, height, tile, ntx, nty):
+def _seg_tiles(proj, a, width, height, ntx, nty):
     """Tiles (tx0, ty0, tx1, ty1) touched by segment a's centre line (grown by half its width
     when it is split into strips); tx0 > tx1 when it is off screen or behind the camera (NaN)."""
     x0, y0, x1, y1 = proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1]
@@ -208,20 +209,20 @@ def _seg_tiles(proj, a, width, height, tile, ntx, nty):
     bx0, by0, bx1, by1 = min(x0, x1) - r, min(y0, y1) - r, max(x0, x1) + r, max(y0, y1) + r
     if not (bx1 >= 0.0 and by1 >= 0.0 and bx0 < width and by0 < height):
         return 1, 0, 0, 0
-    return (max(int(bx0), 0) // tile, max(int(by0), 0) // tile,
-            min(int(bx1) // tile, ntx - 1), min(int(by1) // tile, nty - 1))
+    return (max(int(bx0), 0) >> TILE_SHIFT, max(int(by0), 0) >> TILE_SHIFT,
+            min(int(bx1) >> TILE_SHIFT, ntx - 1), min(int(by1) >> TILE_SHIFT, nty - 1))
 
 
 @numba.njit(**PARALLEL)
-def bin_count(proj, hidden, offsets, hair_bounds, width, height, tile, ranges):
+def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges):
     """First pass of binning: (chunks, T) how many segments of each chunk of hairs touch each tile.
 
     Chunk c is hairs ``hair_bounds[c]:hair_bounds[c + 1]``. ``ranges[a]`` (P,) int64 receives the
     tile range of segment a packed into 16-bit fields (tx0, ty0, tx1, ty1), or -1 when it is not
     drawn (off screen, behind the camera, hidden by the head, or a hair's last point).
     """
-    ntx = (width + tile - 1) // tile
-    nty = (height + tile - 1) // tile
+    ntx = (width + TILE - 1) >> TILE_SHIFT
+    nty = (height + TILE - 1) >> TILE_SHIFT
     chunks = hair_bounds.shape[0] - 1
     counts = np.zeros((chunks, ntx * nty), np.int64)
     for c in numba.prange(chunks):
@@ -231,7 +232,7 @@ def bin_count(proj, hidden, offsets, hair_bounds, width, height, tile, ranges):
                 if hidden[a] and hidden[a + 1]:
                     ranges[a] = -1
                     continue
-                tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, tile, ntx, nty)
+                tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty)
                 if tx0 > tx1:
                     ranges[a] = -1
                     continue
@@ -276,7 +277,7 @@ def bin_fill(ranges, point_bounds, ntx, counts, out):
     return start
 
 
-def bin_segments(proj, hidden, offsets, width, height, tile, chunks, ranges=None, out=None):
+def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=None):
     """Screen tiles of the segments of hairs ``offsets``: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
 
     ``ranges`` ((P,) int64) and ``out`` (int32) may be reusable buffers (grown when too small).
@@ -289,12 +290,12 @@ def bin_segments(proj, hidden, offsets, width, height, tile, chunks, ranges=None
     hair_bounds[0], hair_bounds[-1] = 0, len(offsets) - 1
     if ranges is None or ranges.size < n_points:
         ranges = np.empty(n_points, np.int64)
-    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, tile, ranges)
+    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
     total = int(counts.sum())
     if out is None or out.size < total:
         out = np.empty(total, np.int32)
     tile_segs = out[:total]
-    ntx = (width + tile - 1) // tile
+    ntx = (width + TILE - 1) >> TILE_SHIFT
     return bin_fill(ranges, offsets[hair_bounds], ntx, counts, tile_segs), tile_segs
 
 
@@ -517,7 +518,7 @@ def balanced_tile_order(tile_start, threads):
 
 
 @numba.njit(**FAST)
-def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, background, head_depth, tile, aa,
+def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, background, head_depth, aa,
                  base_rgb, value_rgb, scratch, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
@@ -541,6 +542,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     the loop.
     """
     height, width = out.shape[0], out.shape[1]
+    tile = TILE
     ntx = (width + tile - 1) // tile
     # per-thread scratch (threads = numba.get_num_threads()): no allocation per tile
     threads, most = scratch.shape[0], scratch.shape[1]
@@ -657,11 +659,13 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
 
 @numba.njit(**FAST)
 def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient, diffuse, samples,
-                   out_rgba, out_depth):
+                   background_rgb, opaque_background, out_rgba, out_depth):
     """Ray-cast the opaque ellipsoid head: ``samples`` x ``samples`` rays per pixel (box filter).
 
-    Writes premultiplied RGBA (alpha = the fraction of rays that hit) and the nearest hit's
-    camera depth (inf where fewer than half the rays hit: hair there is not hidden). Skin is Lambert-shaded: ambient + diffuse max(n.l, 0).
+    Writes premultiplied RGBA (alpha = the fraction of rays that hit; with
+    ``opaque_background``, composited over ``background_rgb``, alpha 1) and the nearest hit's
+    camera depth (inf where fewer than half the rays hit: hair there is not hidden). Skin is
+    Lambert-shaded: ambient + diffuse max(n.l, 0).
     """
     height, width = out_rgba.shape[0], out_rgba.shape[1]
     ex, ey, ez = basis[0, 0] - center[0], basis[0, 1] - center[1], basis[0, 2] - center[2]
@@ -703,8 +707,10 @@ def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient
                     g += shade * skin_rgb[1]
                     b += shade * skin_rgb[2]
             n = samples * samples
-            out_rgba[i, j, 0] = r / n
-            out_rgba[i, j, 1] = g / n
-            out_rgba[i, j, 2] = b / n
-            out_rgba[i, j, 3] = hits / n
+            alpha = hits / n
+            rest = 1.0 - alpha if opaque_background else 0.0
+            out_rgba[i, j, 0] = r / n + rest * background_rgb[0]
+            out_rgba[i, j, 1] = g / n + rest * background_rgb[1]
+            out_rgba[i, j, 2] = b / n + rest * background_rgb[2]
+            out_rgba[i, j, 3] = 1.0 if opaque_background else alpha
             out_depth[i, j] = zmin if 2 * hits >= n else np.inf

@@ -153,17 +153,21 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
 
 def _background(head, camera: Camera, shading: Shading, samples: int):
     h, w = camera.height, camera.width
-    bg = np.zeros((h, w, 4), np.float32)
     depth = np.full((h, w), np.inf, np.float32)
+    opaque = shading.background is not None
+    background = np.asarray(shading.background if opaque else (0.0, 0.0, 0.0), np.float64)
     if head is not None and head.is_ellipsoid:
+        bg = np.empty((h, w, 4), np.float32)
         K.head_ellipsoid(camera.basis, camera.focal_px, camera.cx, camera.cy,
                          head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64),
                          _unit(shading.light), np.asarray(shading.skin_color, np.float64),
-                         float(shading.skin_ambient), float(shading.skin_diffuse), int(samples), bg, depth)
-    if shading.background is not None:
-        k = 1.0 - bg[..., 3:4]
-        bg[..., :3] += k * np.asarray(shading.background, np.float32)
-        bg[..., 3] = 1.0
+                         float(shading.skin_ambient), float(shading.skin_diffuse), int(samples), background, opaque,
+                         bg, depth)
+    else:
+        bg = np.zeros((h, w, 4), np.float32)
+        if opaque:
+            bg[..., :3] = background
+            bg[..., 3] = 1.0
     return bg, depth
 
 
@@ -199,7 +203,7 @@ def project_segments(strands: Strands, camera: Camera) -> np.ndarray:
 
 
 def shade_values(strands: Strands, camera: Camera, shading: Shading, seg_a=None) -> np.ndarray:
-    """(S,) float32 specular term D = cos^n(alpha) of every segment (or of the segments ``seg_a``).
+    """(S,) float32 specular term D = cos^n(alpha) of every segment (or of those starting at points ``seg_a``).
 
     A segment's colour is ``ambient * hair_color + specular * D * highlight_color``.
     """
@@ -214,7 +218,7 @@ def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, backgrou
     proj, hidden = _project(strands, camera, occluder)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
-        values = shade_values(strands, camera, shading, segment_starts(strands.counts)[shaded])
+        values = shade_values(strands, camera, shading, shaded)
     else:
         values = shade_values(strands, camera, shading)
         # the segment starting at point a of hair i is segment a - i (hairs' last points: unused)
@@ -232,7 +236,7 @@ def _raster(proj, hidden, offsets, color_index, values, width, height, backgroun
         head_depth = np.full((height, width), np.inf, np.float32)
     threads = K.threads()
     chunks = max(1, min(4 * threads, proj.shape[0] // 4096 + 1))
-    start, segs = K.bin_segments(proj, hidden, offsets, width, height, K.TILE, chunks,
+    start, segs = K.bin_segments(proj, hidden, offsets, width, height, chunks,
                                  ranges=_workspace("tile_ranges", (proj.shape[0],), np.int64),
                                  out=getattr(_WORK, "tile_segs", None))
     _WORK.tile_segs = segs.base if segs.base is not None else segs
@@ -241,7 +245,7 @@ def _raster(proj, hidden, offsets, color_index, values, width, height, backgroun
     scratch = _workspace("raster_scratch", (threads, most, 8), np.float32)
     K.raster_tiles(proj, np.ascontiguousarray(color_index), np.ascontiguousarray(values, np.float32), start, segs,
                    K.balanced_tile_order(start, threads), np.ascontiguousarray(background, np.float32),
-                   np.ascontiguousarray(head_depth, np.float32), K.TILE, bool(aa),
+                   np.ascontiguousarray(head_depth, np.float32), bool(aa),
                    np.asarray(base, np.float64), np.asarray(value_rgb, np.float64), scratch, out)
     return out
 
