@@ -9,7 +9,8 @@ Cases (after JIT warm-up, which is reported separately as ``warmup_s``):
   the timed region (what ``fhm render`` does), against the same VTK frame;
 - ``paper-1024/strands``: 1024 x 1024, against VTK at 1024 x 1024;
 - ``million/strands``: a 1,000,000-hair groom (``paper(hairs=1_000_000)``) at 512 x 512, time and
-  peak memory (tracemalloc of the render call), no peer.
+  peak memory (tracemalloc of the render call, the renderer's reusable buffers released first so
+  that they count), no peer.
 
 VTK's offscreen renderer here is Mesa llvmpipe (software rasterisation on the CPU), the same
 machine resources as ours. ratio = VTK time / fhm time (> 1: fhm is faster).
@@ -65,8 +66,9 @@ def run(*, quick: bool = False) -> dict:
     """Time the cases above; ``quick`` uses fewer repetitions and skips the million-hair case."""
     import fhm
     from fhm.render import Camera, render
+    from fhm.render.pipeline import release_workspace
 
-    runs = 3 if quick else 5
+    runs = 5 if quick else 9
     groom = fhm.generate.paper(seed=0)
     strands = fhm.generate.expand(groom, space="object")
     cam = Camera.paper()
@@ -78,27 +80,32 @@ def run(*, quick: bool = False) -> dict:
     render(fhm.generate.fig1("f"), camera=Camera.fig1(), width=32, height=32, aa=False)
 
     for size in (512,) if quick else (512, 1024):
+        # fhm first, then VTK in its own window, closed before the next fhm timing: llvmpipe's
+        # worker threads keep spinning for a while after a frame and would slow whatever runs next
+        ours, times = timeit(lambda s=size: render(strands, camera=cam, width=s, height=s), runs=runs, warmup=1)
+        if size == 512:
+            g_med, g_times = timeit(lambda: render(groom, camera=cam, width=512, height=512, space="screen"),
+                                    runs=runs, warmup=1)
         vtk_frame, plotter = _vtk_frame(strands, cam, size)
         try:
-            vtk_med, _ = timeit(vtk_frame, runs=runs, warmup=1)
-            ours, times = timeit(lambda s=size: render(strands, camera=cam, width=s, height=s), runs=runs, warmup=1)
-            cases.append({"name": f"paper-{size}/strands", "median_s": ours, "runs": len(times),
-                          "peer": f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)",
-                          "peer_median_s": vtk_med, "ratio": vtk_med / ours, "hairs": strands.n_strands})
-            if size == 512:
-                g_med, g_times = timeit(lambda: render(groom, camera=cam, width=512, height=512, space="screen"),
-                                        runs=runs, warmup=1)
-                cases.append({"name": "paper-512/groom", "median_s": g_med, "runs": len(g_times),
-                              "peer": "VTK 512x512 polylines of the expanded hairs", "peer_median_s": vtk_med,
-                              "ratio": vtk_med / g_med, "hairs": groom.total_hairs,
-                              "note": "includes screen-space branch expansion"})
+            vtk_med, _ = timeit(vtk_frame, runs=max(3, runs // 2), warmup=1)
         finally:
             plotter.close()
+        cases.append({"name": f"paper-{size}/strands", "median_s": ours, "runs": len(times),
+                      "peer": f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)",
+                      "peer_median_s": vtk_med, "ratio": vtk_med / ours, "hairs": strands.n_strands})
+        if size == 512:
+            cases.append({"name": "paper-512/groom", "median_s": g_med, "runs": len(g_times),
+                          "peer": "VTK 512x512 polylines of the expanded hairs", "peer_median_s": vtk_med,
+                          "ratio": vtk_med / g_med, "hairs": groom.total_hairs,
+                          "note": "includes screen-space branch expansion"})
+        time.sleep(1.0)  # let llvmpipe's threads go idle
 
     if not quick:
         big = fhm.generate.paper(seed=0, hairs=1_000_000)
         big_strands = fhm.generate.expand(big, space="object")
         render(big_strands, camera=cam, width=512, height=512)
+        release_workspace()  # count the renderer's reusable buffers in the peak, as a first render would
         tracemalloc.start()
         t = time.perf_counter()
         render(big_strands, camera=cam, width=512, height=512)

@@ -38,6 +38,11 @@ def _workspace(name: str, shape: tuple, dtype) -> np.ndarray:
     return buf[:size].reshape(shape)
 
 
+def release_workspace() -> None:
+    """Free this thread's reusable render buffers (the next render allocates them again)."""
+    _WORK.__dict__.clear()
+
+
 def _unit(v) -> np.ndarray:
     v = np.asarray(v, np.float64)
     return v / np.linalg.norm(v)
