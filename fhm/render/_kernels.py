@@ -305,13 +305,13 @@ than 1/2048, under half a step of an 8-bit image. Tiles and blocks of opaque pix
 taking segments."""
 
 
-BLOCK = 8
+BLOCK = 4
 """Side of the pixel blocks whose opacity each tile tracks, to skip segments hidden behind them."""
 
 @numba.njit(**INLINE)
 def _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
-    """True when every block the segment's bounding box touches is entirely opaque."""
-    r = 0.5 * w + 1.0
+    """True when every block the segment's centre line (or its strips') bounding box touches is opaque."""
+    r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3
     bx0 = max(int(min(x0, x1) - r) - ox, 0) // BLOCK
     bx1 = min(int(max(x0, x1) + r) - ox, tw - 1) // BLOCK
     by0 = max(int(min(y0, y1) - r) - oy, 0) // BLOCK
