@@ -84,54 +84,71 @@ def shade_segments(points, seg_a, eye, light, gloss, out):
 
 
 @numba.njit(**INLINE)
-def _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii):
-    """True when the sight line from the eye to point p meets the ellipsoid before p (p hidden)."""
-    ox, oy, oz = (ex - center[0]) / radii[0], (ey - center[1]) / radii[1], (ez - center[2]) / radii[2]
-    dx, dy, dz = (px - ex) / radii[0], (py - ey) / radii[1], (pz - ez) / radii[2]
-    a = dx * dx + dy * dy + dz * dz
-    b = ox * dx + oy * dy + oz * dz
-    c = ox * ox + oy * oy + oz * oz - 1.0
+def _behind_ellipsoid(dx, dy, dz, o, inv_r, c):
+    """True when the sight line from the eye to a point meets the ellipsoid before the point.
+
+    (dx, dy, dz) is the point minus the eye; ``o`` the eye in the ellipsoid's unit-sphere frame,
+    ``inv_r`` the inverse radii and ``c = |o|^2 - 1``. The line o + t q (q the offset in that
+    frame, the point at t = 1) first meets the unit sphere at t a = -b - sqrt(b^2 - a c).
+    """
+    qx, qy, qz = dx * inv_r[0], dy * inv_r[1], dz * inv_r[2]
+    a = qx * qx + qy * qy + qz * qz
+    b = o[0] * qx + o[1] * qy + o[2] * qz
     disc = b * b - a * c
     if disc < 0.0:
         return False
-    t = (-b - math.sqrt(disc)) / a  # first intersection along eye -> p (p at t = 1)
-    return 0.0 < t < 1.0
+    ta = -b - math.sqrt(disc)
+    return 0.0 < ta < a
+
+
+def occluder_frame(camera_basis, center, radii):
+    """(near_head, o, inv_r, c) of an ellipsoid head for :func:`project_points` (see :func:`_behind_ellipsoid`).
+
+    ``near_head`` is the nearest camera depth the head can have: nothing nearer can be hidden.
+    """
+    center = np.asarray(center, np.float64)
+    radii = np.asarray(radii, np.float64)
+    eye = np.asarray(camera_basis[0], np.float64)
+    near_head = float(np.dot(center - eye, camera_basis[3]) - radii.max())
+    o = (eye - center) / radii
+    return near_head, o, 1.0 / radii, float(o @ o - 1.0)
+
+
+@numba.njit(**INLINE)
+def _project_point(points, widths, p, basis, focal, cx, cy, occluder, near_head, o, inv_r, c, out, hidden):
+    """Project point p into ``out[p]`` (x, y, z, w) and set ``hidden[p]`` (see :func:`project_points`)."""
+    dx = points[p, 0] - basis[0, 0]
+    dy = points[p, 1] - basis[0, 1]
+    dz = points[p, 2] - basis[0, 2]
+    x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
+    y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
+    z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
+    out[p, 2] = z
+    if z > NEAR:
+        scale = focal / z
+        out[p, 0] = cx + x * scale
+        out[p, 1] = cy - y * scale
+        out[p, 3] = widths[p] * scale
+    else:
+        out[p, 0] = np.nan
+        out[p, 1] = np.nan
+        out[p, 3] = 0.0
+    hidden[p] = 1 if occluder and z > near_head and _behind_ellipsoid(dx, dy, dz, o, inv_r, c) else 0
 
 
 @numba.njit(**PARALLEL)
-def project_points(points, widths, basis, focal, cx, cy, occluder, center, radii, out, hidden):
+def project_points(points, widths, basis, focal, cx, cy, occluder, near_head, o, inv_r, c, out, hidden):
     """Project every point into ``out`` (P, 4) float32 and flag the ones the head hides.
 
     Columns: pixel x, y (y down), camera depth z, pixel diameter w (the world width,
     perspective-scaled). A point behind the camera gets NaN pixels and w = 0: its segments are
-    never drawn. With ``occluder``, ``hidden[p] = 1`` when the ellipsoid (``center``, ``radii``)
-    hides point p; binning drops a segment whose two points are hidden: the head is convex, so
-    its front surface depth is a convex function over its silhouette and a segment whose ends
-    lie behind it lies behind it everywhere.
+    never drawn. With ``occluder``, ``hidden[p] = 1`` when the ellipsoid (``near_head``, ``o``,
+    ``inv_r``, ``c`` from :func:`occluder_frame`) hides point p; binning drops a segment whose two
+    points are hidden: the head is convex, so its front surface depth is a convex function over
+    its silhouette and a segment whose ends lie behind it lies behind it everywhere.
     """
-    ex, ey, ez = basis[0, 0], basis[0, 1], basis[0, 2]
-    # nothing nearer than the head's nearest possible depth can be hidden by it
-    near_head = ((center[0] - ex) * basis[3, 0] + (center[1] - ey) * basis[3, 1] + (center[2] - ez) * basis[3, 2]
-                 - max(radii[0], max(radii[1], radii[2])))
     for p in numba.prange(points.shape[0]):
-        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
-        dx = px - ex
-        dy = py - ey
-        dz = pz - ez
-        x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
-        y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
-        z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
-        out[p, 2] = z
-        if z > NEAR:
-            scale = focal / z
-            out[p, 0] = cx + x * scale
-            out[p, 1] = cy - y * scale
-            out[p, 3] = widths[p] * scale
-        else:
-            out[p, 0] = np.nan
-            out[p, 1] = np.nan
-            out[p, 3] = 0.0
-        hidden[p] = 1 if occluder and z > near_head and _behind_ellipsoid(px, py, pz, ex, ey, ez, center, radii) else 0
+        _project_point(points, widths, p, basis, focal, cx, cy, occluder, near_head, o, inv_r, c, out, hidden)
 
 
 @numba.njit(**JIT)
@@ -213,6 +230,22 @@ def _seg_tiles(proj, a, width, height, ntx, nty):
             min(int(bx1) >> TILE_SHIFT, ntx - 1), min(int(by1) >> TILE_SHIFT, nty - 1))
 
 
+@numba.njit(**INLINE)
+def _count_segment(proj, hidden, a, width, height, ntx, nty, ranges, counts, c):
+    """Bin segment a: its packed tile range into ``ranges[a]`` (-1: not drawn), +1 per tile in ``counts[c]``."""
+    if hidden[a] and hidden[a + 1]:
+        ranges[a] = -1
+        return
+    tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty)
+    if tx0 > tx1:
+        ranges[a] = -1
+        return
+    ranges[a] = tx0 | (ty0 << 16) | (tx1 << 32) | (ty1 << 48)
+    for ty in range(ty0, ty1 + 1):
+        for tx in range(tx0, tx1 + 1):
+            counts[c, ty * ntx + tx] += 1
+
+
 @numba.njit(**PARALLEL)
 def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges):
     """First pass of binning: (chunks, T) how many segments of each chunk of hairs touch each tile.
@@ -229,17 +262,7 @@ def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges):
         for h in range(hair_bounds[c], hair_bounds[c + 1]):
             lo, hi = offsets[h], offsets[h + 1]
             for a in range(lo, hi - 1):
-                if hidden[a] and hidden[a + 1]:
-                    ranges[a] = -1
-                    continue
-                tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty)
-                if tx0 > tx1:
-                    ranges[a] = -1
-                    continue
-                ranges[a] = tx0 | (ty0 << 16) | (tx1 << 32) | (ty1 << 48)
-                for ty in range(ty0, ty1 + 1):
-                    for tx in range(tx0, tx1 + 1):
-                        counts[c, ty * ntx + tx] += 1
+                _count_segment(proj, hidden, a, width, height, ntx, nty, ranges, counts, c)
             if hi > lo:
                 ranges[hi - 1] = -1
     return counts
@@ -277,26 +300,39 @@ def bin_fill(ranges, point_bounds, ntx, counts, out):
     return start
 
 
-def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=None):
-    """Screen tiles of the segments of hairs ``offsets``: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
-
-    ``ranges`` ((P,) int64) and ``out`` (int32) may be reusable buffers (grown when too small).
-    Chunks split the hairs into runs of about equal point counts.
-    """
-    n_points = proj.shape[0]
+def hair_chunks(offsets, chunks: int) -> np.ndarray:
+    """(chunks + 1,) hair indices splitting hairs ``offsets`` into runs of about equal point counts."""
     offsets = np.asarray(offsets, np.int64)
-    hair_bounds = np.searchsorted(offsets, np.linspace(0, n_points, chunks + 1).astype(np.int64))
-    hair_bounds = np.maximum.accumulate(np.clip(hair_bounds, 0, len(offsets) - 1))
-    hair_bounds[0], hair_bounds[-1] = 0, len(offsets) - 1
-    if ranges is None or ranges.size < n_points:
-        ranges = np.empty(n_points, np.int64)
-    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
+    bounds = np.searchsorted(offsets, np.linspace(0, offsets[-1], chunks + 1).astype(np.int64))
+    bounds = np.maximum.accumulate(np.clip(bounds, 0, len(offsets) - 1))
+    bounds[0], bounds[-1] = 0, len(offsets) - 1
+    return bounds
+
+
+def fill_bins(ranges, offsets, hair_bounds, width, counts, out=None):
+    """Second half of binning: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
+
+    ``out`` may be a reusable int32 buffer (grown when too small).
+    """
     total = int(counts.sum())
     if out is None or out.size < total:
         out = np.empty(total, np.int32)
     tile_segs = out[:total]
     ntx = (width + TILE - 1) >> TILE_SHIFT
-    return bin_fill(ranges, offsets[hair_bounds], ntx, counts, tile_segs), tile_segs
+    return bin_fill(ranges, np.asarray(offsets, np.int64)[hair_bounds], ntx, counts, tile_segs), tile_segs
+
+
+def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=None):
+    """Screen tiles of the segments of hairs ``offsets``: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
+
+    ``ranges`` ((P,) int64) and ``out`` (int32) may be reusable buffers (grown when too small).
+    """
+    offsets = np.asarray(offsets, np.int64)
+    hair_bounds = hair_chunks(offsets, chunks)
+    if ranges is None or ranges.size < proj.shape[0]:
+        ranges = np.empty(proj.shape[0], np.int64)
+    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
+    return fill_bins(ranges, offsets, hair_bounds, width, counts, out)
 
 
 OPAQUE = 1.0 / 2048.0

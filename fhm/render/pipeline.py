@@ -182,15 +182,20 @@ def _colour_basis(shading: Shading):
             float(shading.specular) * np.asarray(shading.highlight_color, np.float64))
 
 
+def _occluder(camera: Camera, occluder):
+    """Arguments of the projection kernels for an ellipsoid head (or none)."""
+    if occluder is None:
+        return False, np.inf, np.zeros(3), np.ones(3), 0.0
+    return (True, *K.occluder_frame(camera.basis, occluder.ellipsoid_center, occluder.ellipsoid_radii))
+
+
 def _project(strands: Strands, camera: Camera, occluder=None):
     """(P, 4) projected points (x, y, z, pixel width) and (P,) hidden-by-the-head flags, reused buffers."""
     n = strands.n_points
     proj = _workspace("proj", (n, K.PROJ_FIELDS), np.float32)
     hidden = _workspace("hidden", (n,), np.uint8)
-    center = np.zeros(3) if occluder is None else occluder.ellipsoid_center.astype(np.float64)
-    radii = np.ones(3) if occluder is None else occluder.ellipsoid_radii.astype(np.float64)
     K.project_points(strands.flat_points, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
-                     occluder is not None, center, radii, proj, hidden)
+                     *_occluder(camera, occluder), proj, hidden)
     return proj, hidden
 
 
@@ -220,7 +225,12 @@ def shade_values(strands: Strands, camera: Camera, shading: Shading, seg_a=None)
 
 def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth,
           occluder=None) -> np.ndarray:
+    n = strands.n_points
     proj, hidden = _project(strands, camera, occluder)
+    ranges = _workspace("tile_ranges", (n,), np.int64)
+    bounds = K.hair_chunks(strands.offsets, _chunks(n))
+    counts = K.bin_count(proj, hidden, strands.offsets, bounds, camera.width, camera.height, ranges)
+    bins = _fill(ranges, strands.offsets, bounds, camera.width, counts)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
         values = shade_values(strands, camera, shading, shaded)
@@ -230,21 +240,29 @@ def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, backgrou
         hair = np.repeat(np.arange(strands.n_strands), strands.counts)
         color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(values) - 1, 0)).astype(np.int32)
     base, value_rgb = _colour_basis(shading)
-    return _raster(proj, hidden, strands.offsets, color_index, values, camera.width, camera.height, background,
-                   head_depth, aa, base, value_rgb)
+    return _raster(proj, bins, color_index, values, camera.width, camera.height, background, head_depth, aa, base,
+                   value_rgb)
 
 
-def _raster(proj, hidden, offsets, color_index, values, width, height, background, head_depth, aa, base, value_rgb):
+def _chunks(n_points: int) -> int:
+    """How many chunks of hairs the binning passes split the work into."""
+    return max(1, min(4 * K.threads(), n_points // 4096 + 1))
+
+
+def _fill(ranges, offsets, bounds, width, counts):
+    """The tile lists from binned ranges, in this thread's reusable buffer."""
+    start, segs = K.fill_bins(ranges, offsets, bounds, width, counts, out=getattr(_WORK, "tile_segs", None))
+    _WORK.tile_segs = segs.base if segs.base is not None else segs
+    return start, segs
+
+
+def _raster(proj, bins, color_index, values, width, height, background, head_depth, aa, base, value_rgb):
     if background is None:
         background = np.zeros((height, width, 4), np.float32)
     if head_depth is None:
         head_depth = np.full((height, width), np.inf, np.float32)
     threads = K.threads()
-    chunks = max(1, min(4 * threads, proj.shape[0] // 4096 + 1))
-    start, segs = K.bin_segments(proj, hidden, offsets, width, height, chunks,
-                                 ranges=_workspace("tile_ranges", (proj.shape[0],), np.int64),
-                                 out=getattr(_WORK, "tile_segs", None))
-    _WORK.tile_segs = segs.base if segs.base is not None else segs
+    start, segs = bins
     out = np.empty((height, width, 4), np.float32)
     most = max(1, int(np.diff(start).max(initial=0)))
     scratch = _workspace("raster_scratch", (threads, most, 8), np.float32)
@@ -295,12 +313,13 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     hidden = np.zeros(2 * n, np.uint8)
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
     index = np.repeat(np.arange(n, dtype=np.int32), 2)
+    bins = K.bin_segments(proj, hidden, offsets, width, height, _chunks(2 * n))
     out = None
     for k in range(3):
         unit = np.zeros(3)
         unit[k] = 1.0
-        img = _raster(proj, hidden, offsets, index, seg_rgb[color_index, k], width, height, background,
-                      head_depth, aa, np.zeros(3), unit)
+        img = _raster(proj, bins, index, seg_rgb[color_index, k], width, height, background, head_depth, aa,
+                      np.zeros(3), unit)
         if out is None:
             out = img
         else:
