@@ -105,6 +105,24 @@ def test_overlapping_segments_composite_like_the_depth_sorted_oracle():
     np.testing.assert_allclose(img, composite(segs, colors, 20, 20), atol=2e-3)
 
 
+def test_dense_layers_skipped_behind_opaque_pixels_still_match_the_oracle():
+    """Enough coverage that pixels turn opaque and whole segments are skipped behind them."""
+    rng = np.random.default_rng(7)
+    segs = []
+    depths = 1 + rng.permutation(600) / 600  # distinct beyond the sort's depth resolution
+    for z in depths:
+        x0, y0 = rng.uniform(0, 12, 2)
+        angle = rng.uniform(0, np.pi)
+        length = rng.uniform(2, 8)
+        segs.append([x0, y0, x0 + length * np.cos(angle), y0 + length * np.sin(angle), z, z, rng.uniform(0.5, 0.95)])
+    colors = rng.uniform(0, 1, (600, 3))
+    background = np.zeros((12, 12, 4), np.float32)
+    background[..., 1] = background[..., 3] = 1.0  # opaque green: any leak through an "opaque" pixel shows
+    img = raster(segs, colors, 12, 12, background=background)
+    expected = composite(segs, colors, 12, 12, background=background)
+    np.testing.assert_allclose(img, expected, atol=1e-3)
+
+
 def test_hair_behind_an_occluder_is_hidden():
     head_depth = np.full((5, 5), np.inf, np.float32)
     head_depth[:, :3] = 1.5  # an opaque occluder over the left three columns at depth 1.5

@@ -337,41 +337,49 @@ def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=
 
 OPAQUE = 1.0 / 2048.0
 """Transmittance below which a pixel counts as opaque: nothing behind it can change it by more
-than 1/2048, under half a step of an 8-bit image. Tiles and blocks of opaque pixels stop
-taking segments."""
-
-
-BLOCK = 4
-"""Side of the pixel blocks whose opacity each tile tracks, to skip segments hidden behind them."""
-
-@numba.njit(**INLINE)
-def _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
-    """True when every block the segment's centre line (or its strips') bounding box touches is opaque."""
-    r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3
-    bx0 = max(int(min(x0, x1) - r) - ox, 0) // BLOCK
-    bx1 = min(int(max(x0, x1) + r) - ox, tw - 1) // BLOCK
-    by0 = max(int(min(y0, y1) - r) - oy, 0) // BLOCK
-    by1 = min(int(max(y0, y1) + r) - oy, th - 1) // BLOCK
-    for by in range(by0, by1 + 1):
-        for bx in range(bx0, bx1 + 1):
-            k = by * nbx + bx
-            if blk[k] < cap[k]:
-                return False
-    return True
+than 1/2048, under half a step of an 8-bit image. Opaque pixels take no more fragments, and
+tiles skip segments whose pixels are all opaque."""
 
 
 @numba.njit(**INLINE)
-def _scan(buf, stride, tw, th, blk, nbx):
-    """Count the tile's opaque pixels (transmittance ``buf[2i]`` < OPAQUE), per block into ``blk``."""
-    for k in range(blk.shape[0]):
-        blk[k] = 0
+def _scan(buf, stride, tw, th, rowmask, colmask):
+    """Bit masks of the tile's opaque pixels (transmittance ``buf[2i]`` < OPAQUE), per row and per
+    column; returns how many there are."""
     total = 0
+    for j in range(tw):
+        colmask[j] = 0
     for i in range(th):
+        m = np.uint64(0)
         for j in range(tw):
             if buf[2 * ((i + 1) * stride + j + 1)] < OPAQUE:
-                blk[(i // BLOCK) * nbx + j // BLOCK] += 1
+                m |= np.uint64(1) << np.uint64(j)
+                colmask[j] |= np.uint64(1) << np.uint64(i)
                 total += 1
+        rowmask[i] = m
     return total
+
+
+@numba.njit(**INLINE)
+def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
+    """True when every pixel of the bounding box of the segment's centre line (of its strips when
+    it is wider than a pixel) is opaque, by the masks of :func:`_scan`: one word per column of the
+    box when it is taller than wide, else one per row."""
+    r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3
+    bx0 = max(int(min(x0, x1) - r) - ox, 0)
+    bx1 = min(int(max(x0, x1) + r) - ox, tw - 1)
+    by0 = max(int(min(y0, y1) - r) - oy, 0)
+    by1 = min(int(max(y0, y1) + r) - oy, th - 1)
+    if bx1 - bx0 <= by1 - by0:
+        want = ((np.uint64(1) << np.uint64(by1 - by0 + 1)) - np.uint64(1)) << np.uint64(by0)
+        for x in range(bx0, bx1 + 1):
+            if colmask[x] & want != want:
+                return False
+    else:
+        want = ((np.uint64(1) << np.uint64(bx1 - bx0 + 1)) - np.uint64(1)) << np.uint64(bx0)
+        for y in range(by0, by1 + 1):
+            if rowmask[y] & want != want:
+                return False
+    return True
 
 
 @numba.njit(**INLINE)
@@ -379,9 +387,12 @@ def _put(buf, i, c, val):
     """Front-to-back ("under") compositing of a fragment of coverage c and value val into pixel i.
 
     ``buf[2i]`` is the transmittance T left for what lies behind, ``buf[2i + 1]`` the
-    accumulated value; the fragment adds T c val and leaves T (1 - c).
+    accumulated value; the fragment adds T c val and leaves T (1 - c). An opaque pixel
+    (T < OPAQUE) takes no more fragments.
     """
     tr = buf[2 * i]
+    if tr < OPAQUE:  # opaque: nothing behind can show (the padding ring is opaque too)
+        return
     wgt = tr * min(c, 1.0)
     buf[2 * i + 1] += wgt * val
     buf[2 * i] = tr - wgt
@@ -566,10 +577,10 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
 
     ``aa``: each tile's segments are sorted near to far (counting sort on the mean depth, 4096
     buckets over the tile's depth range, ties in segment order) and composited front to back
-    with analytic coverage, the background last. Every so often (after about half a pixel of
-    coverage per pixel) the tile counts its opaque pixels (transmittance < OPAQUE): segments whose
-    bounding box lies in opaque blocks are skipped, and the tile stops when all its pixels are
-    opaque. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
+    with analytic coverage, the background last. A pixel takes no more fragments once its
+    transmittance is below OPAQUE; every so often (after about half a pixel of coverage per
+    pixel) the tile records its opaque pixels in bit masks, skips the segments whose bounding box
+    is opaque throughout, and stops when all its pixels are. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
     aliased 1-pixel lines with a z-buffer over the background.
 
     ``scratch`` is (threads, most, 8) float32 with ``most`` >= the largest tile's segment count.
@@ -583,14 +594,13 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     # per-thread scratch (threads = numba.get_num_threads()): no allocation per tile
     threads, most = scratch.shape[0], scratch.shape[1]
     padded = (tile + 2) * (tile + 2)
-    nb = (tile + BLOCK - 1) // BLOCK
     key_scratch = np.empty((threads, most), np.float32)
     bucket_scratch = np.empty((threads, most), np.int32)
     count_scratch = np.empty((threads, TILE_DEPTH_BUCKETS + 1), np.int64)
     buf_scratch = np.empty((threads, 2 * padded), np.float32)
     zb_scratch = np.empty((threads, padded), np.float32)
     hd_scratch = np.empty((threads, padded), np.float32)
-    blk_scratch = np.empty((threads, 2, nb * nb), np.int32)
+    mask_scratch = np.zeros((threads, 2, tile), np.uint64)  # opaque pixels per row, per column
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
         me = numba.get_thread_id()
@@ -600,15 +610,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
         stride = tw + 2
         npx = th * tw
         buf, zb, hd = buf_scratch[me], zb_scratch[me], hd_scratch[me]
-        blk, cap = blk_scratch[me, 0], blk_scratch[me, 1]  # opaque pixels and pixels per block
-        nbx, nby = (tw + BLOCK - 1) // BLOCK, (th + BLOCK - 1) // BLOCK
-        least = npx  # the smallest block
-        for by in range(nby):
-            for bx in range(nbx):
-                k = by * nbx + bx
-                blk[k] = 0
-                cap[k] = (min(BLOCK, th - by * BLOCK)) * (min(BLOCK, tw - bx * BLOCK))
-                least = min(least, cap[k])
+        rowmask, colmask = mask_scratch[me, 0], mask_scratch[me, 1]
         for i in range((th + 2) * stride):  # the padding ring: opaque, nothing drawn, never nearer
             buf[2 * i] = 0.0
             buf[2 * i + 1] = 0.0
@@ -657,7 +659,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
         since = 0.0  # coverage deposited since then
         for i in range(n):
             if aa and since > 0.5 * npx:
-                opaque = _scan(buf, stride, tw, th, blk, nbx)
+                opaque = _scan(buf, stride, tw, th, rowmask, colmask)
                 since = 0.0
             if opaque >= npx:
                 break  # every pixel of the tile is opaque: nothing farther can show
@@ -665,7 +667,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
             z0, z1, w, val = loc[i, 4], loc[i, 5], loc[i, 6], loc[i, 7]
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
-            if opaque >= least and _hidden_by_blocks(blk, cap, nbx, tw, th, ox, oy, x0, y0, x1, y1, w):
+            if opaque > 0 and _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
                 continue  # every pixel it could touch is already opaque
             test_head = max(z0, z1) >= head_near
             if not aa:
