@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -118,6 +119,47 @@ def prepare_strands(obj, *, camera: Camera, space: str = "screen", guides_only: 
                            translate_axis=translate_axis)
 
 
+class _Hairs(NamedTuple):
+    """The arrays of Strands that drawing reads, for hairs expanded here (already valid: no checks)."""
+
+    flat_points: np.ndarray
+    widths: np.ndarray
+    counts: np.ndarray
+    offsets: np.ndarray
+    bundle_id: np.ndarray
+    is_guide: np.ndarray
+
+    @property
+    def n_points(self) -> int:
+        return len(self.flat_points)
+
+    @property
+    def n_strands(self) -> int:
+        return len(self.counts)
+
+
+def _expanded(groom: Groom, camera: Camera, space: str, translate_axis) -> _Hairs:
+    """The branch hairs of ``groom`` expanded into this thread's reusable buffers.
+
+    The same hairs as :func:`prepare_strands` without building (and re-validating) a Strands:
+    the groom was validated when it was made and the expansion kernels keep points finite.
+    """
+    from .. import generate
+
+    if space not in ("screen", "object"):
+        raise ValidationError(f"space must be 'screen' or 'object', got {space!r}", attribute="space")
+    hairs = groom.branch_count.astype(np.int64) + 1
+    n, p = int(hairs.sum()), groom.points_per_guide
+    points = generate.expand_points(groom, space=space, camera=camera if space == "screen" else None,
+                                    translate_axis=translate_axis, out=_workspace("expanded", (n, p, 3), np.float32))
+    widths = _workspace("widths", (n * p,), np.float32)
+    widths.fill(groom.hair_width)
+    is_guide = np.zeros(n, bool)
+    is_guide[np.cumsum(hairs) - hairs] = True
+    return _Hairs(points.reshape(-1, 3), widths, np.full(n, p, np.int32), np.arange(0, n * p + 1, p, dtype=np.int64),
+                  np.repeat(np.arange(groom.n_bundles, dtype=np.int32), hairs), is_guide)
+
+
 def render(obj, camera: Camera | None = None, width: int = 512, height: int = 512, aa: bool = True,
            space: str = "screen", guides_only: bool = False, shading: Shading | None = None,
            head: bool = True, head_samples: int = 2, translate_axis=None) -> np.ndarray:
@@ -149,8 +191,11 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
     """
     shading = shading or Shading()
     camera = (camera or Camera.paper()).with_size(width, height)
-    strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
-                              translate_axis=translate_axis)
+    if isinstance(obj, Groom) and not guides_only:
+        strands = _expanded(obj, camera, space, translate_axis)
+    else:
+        strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
+                                  translate_axis=translate_axis)
     occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
     background, head_depth = _background(occluder, camera, shading, head_samples)
     return _draw(strands, camera, shading, aa, background, head_depth, occluder)
@@ -223,7 +268,7 @@ def shade_values(strands: Strands, camera: Camera, shading: Shading, seg_a=None)
     return out
 
 
-def _draw(strands: Strands, camera: Camera, shading: Shading, aa: bool, background, head_depth,
+def _draw(strands: Strands | _Hairs, camera: Camera, shading: Shading, aa: bool, background, head_depth,
           occluder=None) -> np.ndarray:
     n = strands.n_points
     proj, hidden = _project(strands, camera, occluder)
