@@ -258,6 +258,34 @@ def test_write_image_errors(tmp_path):
         write_image(np.zeros((2, 2, 4)), tmp_path / "nope" / "x.png")
 
 
+@pytest.mark.parametrize("view", ["paper", "three-quarter", "close"])
+def test_head_is_ray_cast_only_where_it_can_show(paper, view):
+    """The ray-cast window (the image of the head's bounding box) loses no head pixel."""
+    from fhm.render import pipeline
+
+    if view == "close":  # the eye inside the head's bounding box: the window is the whole image
+        center = paper.head.ellipsoid_center
+        cam = Camera(eye=center + np.array([0.0, 0.0, 0.05]), target=center, width=96, height=80)
+    else:
+        cam = (Camera.paper() if view == "paper" else Camera.named(view)).with_size(96, 80)
+    head, shading = paper.head, Shading()
+    bg, depth = pipeline._background(head, cam, shading, 2)
+    full_bg, full_depth = np.empty_like(bg), np.full_like(depth, np.inf)
+    K.head_ellipsoid(cam.basis, cam.focal_px, cam.cx, cam.cy, head.ellipsoid_center.astype(float),
+                     head.ellipsoid_radii.astype(float), pipeline._unit(shading.light),
+                     np.asarray(shading.skin_color, float), shading.skin_ambient, shading.skin_diffuse, 2,
+                     np.asarray(shading.background, float), True, np.array([0, 0, 96, 80]), full_bg, full_depth)
+    np.testing.assert_array_equal(bg, full_bg)
+    np.testing.assert_array_equal(depth, full_depth)
+    window = K.head_window(cam.basis, cam.focal_px, cam.cx, cam.cy, head.ellipsoid_center, head.ellipsoid_radii,
+                           96, 80)
+    if view == "close":
+        np.testing.assert_array_equal(window, [0, 0, 96, 80])
+    else:
+        assert (window[2] - window[0]) * (window[3] - window[1]) < 96 * 80  # it does save work
+        assert np.isfinite(full_depth).any()
+
+
 def test_culling_hair_behind_the_head_does_not_change_the_image(paper):
     from fhm.render import pipeline
 

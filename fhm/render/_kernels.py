@@ -429,15 +429,17 @@ def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
     umax = tw if xm else th
     ustep = 1 if xm else stride
     vstep = stride if xm else 1
+    inv_du = idx if xm else idy  # the clip's inverses serve the walk too: no more divisions
+    inv_dv = idy if xm else idx
     ta = t1 if du < 0.0 else t0  # walk in increasing u
     tb = t0 if du < 0.0 else t1
     ua, ub = pu + ta * du, pu + tb * du
-    slope = dv / du
-    dz = (z1 - z0) / du
+    slope = dv * inv_du
+    dz = (z1 - z0) * inv_du
     off = pv + ta * dv - ua * slope + 1024.0  # v(u) + 1024, positive: truncation is the floor
     zoff = z0 + ta * (z1 - z0) - ua * dz  # depth z(u) = zoff + u dz
-    per_u = w * length / abs(du)  # coverage per unit of u: w x (centre-line length per unit u)
-    inv = 1.0 / slope if slope != 0.0 else 0.0
+    per_u = w * length * abs(inv_du)  # coverage per unit of u: w x (centre-line length per unit u)
+    inv = du * inv_dv  # 1 / slope (only used where the line crosses a row, so slope != 0)
     col = max(int(ua), 0)  # ua >= 0 up to rounding, so truncation is the floor
     last = min(int(ub), umax - 1)
     c0 = max(ua, float(col))
@@ -695,15 +697,38 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 out[oy + i, ox + j, 3] = 1.0 - tr * (1.0 - background[oy + i, ox + j, 3])
 
 
+def head_window(camera_basis, focal, cx, cy, center, radii, width, height) -> np.ndarray:
+    """(x0, y0, x1, y1) int64 pixel window that holds the ellipsoid's image (the whole image when
+    the ellipsoid's bounding box reaches behind the camera).
+
+    The image of the ellipsoid lies in the convex hull of the images of its bounding box's eight
+    corners when they are all in front of the camera; the window is that hull's bounding box,
+    grown by a pixel.
+    """
+    basis = np.asarray(camera_basis, np.float64)
+    corners = np.asarray(center, np.float64) + np.asarray(radii, np.float64) * np.array(
+        [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64)
+    d = corners - basis[0]
+    z = d @ basis[3]
+    if (z <= NEAR).any():
+        return np.array([0, 0, width, height], np.int64)
+    x = cx + focal * (d @ basis[1]) / z
+    y = cy - focal * (d @ basis[2]) / z
+    return np.array([max(int(np.floor(x.min())) - 1, 0), max(int(np.floor(y.min())) - 1, 0),
+                     min(int(np.ceil(x.max())) + 1, width), min(int(np.ceil(y.max())) + 1, height)], np.int64)
+
+
 @numba.njit(**FAST)
 def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient, diffuse, samples,
-                   background_rgb, opaque_background, out_rgba, out_depth):
+                   background_rgb, opaque_background, window, out_rgba, out_depth):
     """Ray-cast the opaque ellipsoid head: ``samples`` x ``samples`` rays per pixel (box filter).
 
     Writes premultiplied RGBA (alpha = the fraction of rays that hit; with
     ``opaque_background``, composited over ``background_rgb``, alpha 1) and the nearest hit's
     camera depth (inf where fewer than half the rays hit: hair there is not hidden). Skin is
-    Lambert-shaded: ambient + diffuse max(n.l, 0).
+    Lambert-shaded: ambient + diffuse max(n.l, 0). Rays are cast only inside ``window`` (x0, y0,
+    x1, y1: pixel columns x0..x1 - 1 and rows y0..y1 - 1, see :func:`head_window`); outside it
+    every pixel is background.
     """
     height, width = out_rgba.shape[0], out_rgba.shape[1]
     ex, ey, ez = basis[0, 0] - center[0], basis[0, 1] - center[1], basis[0, 2] - center[2]
@@ -716,7 +741,8 @@ def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient
             r = g = b = 0.0
             hits = 0
             zmin = np.inf
-            for si in range(samples):
+            inside = window[0] <= j < window[2] and window[1] <= i < window[3]
+            for si in range(samples if inside else 0):
                 for sj in range(samples):
                     px = j + (sj + 0.5) * inv_s
                     py = i + (si + 0.5) * inv_s

@@ -208,11 +208,12 @@ def _background(head, camera: Camera, shading: Shading, samples: int):
     background = np.asarray(shading.background if opaque else (0.0, 0.0, 0.0), np.float64)
     if head is not None and head.is_ellipsoid:
         bg = np.empty((h, w, 4), np.float32)
-        K.head_ellipsoid(camera.basis, camera.focal_px, camera.cx, camera.cy,
-                         head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64),
+        center, radii = head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64)
+        window = K.head_window(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii, w, h)
+        K.head_ellipsoid(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii,
                          _unit(shading.light), np.asarray(shading.skin_color, np.float64),
                          float(shading.skin_ambient), float(shading.skin_diffuse), int(samples), background, opaque,
-                         bg, depth)
+                         window, bg, depth)
     else:
         bg = np.zeros((h, w, 4), np.float32)
         if opaque:
