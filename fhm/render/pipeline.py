@@ -251,7 +251,6 @@ def project_segments(strands: Strands, camera: Camera) -> np.ndarray:
     Segments run between consecutive points of each hair, in hair order; w is the mean of the
     two ends' perspective-scaled widths. Segments with an end behind the camera have NaN pixels.
     """
-    camera = camera.with_size(camera.width, camera.height)
     proj, _ = _project(strands, camera)
     a = segment_starts(strands.counts)
     return np.stack([proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1], proj[a, 2], proj[a + 1, 2],
