@@ -326,7 +326,8 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     ----------
     seg : (S, 7) float32
         Per segment x0, y0, x1, y1 (pixels, y down), z0, z1 (depth), w (pixel width), e.g. from
-        :func:`project_segments`. Segments are ordered by their mean depth.
+        :func:`project_segments` (an eighth column, if present, is ignored). Segments are
+        composited in the order of their mean depth.
     seg_rgb : (S, 3) or (C, 3) float32
         Segment colours (linear RGB), or a table of C colours indexed by ``color_index``.
     background : (H, W, 4) float32, optional
