@@ -8,10 +8,11 @@ are added as the capabilities they need land (see the README's status list).
 from __future__ import annotations
 
 import datetime as _dt
-import os
 from pathlib import Path
 
 from tqdm import tqdm
+
+from ._files import atomic_path
 
 
 def _storage(out: Path, quick: bool) -> str:
@@ -224,7 +225,6 @@ def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), sched
     for _name, section in tqdm(SECTIONS, desc="fhm reproduce", unit="section", disable=not progress):
         parts += [section(out, quick), ""]
     path = out / "REPORT.md"
-    tmp = path.with_name(f".REPORT.md.tmp{os.getpid()}")
-    tmp.write_text("\n".join(parts))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(parts))
     return path

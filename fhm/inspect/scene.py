@@ -12,11 +12,11 @@ its hairs are highlighted); a frame slider appears for animations.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_path
 from ..errors import FhmError, ValidationError
 from ..model import Groom
 from . import _frames
@@ -436,17 +436,8 @@ class Inspector:
         path = Path(path)
         if path.suffix.lower() != ".png":
             raise FhmError(f"screenshots are PNG: give a .png path, got '{path.suffix or path.name}'", file=str(path))
-        if not path.parent.is_dir():
-            raise FhmError(f"directory '{path.parent}' does not exist", file=str(path))
-        tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-        try:
+        with atomic_path(path, error=FhmError) as tmp:
             self.plotter.screenshot(str(tmp))
-            os.replace(tmp, path)
-        except OSError as exc:
-            raise FhmError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
-        finally:
-            if tmp.exists():
-                tmp.unlink()
         return path
 
     def image(self) -> np.ndarray:

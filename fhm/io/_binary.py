@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from .._files import atomic_path
 from ..errors import FileFormatError
 
 
@@ -23,15 +24,5 @@ def read_file(path: str | os.PathLike) -> bytes:
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise FileFormatError(f"directory '{path.parent}' does not exist", file=str(path))
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
+    with atomic_path(path) as tmp:
         tmp.write_bytes(data)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise FileFormatError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, Vt
 
+from .._files import atomic_path
 from ..errors import FhmError, FileFormatError, SchemaVersionError, ValidationError
 from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands
 from ..model._validate import first_index
@@ -180,22 +181,13 @@ def save(obj: Groom | Strands, path: str | os.PathLike) -> Path:
 
 def export_layer(layer: Sdf.Layer, path: str | os.PathLike) -> None:
     """Export ``layer`` to ``path`` atomically (temp file with the same suffix + rename)."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise FileFormatError(f"directory '{path.parent}' does not exist", file=str(path))
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
-        ok = layer.Export(str(tmp))
+    with atomic_path(path) as tmp:
+        try:
+            ok = layer.Export(str(tmp))
+        except Tf.ErrorException as exc:
+            raise FileFormatError(f"USD could not write the file: {_tf_message(exc)}", file=str(path)) from None
         if not ok:
             raise FileFormatError("USD could not write the file", file=str(path))
-        os.replace(tmp, path)
-    except Tf.ErrorException as exc:
-        raise FileFormatError(f"USD could not write the file: {_tf_message(exc)}", file=str(path)) from None
-    except OSError as exc:
-        raise FileFormatError(f"cannot write: {exc.strerror or exc}", file=str(path)) from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 # --------------------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_path
 from ..errors import FileFormatError, ValidationError
 
 FORMATS = {".png": "png", ".exr": "exr", ".tif": "tiff", ".tiff": "tiff"}
@@ -85,8 +86,7 @@ def write_image(img, path: str | os.PathLike) -> Path:
     else:
         spec.attribute("oiio:ColorSpace", "lin_rec709")
         spec.attribute("compression", "zip")
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
         if out is None or not out.open(str(tmp), spec):
             raise FileFormatError(f"OpenImageIO cannot write: {oiio.geterror()}", file=str(path))
@@ -94,10 +94,6 @@ def write_image(img, path: str | os.PathLike) -> Path:
         out.close()
         if not ok:
             raise FileFormatError(f"OpenImageIO cannot write: {oiio.geterror()}", file=str(path))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
