@@ -399,29 +399,25 @@ def _put(buf, i, c, val):
 
 
 @numba.njit(**INLINE)
-def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
-    """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
+def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
+    """Set up the column walk of the centre line p0 -> p1 through a tile (see :func:`_line_aa`).
 
-    ``buf`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer of
-    (transmittance, value) pairs; its one-pixel ring is opaque, so fragments that rounding puts
-    just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
-    clipped to the tile and walked along its major axis one pixel column (or row) at a time;
-    within a column it lies in at most two pixels, and each gets coverage w x (length of the
-    centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` are
-    hidden. Returns the coverage deposited (w x the clipped length).
+    The line is clipped to the tile (Liang-Barsky, without branches: an axis-parallel line gets a
+    huge inverse) and walked along its major axis u, in increasing u, with v the cross axis
+    (both tile-local). Returns (t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep,
+    vstep, length_per_u): the clipped parameter range (t0 >= t1: outside the tile), the walk's u
+    range and columns, v(u) + 1024 = off + u slope (positive, so truncation is the floor),
+    1 / slope, depth z(u) = zoff + u dz, the steps of u and v in the padded buffer, and the
+    centre line's length per unit of u.
     """
     dx, dy = x1 - x0, y1 - y0
-    # Liang-Barsky clip to the tile, without branches (an axis-parallel line gets a huge inverse)
     idx = 1.0 / dx if dx != 0.0 else 1e30
     idy = 1.0 / dy if dy != 0.0 else 1e30
     xa, xb = (ox - x0) * idx, (ox + tw - x0) * idx
     ya, yb = (oy - y0) * idy, (oy + th - y0) * idy
     t0 = max(max(0.0, min(xa, xb)), min(ya, yb))
     t1 = min(min(1.0, max(xa, xb)), max(ya, yb))
-    if t0 >= t1:
-        return 0.0
-    length = math.sqrt(dx * dx + dy * dy)
-    xm = abs(dx) >= abs(dy)  # u: the walk axis (x or y), v: the cross axis, both tile-local
+    xm = abs(dx) >= abs(dy)
     pu = x0 - ox if xm else y0 - oy
     pv = y0 - oy if xm else x0 - ox
     du = dx if xm else dy
@@ -436,12 +432,32 @@ def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
     ua, ub = pu + ta * du, pu + tb * du
     slope = dv * inv_du
     dz = (z1 - z0) * inv_du
-    off = pv + ta * dv - ua * slope + 1024.0  # v(u) + 1024, positive: truncation is the floor
-    zoff = z0 + ta * (z1 - z0) - ua * dz  # depth z(u) = zoff + u dz
-    per_u = w * length * abs(inv_du)  # coverage per unit of u: w x (centre-line length per unit u)
+    off = pv + ta * dv - ua * slope + 1024.0
+    zoff = z0 + ta * (z1 - z0) - ua * dz
     inv = du * inv_dv  # 1 / slope (only used where the line crosses a row, so slope != 0)
     col = max(int(ua), 0)  # ua >= 0 up to rounding, so truncation is the floor
     last = min(int(ub), umax - 1)
+    return (t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep,
+            math.sqrt(dx * dx + dy * dy) * abs(inv_du))
+
+
+@numba.njit(**INLINE)
+def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+    """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
+
+    ``buf`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer of
+    (transmittance, value) pairs; its one-pixel ring is opaque, so fragments that rounding puts
+    just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
+    clipped to the tile and walked along its major axis one pixel column (or row) at a time;
+    within a column it lies in at most two pixels, and each gets coverage w x (length of the
+    centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` are
+    hidden. Returns the coverage deposited (w x the clipped length).
+    """
+    t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep, per_u = _walk(
+        stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
+    if t0 >= t1:
+        return 0.0
+    per_u *= w  # coverage per unit of u: w x (centre-line length per unit u)
     c0 = max(ua, float(col))
     r0 = int(off + c0 * slope) - 1024
     base = stride + 1
@@ -464,38 +480,7 @@ def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
         c0 = c1
         r0 = r1
         col += 1
-    return w * length * (t1 - t0)
-
-
-@numba.njit(**INLINE)
-def _clip(x0, y0, dx, dy, xmin, ymin, xmax, ymax):
-    """Liang-Barsky: the parameter range [t0, t1] of p0 + t d inside the box (t0 > t1: outside)."""
-    t0, t1 = 0.0, 1.0
-    for k in range(4):
-        if k == 0:
-            p, q = -dx, x0 - xmin
-        elif k == 1:
-            p, q = dx, xmax - x0
-        elif k == 2:
-            p, q = -dy, y0 - ymin
-        else:
-            p, q = dy, ymax - y0
-        if p == 0.0:
-            if q < 0.0:
-                return 1.0, 0.0
-        else:
-            r = q / p
-            if p < 0.0:
-                if r > t1:
-                    return 1.0, 0.0
-                if r > t0:
-                    t0 = r
-            else:
-                if r < t0:
-                    return 1.0, 0.0
-                if r < t1:
-                    t1 = r
-    return t0, t1
+    return per_u * (ub - ua)
 
 
 @numba.njit(**INLINE)
@@ -505,34 +490,17 @@ def _line_aliased(buf, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1
     The same pixels as :func:`_line_aa` (those the centre line crosses); a drawn pixel gets
     transmittance 0 and the line's value. Fragments at or behind the head (``hd``) are hidden.
     """
-    dx, dy = x1 - x0, y1 - y0
-    t0, t1 = _clip(x0, y0, dx, dy, float(ox), float(oy), float(ox + tw), float(oy + th))
+    t0, t1, ua, ub, col, last, off, slope, _, zoff, dz, ustep, vstep, _ = _walk(
+        stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
     if t0 >= t1:
         return
-    if abs(dx) >= abs(dy):
-        ua, ub, va, du, dv = x0 + t0 * dx - ox, x0 + t1 * dx - ox, y0 + t0 * dy - oy, dx, dy
-        umax, ustep, vstep = tw, 1, stride
-    else:
-        ua, ub, va, du, dv = y0 + t0 * dy - oy, y0 + t1 * dy - oy, x0 + t0 * dx - ox, dy, dx
-        umax, ustep, vstep = th, stride, 1
-    za = z0 + t0 * (z1 - z0)
-    slope = dv / du
-    dz = (z1 - z0) / du
-    if ub < ua:  # walk in increasing u
-        va = va + (ub - ua) * slope
-        za = za + (ub - ua) * dz
-        ua, ub = ub, ua
-    col = max(int(math.floor(ua)), 0)
-    last = min(int(math.floor(ub)), umax - 1)
     c0 = max(ua, float(col))
     base = stride + 1
     while col <= last:
         c1 = min(ub, float(col + 1))
         if c1 > c0:
-            zc = za + (0.5 * (c0 + c1) - ua) * dz
-            r0 = int(math.floor(va + (c0 - ua) * slope))
-            r1 = int(math.floor(va + (c1 - ua) * slope))
-            for r in (r0, r1):
+            zc = zoff + 0.5 * (c0 + c1) * dz
+            for r in (int(off + c0 * slope) - 1024, int(off + c1 * slope) - 1024):
                 i = base + col * ustep + r * vstep
                 if zc < zb[i] and not (test_head and zc >= hd[i]):
                     zb[i] = zc
