@@ -4,7 +4,8 @@
 groom/strands file) as one task. Work ships as the file path plus parameters - every worker
 reads the USD file itself (once per process) - and every worker writes its frame atomically
 (temp file + rename), so a task that is retried after a worker dies, or runs twice, leaves one
-complete file per frame, never a half-written one. Frames whose file already exists are skipped
+complete file per frame, never a half-written one; the temp files of killed workers are removed once
+all frames are done. Frames whose file already exists are skipped
 unless ``overwrite``.
 
 Clusters: ``scheduler="tcp://host:port"`` uses a running scheduler (``dask-scheduler`` plus
@@ -20,6 +21,7 @@ import re
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+from ._files import remove_orphans
 from .errors import FhmError
 
 FRAME_TOKEN = re.compile(r"#+")
@@ -134,6 +136,8 @@ def render_frames(path: str | os.PathLike, frames: Iterable[float], pattern: str
     finally:
         if cluster is not None:
             cluster.close()
+    for _, o in todo:  # a worker killed mid-write leaves its temp file; every frame is complete now
+        remove_orphans(o)
     return outs
 
 

@@ -14,6 +14,21 @@ from fhm.errors import FhmError
 from fhm.render.image import read_image
 
 
+def test_orphaned_temp_files_are_swept_and_nothing_else(tmp_path):
+    from fhm._files import atomic_path, remove_orphans
+
+    out = tmp_path / "h.0001.png"
+    with atomic_path(out) as tmp:  # the real temp-file name a writer uses
+        tmp.write_bytes(b"x")
+        orphan = tmp.with_name(tmp.name.replace(str(os.getpid()), "777"))
+        orphan.write_bytes(b"half")
+    keep = [out, tmp_path / ".h.0001.tmpnotes.png", tmp_path / ".h.0002.tmp777.png", tmp_path / ".h.0001.tmp777.exr"]
+    for k in keep[1:]:
+        k.write_bytes(b"k")
+    assert remove_orphans(out) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(k.name for k in keep)
+
+
 def test_parse_frames_and_patterns():
     assert farm.parse_frames("1-4") == [1.0, 2.0, 3.0, 4.0]
     assert farm.parse_frames("1,5,3-4,5") == [1.0, 5.0, 3.0, 4.0]
@@ -49,9 +64,12 @@ def test_cluster_frames_equal_single_process_renders(anim_file, tmp_path):
     first = outs[0].stat().st_mtime_ns
     farm.render_frames(anim_file, frames, tmp_path / "c" / "h.####.png", workers=1, size=96, camera="fig1")
     assert outs[0].stat().st_mtime_ns == first  # existing frames are skipped...
+    orphan = outs[0].with_name(".h.0000.tmp4242.png")  # what a worker SIGKILLed mid-write leaves
+    orphan.write_bytes(b"half a png")
     farm.render_frames(anim_file, frames[:1], tmp_path / "c" / "h.####.png", workers=1, size=96, camera="fig1",
                        overwrite=True)
     assert outs[0].stat().st_mtime_ns != first  # ...unless overwrite
+    assert sorted(p.name for p in outs[0].parent.iterdir()) == sorted(p.name for p in outs)  # orphan swept
 
 
 @pytest.mark.slow
