@@ -176,7 +176,8 @@ def plot(doc: dict, path: str | os.PathLike) -> Path:
     return path
 
 
-def _workers(text: str | None) -> list[int] | None:
+def parse_workers(text: str | None) -> list[int] | None:
+    """``--workers`` text (``"1,2"``) -> worker counts; None or "" -> None."""
     if not text:
         return None
     try:
@@ -191,7 +192,7 @@ def _workers(text: str | None) -> list[int] | None:
 
 
 def main(argv=None) -> None:
-    bench_main("scale", __doc__, lambda a: run(quick=a.quick, workers=_workers(a.workers)), table, argv,
+    bench_main("scale", __doc__, lambda a: run(quick=a.quick, workers=parse_workers(a.workers)), table, argv,
                options=(QUICK_FLAG, (("--plot",), {"metavar": "PNG", "help": "also draw the log-log plots"}),
                         (("--workers",), {"metavar": "N,M", "help": "also time frames on Dask with these workers"})),
                after=lambda doc, a: a.plot and plot(doc, a.plot))

@@ -17,7 +17,7 @@ from .model import Animation, Groom, Head, Strands
 
 __version__ = "0.1.0"
 
-_LAZY = {"io", "generate", "render", "animate", "inspect", "fit", "model", "cli"}
+_LAZY = {"camera", "io", "generate", "render", "animate", "inspect", "fit", "model", "cli", "study"}
 
 __all__ = ["FhmError", "ValidationError", "LimitError", "FileFormatError", "SchemaVersionError",
            "Animation", "Groom", "Head", "Strands", "__version__", *sorted(_LAZY)]

@@ -8,14 +8,15 @@ is printed as ``error: ...`` on stderr with exit status 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from pathlib import Path
 
-from . import __version__
-from .errors import FhmError, NotImplementedYet
+from benchmarks import REGISTRY as BENCH_REGISTRY  # the bare package: names and options, no benchmark module
 
-BENCHMARKS = ("storage", "generate", "render", "animate", "io", "scale", "fit")
+from . import __version__
+from .errors import FhmError
+
+BENCHMARKS = tuple(BENCH_REGISTRY)
 
 
 
@@ -51,9 +52,9 @@ def _cmd_expand(args) -> int:
 
     camera = None
     if args.space == "screen":
-        from fhm.render import Camera
+        from fhm.render.options import RenderOptions
 
-        camera = Camera.paper()
+        camera = RenderOptions(camera=args.camera).camera_for(groom)
     strands = fhm.generate.expand(groom, space=args.space, camera=camera,
                                   translate_axis=_vector(args.translate_axis, "--translate-axis"))
     fhm.io.save(strands, args.output)
@@ -64,21 +65,22 @@ def _cmd_expand(args) -> int:
 
 def _cmd_import(args) -> int:
     import fhm.io
+    from fhm.io.formats import format_for
     from fhm.model import Strands
 
-    suffix = Path(args.input).suffix.lower()
-    if suffix == ".hair":
-        from fhm.io.cyhair import read_hair
-
-        obj = read_hair(args.input, scale=args.scale if args.scale is not None else 1.0, z_up=args.z_up)
-    else:
-        if args.z_up:
-            raise FhmError("--z-up applies to .hair files only (USD and .tfx files say their own axes)")
-        obj = fhm.io.load(args.input)
-        if args.scale is not None:
-            if not isinstance(obj, Strands):
-                raise FhmError("--scale applies to hair strands, this file holds a groom", file=args.input)
-            obj = obj.with_(points=obj.flat_points * args.scale, widths=obj.widths * args.scale)
+    fmt = format_for(args.input, "read")
+    format_for(args.output, "write", "Strands")  # a bad OUT fails before IN is read
+    options = {}
+    if args.z_up:
+        fmt.check_option("z_up", flag="--z-up", file=args.input)
+        options["z_up"] = True
+    if args.scale is not None and fmt.accepts("scale"):  # no units in the format: scaled as it is read
+        options["scale"] = args.scale
+    obj = fmt.read(args.input, **options)
+    if args.scale is not None and "scale" not in options:
+        if not isinstance(obj, Strands):
+            raise FhmError("--scale applies to hair strands, this file holds a groom", file=args.input)
+        obj = obj.with_(points=obj.flat_points * args.scale, widths=obj.widths * args.scale)
     if not isinstance(obj, Strands):
         raise FhmError("holds a fhm groom, not third-party hair: nothing to import", file=args.input)
     fhm.io.save(obj, args.output)
@@ -86,40 +88,45 @@ def _cmd_import(args) -> int:
     return 0
 
 
+def _render_options(args):
+    """The one RenderOptions of ``fhm render``'s arguments: every path (image, frames, tiles) takes it."""
+    from fhm.render.options import RenderOptions
+
+    if not 1 <= args.size <= 16384:
+        raise FhmError(f"--size must be in [1, 16384], got {args.size}")
+    return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space,
+                         guides_only=args.guides_only, translate_axis=_vector(args.translate_axis, "--translate-axis"),
+                         shading=args.shading)
+
+
 def _cmd_render(args) -> int:
     import fhm.io
-    import fhm.render
-    from fhm.model import Groom
 
-    if args.size < 1 or args.size > 16384:
-        raise FhmError(f"--size must be in [1, 16384], got {args.size}")
+    options = _render_options(args)
+    if args.frames is not None and args.tiles is not None:
+        raise FhmError("give --frames (a range of images) or --tiles (one image in tiles), not both")
+    if args.workers is not None and args.scheduler is not None:
+        raise FhmError("--workers starts a local cluster; --scheduler uses a running one: give one of them")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise FhmError(f"--workers must be in [1, 1024], got {args.workers}")
     if args.frames is not None:
-        return _render_frames(args)
+        return _render_frames(args, options)
+    obj = fhm.io.load(args.input)  # bad input fails here, with the file named
+    _pick_frame(obj, args.frame, args.input)  # a --frame that does not apply fails here too
+    options.check(obj, args.input)
     if args.tiles is not None:
         from . import farm
 
-        if args.workers is not None and args.scheduler is not None:
-            raise FhmError("--workers starts a local cluster; --scheduler uses a running one: give one of them")
-        fhm.io.load(args.input)  # bad input fails here, with the file named
-        out = farm.render_tiled(args.input, args.output, size=args.size, tiles=args.tiles, frame=args.frame,
-                                workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler,
-                                aa=not args.no_aa, space=args.space, guides_only=args.guides_only,
-                                camera="paper" if args.camera == "auto" else args.camera)
+        out = farm.render_tiled(args.input, args.output, tiles=args.tiles, frame=args.frame, options=options,
+                                workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler)
         _say(args, f"wrote {out}: {args.size}x{args.size} from {args.tiles}x{args.tiles} tiles")
         return 0
     if args.workers is not None or args.scheduler is not None:
         raise FhmError("--workers and --scheduler render a frame range (--frames) or tiles (--tiles)")
-    obj = _pick_frame(fhm.io.load(args.input), args.frame, args.input)
-    camera = args.camera
-    if camera == "auto":
-        single = isinstance(obj, Groom) and obj.n_bundles == 1 and obj.head is None
-        camera = "fig1" if single else "paper"
-    cam = fhm.render.Camera.named(camera)
-    if args.guides_only and not isinstance(obj, Groom):
-        raise FhmError("--guides-only needs a groom file; this one holds explicit strands", file=args.input)
-    img = fhm.render.render(obj, camera=cam, width=args.size, height=args.size, aa=not args.no_aa,
-                            space=args.space, guides_only=args.guides_only,
-                            translate_axis=_vector(args.translate_axis, "--translate-axis"))
+    import fhm.render
+
+    camera = options.camera_for(obj)  # on the whole file (an animation: its rest pose), as frames and tiles
+    img = options.render(_pick_frame(obj, args.frame, args.input), camera)
     fhm.render.write_image(img, args.output)
     _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
     return 0
@@ -143,68 +150,48 @@ def _cmd_export(args) -> int:
     return export_cli.run(args)
 
 
-def _render_frames(args) -> int:
+def _render_frames(args, options) -> int:
     """``fhm render IN --frames A-B -o frames/name.####.png``: one Dask task per frame."""
     from tqdm import tqdm
 
     from . import farm
     from . import io as fhm_io
+    from .model import Animation
 
     if args.frame is not None:
         raise FhmError("give --frame (one image) or --frames (a range), not both")
-    if args.workers is not None and not 1 <= args.workers <= 1024:
-        raise FhmError(f"--workers must be in [1, 1024], got {args.workers}")
-    if args.workers is not None and args.scheduler is not None:
-        raise FhmError("--workers starts a local cluster; --scheduler uses a running one: give one of them")
     frames = farm.parse_frames(args.frames)
     farm.frame_path(args.output, frames[0])  # checks the pattern before any work
-    obj_kind = fhm_io.load(args.input)  # bad input fails here, with the file named
-    from fhm.model import Animation
-
-    if isinstance(obj_kind, Animation):
-        bad = [f for f in frames if f not in set(obj_kind.time_codes.tolist())]
+    obj = fhm_io.load(args.input)  # bad input fails here, with the file named
+    options.check(obj, args.input)
+    if isinstance(obj, Animation):
+        codes = set(obj.time_codes.tolist())
+        bad = [f for f in frames if f not in codes]
         if bad:
-            raise FhmError(f"frame {bad[0]:g} is not in the animation (time codes {obj_kind.time_codes[0]:g}-"
-                           f"{obj_kind.time_codes[-1]:g})", file=args.input)
+            raise FhmError(f"frame {bad[0]:g} is not in the animation (time codes {obj.time_codes[0]:g}-"
+                           f"{obj.time_codes[-1]:g})", file=args.input)
     with tqdm(total=len(frames), desc="frames", unit="frame", disable=args.quiet or None) as bar:
         outs = farm.render_frames(args.input, frames, args.output, workers=args.workers, scheduler=args.scheduler,
                                   overwrite=args.overwrite, progress=lambda done, total: bar.update(done - bar.n),
-                                  size=args.size, aa=not args.no_aa, space=args.space,
-                                  guides_only=args.guides_only, camera="paper" if args.camera == "auto"
-                                  else args.camera)
+                                  options=options)
     _say(args, f"wrote {len(outs)} frames: {outs[0]} .. {outs[-1]}")
     return 0
 
 
 def _cmd_bench(args) -> int:
-    names = BENCHMARKS if args.name == "all" else (args.name,)
+    every = args.name == "all"
+    # `all --quick` runs the quick variant of each benchmark that has one; a named benchmark must take it
+    runs = [(entry, {"quick": args.quick and (not every or "quick" in entry.options), "workers": args.workers,
+                     "scheduler": args.scheduler})
+            for entry in (BENCH_REGISTRY[n] for n in (BENCHMARKS if every else (args.name,)))]
+    for entry, options in runs:  # every option is checked before anything runs
+        entry.check(**options)
     docs = []
-    for name in names:
-        try:
-            module = importlib.import_module(f"benchmarks.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"benchmarks.{name}":
-                raise
-            if args.name == "all":
-                continue
-            raise NotImplementedYet(f"`fhm bench {name}` is not built yet") from None
-        kwargs = {"quick": True} if args.quick and "quick" in module.run.__code__.co_varnames else {}
-        if args.workers:
-            if "workers" not in module.run.__code__.co_varnames:
-                raise FhmError(f"--workers applies to `fhm bench scale`, not `{name}`")
-            from benchmarks.scale import _workers
-
-            kwargs["workers"] = _workers(args.workers)
-        if args.scheduler:
-            if "scheduler" not in module.run.__code__.co_varnames:
-                raise FhmError(f"--scheduler applies to `fhm bench scale`, not `{name}`")
-            kwargs["scheduler"] = args.scheduler
-        doc = module.run(**kwargs)
+    for entry, options in runs:
+        doc = entry.run(**options)
         docs.append(doc)
-        print(f"## {name}")
-        from benchmarks._common import generic_table
-
-        print(module.table(doc) if hasattr(module, "table") else generic_table(doc))
+        print(f"## {entry.name}")
+        print(entry.table(doc))
         print()
     if args.json:
         from benchmarks._common import write_json
@@ -215,7 +202,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from . import reproduce
+    from .study import reproduce
 
     path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet, hair=args.hair,
                          scheduler=args.scheduler)
@@ -284,6 +271,20 @@ def _say(args, text: str) -> None:
 # --------------------------------------------------------------------------------------------
 # parser
 # --------------------------------------------------------------------------------------------
+CAMERA_CHOICES = ("auto", "paper", "fig1", "front", "side", "back", "three-quarter", "top")
+"""``--camera``: ``auto`` and :data:`fhm.camera.VIEWS` (spelled here: a test keeps them equal)."""
+
+SHADING_CHOICES = ("paper", "bundle-color")
+"""``--shading``: the names of :data:`fhm.render.MODELS` (spelled here: a test keeps them equal)."""
+
+
+def _camera_argument(sp, prefix: str = "") -> None:
+    sp.add_argument("--camera", choices=CAMERA_CHOICES, default="auto",
+                    help=prefix + "paper (= front): the figures' view; fig1: a close view of one bundle; side, back, "
+                    "three-quarter, top: other views of the paper head; auto (default): the paper's view when the "
+                    "object fills it, else Fig. 1's, else a front view fitted to the object (fhm.camera.auto)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fhm",
@@ -319,25 +320,27 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--frame", type=float, help="time code of an animation file to expand (default: its first)")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
+    _camera_argument(sp, "with --space screen: the view the branches are made for; ")
 
     sp = cmd("render", "render a groom, strands or animation to an image", _cmd_render)
-    sp.add_argument("input", metavar="IN", help="groom, strands or (later) animation file")
+    sp.add_argument("input", metavar="IN", help="groom, strands or animation file (.usda/.usdc/.usd)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT", help=".png (8-bit sRGB), .exr (float) or .tif")
     sp.add_argument("--size", type=int, default=512, help="image width and height in pixels (default 512)")
     sp.add_argument("--no-aa", action="store_true", help="aliased 1-pixel lines (Fig. 3, 7)")
     sp.add_argument("--guides-only", action="store_true", help="draw only the guides of a groom (Fig. 3, 4)")
     sp.add_argument("--space", choices=("screen", "object"), default="screen",
                     help="where branches are generated: screen (the paper, default) or object")
-    sp.add_argument("--camera", choices=("auto", "paper", "fig1", "front", "side", "back", "three-quarter", "top"),
-                    default="auto", help="paper (= front): the figures' view; fig1: a close view of one bundle; "
-                                         "side, back, three-quarter, top: other views of the paper head; auto picks "
-                                         "fig1 for a single headless bundle, else paper")
+    _camera_argument(sp)
+    sp.add_argument("--shading", choices=SHADING_CHOICES, default="paper",
+                    help="paper: the paper's ambient + specular cos^n (default); bundle-color: the same lighting "
+                         "with each bundle in the groom's colour (primvars:displayColor), per-fragment RGB")
     sp.add_argument("--frame", type=float, help="time code of an animation file to render (default: its first)")
     sp.add_argument("--frames", metavar="A-B", help="render a frame range (1-240, 1,5,10-20) on a Dask cluster; "
                                                     "-o is then a pattern like frames/hair.####.png")
-    sp.add_argument("--workers", type=int, metavar="N", help="with --frames: local cluster of N processes "
-                                                             "(default: one per core)")
-    sp.add_argument("--scheduler", metavar="ADDRESS", help="with --frames: a running dask scheduler, tcp://host:port")
+    sp.add_argument("--workers", type=int, metavar="N", help="with --frames or --tiles: local cluster of N "
+                                                             "processes (default: one per core; tiles: 1)")
+    sp.add_argument("--scheduler", metavar="ADDRESS", help="with --frames or --tiles: a running dask scheduler, "
+                                                           "tcp://host:port")
     sp.add_argument("--overwrite", action="store_true", help="with --frames: re-render frames that exist")
     sp.add_argument("--tiles", type=int, metavar="T", help="render one huge frame as T x T tiles, one Dask task each")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
@@ -368,13 +371,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp = cmd("export", "write pipeline-ready USD for a DCC (Blender, Houdini, Unreal, usdview)", _cmd_export)
     add_export_arguments(sp)
 
-    sp = cmd("import", "convert third-party hair (.hair, .tfx, .usd) to a strands file", _cmd_import)
-    sp.add_argument("input", metavar="IN", help="cyHair .hair, TressFX .tfx (v3/v4), or USD with BasisCurves")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usda/.usdc/.usd (or .hair)")
+    from .io import formats
+
+    read_suffixes = formats.suffixes("read")
+    sp = cmd("import", f"convert third-party hair ({', '.join(read_suffixes)}) to a strands file", _cmd_import)
+    sp.add_argument("input", metavar="IN", help=f"hair file: {formats.describe('read')}; USD with BasisCurves")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT",
+                    help=f"output strands file: {formats.describe('write', 'Strands')}")
+    unitless = "/".join(s for f in formats.formats_with("scale") for s in f.suffixes)
+    known = "; ".join(f"{'/'.join(f.suffixes)}: {f.units}" for f in formats.supported("read") if not f.accepts("scale"))
     sp.add_argument("--scale", type=float, metavar="S",
-                    help="multiply coordinates and widths by S (e.g. 0.01 for a centimetre .hair file); .tfx is "
-                         "converted from centimetres and USD by its metersPerUnit already")
-    sp.add_argument("--z-up", action="store_true", help="the .hair file is Z-up: turn it to fhm's Y-up")
+                    help=f"multiply coordinates and widths by S (e.g. 0.01 for a centimetre {unitless} file); "
+                         f"the others are converted to metres on reading ({known})")
+    z_up = "/".join(s for f in formats.formats_with("z_up") for s in f.suffixes)
+    sp.add_argument("--z-up", action="store_true", help=f"the {z_up} file is Z-up: turn it to fhm's Y-up")
 
     from .fit.cli import add_arguments as add_fit_arguments
 
@@ -382,12 +392,21 @@ def build_parser() -> argparse.ArgumentParser:
     add_fit_arguments(sp)
 
     sp = cmd("bench", "run benchmarks (each compared against a peer measured in the same run)", _cmd_bench)
-    sp.add_argument("name", nargs="?", default="all", choices=(*BENCHMARKS, "all"))
+    width = max(map(len, BENCHMARKS))
+    sp.formatter_class = argparse.RawDescriptionHelpFormatter
+    sp.epilog = "benchmarks:\n" + "\n".join(f"  {b.name:<{width}}  {b.description}" for b in BENCH_REGISTRY.values())
+
+    def takers(option):
+        return ", ".join(b.name for b in BENCH_REGISTRY.values() if option in b.options)
+
+    sp.add_argument("name", nargs="?", default="all", choices=(*BENCHMARKS, "all"),
+                    help="the benchmark to run (default: all, in the order listed below)")
     sp.add_argument("--json", metavar="OUT", help="write the result as JSON (DESIGN.md's shape)")
-    sp.add_argument("--quick", action="store_true", help="smaller cases, fewer repetitions")
-    sp.add_argument("--workers", metavar="N,M", help="scale: also time rendering frames on Dask with these worker "
-                                                     "counts against the single-process loop")
-    sp.add_argument("--scheduler", metavar="ADDRESS", help="scale: run each size as a task on this dask scheduler")
+    sp.add_argument("--quick", action="store_true", help=f"{takers('quick')}: smaller cases, fewer repetitions")
+    sp.add_argument("--workers", metavar="N,M", help=f"{takers('workers')}: also time rendering frames on Dask with "
+                                                     "these worker counts against the single-process loop")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help=f"{takers('scheduler')}: run each size as a task on this dask scheduler")
 
     sp = cmd("reproduce", "regenerate the paper's results as a report (reports/REPORT.md)", _cmd_reproduce)
     sp.add_argument("--out", default="reports", metavar="DIR", help="output directory (default: reports)")

@@ -62,31 +62,45 @@ def _load(path: str, mtime_ns: int):
     return io.load(path)
 
 
-def _render(path: str, frame: float | None, camera, options: dict):
-    """Render ``frame`` of the file at ``path`` (read once per process) with ``camera`` and ``options``."""
-    from . import render as R
+def _render(path: str, frame: float | None, options, tile: tuple | None = None):
+    """Render ``frame`` of the file at ``path`` (read once per process) with ``options``
+    (:class:`fhm.render.RenderOptions`); ``tile`` (x0, y0, w, h) renders that tile of the image.
+
+    The camera is chosen on the whole file's object (an animation's rest pose), so every frame
+    and every tile of a run gets the same view.
+    """
     from .model import Animation
 
     obj = _load(str(path), os.stat(path).st_mtime_ns)
+    camera = options.camera_for(obj)
+    if tile is not None:
+        camera = camera.tile(*tile)
     if isinstance(obj, Animation):
         obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
-    return R.render(obj, camera=camera, width=camera.width, height=camera.height, aa=options.get("aa", True),
-                    space=options.get("space", "screen"), guides_only=options.get("guides_only", False))
+    return options.render(obj, camera)
 
 
-def render_frame(path: str, frame: float | None, out: str, options: dict) -> str:
-    """Render one frame of ``path`` to ``out`` (the task a worker runs); returns ``out``."""
-    from . import render as R
+def _options(options):
+    from .render.options import RenderOptions
 
-    size = int(options.get("size", 512))
-    R.write_image(_render(path, frame, R.Camera.named(options.get("camera", "paper"), size, size), options), out)
+    return RenderOptions.coerce(options)
+
+
+def render_frame(path: str, frame: float | None, out: str, options) -> str:
+    """Render one frame of ``path`` to ``out`` (the task a worker runs); returns ``out``.
+
+    ``options``: :class:`fhm.render.RenderOptions`, or a dict of its fields.
+    """
+    from .render import write_image
+
+    write_image(_render(path, frame, _options(options)), out)
     return out
 
 
 def render_frames(path: str | os.PathLike, frames: Iterable[float], pattern: str | os.PathLike, *,
                   workers: int | None = None, scheduler: str | None = None, overwrite: bool = False,
                   retries: int = 3, progress: Callable[[int, int], None] | None = None,
-                  **options) -> list[Path]:
+                  options=None, **fields) -> list[Path]:
     """Render ``frames`` of ``path`` to files named by ``pattern`` on a Dask cluster.
 
     Parameters
@@ -99,12 +113,14 @@ def render_frames(path: str | os.PathLike, frames: Iterable[float], pattern: str
     overwrite : render frames whose file already exists (default: skip them)
     retries : how often Dask retries a failed frame
     progress : called with (done, total) as frames finish
-    options : size, aa, space, guides_only, camera (see ``fhm render``)
+    options : :class:`fhm.render.RenderOptions` (or a dict of its fields); ``fields`` given as
+        keywords (size=, camera=, aa=, space=, guides_only=, translate_axis=, shading=) change it
 
     Returns the paths of all requested frames (rendered now or already there).
     """
     from distributed import Client, LocalCluster, as_completed
 
+    options = _options(options).with_(**fields) if fields else _options(options)
     path = str(Path(path).resolve())
     if not os.path.isfile(path):
         raise FhmError("no such file", file=path)
@@ -163,35 +179,35 @@ def map_tasks(fn: Callable, args: list[tuple], *, scheduler: str | None = None, 
             cluster.close()
 
 
-def render_tile(path: str, frame: float | None, x0: int, y0: int, w: int, h: int, size: int, options: dict):
-    """The (h, w, 4) float32 tile at (x0, y0) of the ``size`` x ``size`` render of ``path`` (a task)."""
-    from . import render as R
-
-    return _render(path, frame, R.Camera.named(options.get("camera", "paper"), size, size).tile(x0, y0, w, h),
-                   options)
+def render_tile(path: str, frame: float | None, x0: int, y0: int, w: int, h: int, options):
+    """The (h, w, 4) float32 tile at (x0, y0) of the ``options.size``-square render of ``path`` (a task)."""
+    return _render(path, frame, _options(options), (x0, y0, w, h))
 
 
-def render_tiled(path: str | os.PathLike, out: str | os.PathLike, *, size: int, tiles: int, frame: float | None = None,
-                 workers: int | None = None, scheduler: str | None = None, **options) -> Path:
+def render_tiled(path: str | os.PathLike, out: str | os.PathLike, *, tiles: int, frame: float | None = None,
+                 workers: int | None = None, scheduler: str | None = None, options=None, **fields) -> Path:
     """One huge frame as ``tiles`` x ``tiles`` Dask tasks, stitched and written atomically to ``out``.
 
-    Each tile is rendered with :meth:`fhm.render.Camera.tile` of the full view, so the stitched image
+    Each tile is rendered with :meth:`fhm.camera.Camera.tile` of the full view, so the stitched image
     is the full render (screen-space branches are made in the full image's pixel frame).
+    ``options`` and ``fields`` as for :func:`render_frames` (``size`` is the full image's).
     """
     import numpy as np
 
     from .render import write_image
 
+    options = _options(options).with_(**fields) if fields else _options(options)
+    size = options.size
     path = str(Path(path).resolve())
     if not os.path.isfile(path):
         raise FhmError("no such file", file=path)
     if not 1 <= tiles <= min(size, 64):
         raise FhmError(f"--tiles must be in [1, {min(size, 64)}], got {tiles}")
     edges = [round(i * size / tiles) for i in range(tiles + 1)]
-    jobs = [(path, frame, edges[i], edges[j], edges[i + 1] - edges[i], edges[j + 1] - edges[j], size, options)
+    jobs = [(path, frame, edges[i], edges[j], edges[i + 1] - edges[i], edges[j + 1] - edges[j], options)
             for j in range(tiles) for i in range(tiles)]
     parts = map_tasks(render_tile, jobs, scheduler=scheduler, workers=workers)
     img = np.empty((size, size, 4), np.float32)
-    for (_, _, x0, y0, w, h, _, _), part in zip(jobs, parts):
+    for (_, _, x0, y0, w, h, _), part in zip(jobs, parts):
         img[y0:y0 + h, x0:x0 + w] = part
     return write_image(img, out)

@@ -111,7 +111,7 @@ def test_sweeps_run_as_tasks_on_a_running_scheduler():
     from distributed import LocalCluster
 
     from benchmarks import scale
-    from fhm import reproduce
+    from fhm.study import reproduce
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         address = cluster.scheduler_address

@@ -221,9 +221,18 @@ def test_paper_camera_matches_fhm_render_camera(groom):
         ins.close()
 
 
-def test_auto_camera_is_paper_for_the_paper_head_and_fitted_otherwise(paper):
+def test_auto_camera_is_fhm_camera_auto_paper_fig1_or_fitted(paper):
     assert Inspector(paper, bundles=range(0, 1722, 50), size=SIZE, off_screen=True).set_camera("auto") == "paper"
-    assert Inspector(fhm.generate.fig1("f"), size=SIZE, off_screen=True).set_camera("auto") == "front"
+    assert Inspector(fhm.generate.fig1("f"), size=SIZE, off_screen=True).set_camera("auto") == "fig1"
+    far = fhm.Strands(fhm.generate.fig1("f").guides * 30.0 + np.float32([2.0, 0.0, 0.0]))  # 30x larger, off-axis
+    ins = Inspector(far, size=SIZE, off_screen=True)
+    try:
+        assert ins.set_camera("auto") == "front"
+        want = fhm.camera.auto(far, *SIZE)
+        np.testing.assert_allclose(ins.plotter.camera.position, want.eye, atol=1e-9)
+        np.testing.assert_allclose(ins.plotter.camera.focal_point, want.target, atol=1e-9)
+    finally:
+        ins.close()
     with pytest.raises(FhmError, match="camera"):
         Inspector(fhm.generate.fig1("a"), size=SIZE, camera="fisheye", off_screen=True)
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fhm.cli import main
-from fhm.figures import FIGURES, SIZE
 from fhm.render.image import read_image
+from fhm.study.figures import FIGURES, SIZE
 
 
 @pytest.fixture(scope="module")

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom
 
+from fhm.io.formats import format_for
 from fhm.io.usd import open_stage
 
 from . import targets as T
@@ -120,9 +121,14 @@ def check(path_or_stage: str | os.PathLike | Usd.Stage, target: str | None = Non
     Raises
     ------
     fhm.FileFormatError
-        The file cannot be opened as USD at all.
+        The file is not USD (a pipeline file must be; the message lists the suffixes) or cannot be
+        opened as USD at all.
     """
-    stage = path_or_stage if isinstance(path_or_stage, Usd.Stage) else open_stage(path_or_stage)
+    if isinstance(path_or_stage, Usd.Stage):
+        stage = path_or_stage
+    else:
+        format_for(path_or_stage, "pipeline")
+        stage = open_stage(path_or_stage)
     if target is None:
         target = stage.GetRootLayer().customLayerData.get(T.TARGET_KEY, "generic")
     tgt = T.get_target(target)

@@ -12,7 +12,8 @@ Geometric error
     distance (triangle inequality), so it costs about N x B guide distances rather than N^2.
 Image error
     Input and reconstruction rendered (anti-aliased, object-space branches) from the same
-    camera: :meth:`Camera.paper` when the hair has an ellipsoid head, else :func:`fit_camera`.
+    camera, by default the automatic one of :func:`fhm.camera.auto` (the paper's view for the
+    paper head, else a front view fitted to the input hair).
     RMSE over the RGB channels clipped to [0, 1], and :func:`ssim` on luminance.
 """
 
@@ -27,8 +28,8 @@ from ..model import Groom, Strands
 from . import _kernels
 from .fitting import Fit
 
-__all__ = ["storage", "geometric_error", "image_error", "ssim", "rmse", "luminance", "fit_camera",
-           "nearest_strands", "evaluate", "SSIM_WINDOW"]
+__all__ = ["storage", "geometric_error", "image_error", "ssim", "rmse", "luminance", "nearest_strands",
+           "evaluate", "SSIM_WINDOW"]
 
 SSIM_WINDOW = 8
 """Side of the square uniform window of :func:`ssim`."""
@@ -149,28 +150,15 @@ def ssim(a: np.ndarray, b: np.ndarray, *, window: int = SSIM_WINDOW, data_range:
     return float(s.mean())
 
 
-def fit_camera(points: np.ndarray, width: int = 256, height: int = 256, fov_y: float = 30.0):
-    """A camera on +Z of the bounding box of (..., 3) points, looking at its centre, framing it whole."""
-    from ..render import Camera
-
-    p = np.asarray(points, np.float64).reshape(-1, 3)
-    lo, hi = p.min(0), p.max(0)
-    centre = 0.5 * (lo + hi)
-    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
-    dist = 1.05 * radius / np.sin(np.radians(fov_y) / 2.0)
-    return Camera(eye=centre + np.array([0.0, 0.0, dist]), target=centre, fov_y=fov_y, width=width, height=height)
-
-
 def image_error(strands: Strands, groom: Groom, *, size: int = 256, camera=None,
                 reconstruction: np.ndarray | None = None) -> dict:
     """RMSE and SSIM between renders of the input hair and of the fitted groom (module notes)."""
+    from ..camera import auto
     from ..generate import expand
-    from ..render import Camera, render
+    from ..render import render
 
     if camera is None:
-        head = strands.head
-        camera = Camera.paper(size, size) if head is not None and head.is_ellipsoid else fit_camera(
-            strands.flat_points, size, size)
+        camera = auto(strands, size, size)
     rec = expand(groom, space="object") if reconstruction is None else Strands(
         reconstruction.astype(np.float32), widths=groom.hair_width, head=groom.head)
     a = render(strands, camera=camera, width=size, height=size)

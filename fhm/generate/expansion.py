@@ -203,7 +203,7 @@ def _run(groom, space, camera, bundles, translate_axis, collide, out, impl):
                            bool(collide and ell), out)
     elif space == "screen":
         if camera is None:
-            from ..render.camera import Camera
+            from ..camera import Camera
 
             camera = Camera.paper()
         px, depth, tu, tw = _screen_frames(groom, camera, translate_axis)

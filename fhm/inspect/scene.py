@@ -37,16 +37,12 @@ COLOR_BY = {
 _ALIASES = {"branchCount": "branch_count", "bundle_id": "bundle", "bundleId": "bundle"}
 
 CAMERAS = ("auto", "paper", "front", "side", "top")
-"""Views: ``paper`` is exactly :meth:`fhm.render.Camera.paper` (eye, target, up, vertical field of
+"""Views: ``paper`` is exactly :meth:`fhm.camera.Camera.paper` (eye, target, up, vertical field of
 view); ``front`` (from +Z, the face's side), ``side`` (from +X) and ``top`` (from +Y, face
-towards the bottom of the image) are fitted to the scene; ``auto`` is ``paper`` when the scene
-fits in the paper view and fills at least half its height (the paper head), else ``front``."""
-
-_VIEWS = {  # direction from the scene towards the eye, up
-    "front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
-    "side": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
-    "top": ((0.0, 1.0, 0.0), (0.0, 0.0, -1.0)),
-}
+towards the bottom of the image) are fitted to the scene (:func:`fhm.camera.fitted`); ``auto`` is
+:func:`fhm.camera.auto`'s rule on what is shown: ``paper`` when the scene fits in the paper view
+and fills at least half its height (the paper head), else Fig. 1's view on the same terms, else
+``front``."""
 
 BACKGROUND = (0.16, 0.17, 0.19)
 """Background colour (linear-ish RGB in [0, 1]): dark, so that bundle colours and the head stand out."""
@@ -108,28 +104,6 @@ def parse_size(size) -> tuple[int, int]:
             or not all(16 <= v <= 8192 for v in size)):
         raise ValidationError(f"must be two integers W,H in [16, 8192], got {size!r}", attribute="size")
     return int(size[0]), int(size[1])
-
-
-def _fit_view(bounds, direction, up, *, fov_y: float, aspect: float, margin: float = 1.08):
-    """Eye and target of a perspective view along ``-direction`` that frames the box ``bounds``.
-
-    The box's corners are expressed in the view's (right, up, back) frame; the eye backs off
-    until the front face of the box fits the vertical field of view ``fov_y`` (degrees) and the
-    horizontal one (``aspect`` = width / height), with ``margin``.
-    """
-    b = np.asarray(bounds, np.float64).reshape(3, 2)
-    corners = np.array([[x, y, z] for x in b[0] for y in b[1] for z in b[2]])
-    back = direction / np.linalg.norm(direction)
-    right = np.cross(up, back)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(back, right)
-    center = b.mean(axis=1)
-    local = (corners - center) @ np.stack([right, true_up, back], axis=1)
-    half_w = np.abs(local[:, 0]).max()
-    half_h = np.abs(local[:, 1]).max()
-    tan = np.tan(np.radians(fov_y) / 2.0)
-    dist = max(half_h / tan, half_w / (tan * aspect), 1e-6) * margin + local[:, 2].max()
-    return center + dist * back, center
 
 
 class Inspector:
@@ -329,36 +303,31 @@ class Inspector:
         self.plotter.render()
 
     def set_camera(self, camera="auto") -> str:
-        """Place the camera (see :data:`CAMERAS`, or a fhm.render.Camera); returns the view used."""
-        from ..render.camera import Camera
+        """Place the camera (see :data:`CAMERAS`, or a fhm.camera.Camera); returns the view used."""
+        from .. import camera as C
 
-        cam = self.plotter.camera
-        if isinstance(camera, Camera):
-            view = camera
+        if isinstance(camera, C.Camera):
+            name, view = "camera", camera
+        elif camera == "auto":  # the one automatic rule of fhm.camera.auto, on what is shown
+            name, view = C.choose(self._box(), *self.size)
+        elif camera == "paper":
+            name, view = "paper", C.Camera.paper(*self.size)
         elif camera in CAMERAS:
-            view = camera
-            if camera == "auto":
-                view = "paper" if self._fits_paper() else "front"
+            name, view = camera, C.fitted(self._box(), camera, *self.size)
         else:
-            raise ValidationError(f"must be one of {', '.join(CAMERAS[1:])} (or a fhm.render.Camera), got "
+            raise ValidationError(f"must be one of {', '.join(CAMERAS[1:])} (or a fhm.camera.Camera), got "
                                   f"{camera!r}", attribute="camera")
-        if view == "paper":
-            view = Camera.paper(*self.size)
-        if isinstance(view, Camera):
-            cam.position = tuple(view.eye)
-            cam.focal_point = tuple(view.target)
-            cam.up = tuple(view.true_up)
-            cam.view_angle = view.fov_y
-            self.plotter.renderer.ResetCameraClippingRange()
-            return "paper" if camera in ("auto", "paper") else "camera"
-        direction, up = (np.asarray(v, np.float64) for v in _VIEWS[view])
-        fit = _fit_view(self._bounds(), direction, up, fov_y=30.0, aspect=self.size[0] / self.size[1])
-        cam.focal_point = tuple(fit[1])
-        cam.position = tuple(fit[0])
-        cam.up = tuple(up)
-        cam.view_angle = 30.0
+        cam = self.plotter.camera
+        cam.position = tuple(view.eye)
+        cam.focal_point = tuple(view.target)
+        cam.up = tuple(view.true_up)
+        cam.view_angle = view.fov_y
         self.plotter.renderer.ResetCameraClippingRange()
-        return view
+        return name
+
+    def _box(self) -> np.ndarray:
+        b = self._bounds()
+        return np.array([[b[0], b[2], b[4]], [b[1], b[3], b[5]]])
 
     def _bounds(self) -> tuple:
         pts = self.arrays.points
@@ -368,18 +337,6 @@ class Inspector:
             lo = np.minimum(lo, head.vertices.min(axis=0))
             hi = np.maximum(hi, head.vertices.max(axis=0))
         return (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
-
-    def _fits_paper(self) -> bool:
-        from ..render.camera import Camera
-
-        cam = Camera.paper(*self.size)
-        b = self._bounds()
-        corners = np.array([[x, y, z] for x in b[0:2] for y in b[2:4] for z in b[4:6]])
-        px, depth = cam.project(corners)
-        if not (depth > 0).all():
-            return False
-        inside = ((px[:, 0] >= 0) & (px[:, 0] <= cam.width) & (px[:, 1] >= 0) & (px[:, 1] <= cam.height)).all()
-        return bool(inside and np.ptp(px[:, 1]) >= cam.height / 2)
 
     # -- picking ----------------------------------------------------------------------------
     def pick(self, x: float, y: float) -> dict | None:

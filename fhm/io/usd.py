@@ -17,9 +17,10 @@ from .._files import atomic_path
 from ..errors import FhmError, FileFormatError, SchemaVersionError, ValidationError
 from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands
 from ..model._validate import first_index
+from . import formats
 from . import schema as S
 
-USD_SUFFIXES = (".usda", ".usdc", ".usd")
+USD_SUFFIXES = formats.USD.suffixes
 
 _VT = {np.int32: Vt.IntArray, np.float32: Vt.FloatArray, np.bool_: Vt.BoolArray}
 
@@ -159,24 +160,16 @@ def _write_strands(stage: Usd.Stage, strands: Strands) -> None:
         _set_primvar(api, spec, getattr(strands, spec.field))
 
 
-def save(obj: Groom | Strands, path: str | os.PathLike) -> Path:
+def save(obj: Groom | Strands | Animation, path: str | os.PathLike) -> Path:
     """Write ``obj`` to ``path`` (.usda text, .usdc or .usd binary crate; .hair for Strands), atomically.
 
-    The stage is exported to a temporary file beside ``path`` and renamed over it, so a
+    The format comes from the suffix (:func:`fhm.io.formats.format_for`, mode "write"); one that
+    cannot hold ``obj`` (a Groom as .hair) or that fhm only reads (.tfx) is a FileFormatError.
+    The file is written to a temporary file beside ``path`` and renamed over it, so a
     failed or interrupted write never leaves a half-written file. Returns the path.
     """
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".hair" and isinstance(obj, Strands):
-        from .cyhair import write_hair
-
-        return write_hair(obj, path)
-    if suffix not in USD_SUFFIXES:
-        raise FileFormatError(f"cannot save as '{path.suffix}': use one of {', '.join(USD_SUFFIXES)}"
-                              " (or .hair for Strands)", file=str(path))
-    stage = write_stage(obj)
-    export_layer(stage.GetRootLayer(), path)
-    return path
+    return formats.format_for(path, "write", obj).write(obj, path)
 
 
 def export_layer(layer: Sdf.Layer, path: str | os.PathLike) -> None:
@@ -201,19 +194,22 @@ def _tf_message(exc: Exception) -> str:
     return " ".join(text.split())
 
 
-def open_stage(path: str | os.PathLike) -> Usd.Stage:
-    """Open a USD file as a stage, or raise FileFormatError saying why it cannot be read."""
-    path = Path(path)
+def _check_readable(path: Path, what: str = "a file") -> None:
     name = str(path)
     if not path.exists():
         raise FileFormatError("no such file", file=name)
     if path.is_dir():
-        raise FileFormatError("is a directory, not a USD file", file=name)
+        raise FileFormatError(f"is a directory, not {what}", file=name)
     if not os.access(path, os.R_OK):
         raise FileFormatError("permission denied", file=name)
-    if path.suffix.lower() not in USD_SUFFIXES:
-        raise FileFormatError(f"unsupported file type '{path.suffix}': expected {', '.join(USD_SUFFIXES)}, "
-                              ".hair or .tfx", file=name)
+
+
+def open_stage(path: str | os.PathLike) -> Usd.Stage:
+    """Open a USD file as a stage, or raise FileFormatError saying why it cannot be read."""
+    path = Path(path)
+    name = str(path)
+    _check_readable(path, "a USD file")
+    formats.format_for(path, "stage")
     resolved = str(path.resolve())
     try:
         layer = Sdf.Layer.Find(resolved)
@@ -234,6 +230,9 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
 def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Strands:
     """Read a Groom or Strands from a USD file (or, by suffix, a .hair or .tfx hair file).
 
+    The format comes from the suffix (:data:`fhm.io.formats.FORMATS`); an unknown one is a
+    FileFormatError listing every suffix fhm reads.
+
     Native fhm files (``fhm:schemaVersion`` in the layer metadata) give a Groom (a
     ``Guides`` prim) or Strands (a ``Strands`` prim). Any other USD file with BasisCurves is
     imported as Strands: every linear BasisCurves prim on the stage, world transforms applied,
@@ -250,17 +249,8 @@ def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Stra
     FileFormatError, SchemaVersionError, ValidationError
         With the file, prim, attribute and index (or byte offset) of the first problem found.
     """
-    suffix = Path(path).suffix.lower()
-    if suffix == ".hair":
-        from .cyhair import read_hair
-
-        return read_hair(path)
-    if suffix == ".tfx":
-        from .tfx import read_tfx
-
-        return read_tfx(path, scale=0.01 if convert_units else 1.0)
-    stage = open_stage(path)
-    return read_stage(stage, source=str(path), convert_units=convert_units)
+    _check_readable(Path(path))
+    return formats.format_for(path, "read").read(path, convert_units=convert_units)
 
 
 def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bool = True) -> Groom | Strands:

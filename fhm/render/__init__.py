@@ -11,8 +11,10 @@ segments with analytic area coverage composited in depth order over the ray-cast
 returns linear premultiplied RGBA; :func:`write_image` writes PNG, EXR or TIFF.
 """
 
-from .camera import Camera
+from ..camera import Camera
 from .image import write_image
-from .pipeline import Shading, raster, render
+from .pipeline import raster, render
+from .shading import MODELS, BundleColorShading, PaperShading, Shading, ShadingModel
 
-__all__ = ["Camera", "Shading", "render", "raster", "write_image"]
+__all__ = ["Camera", "Shading", "PaperShading", "BundleColorShading", "ShadingModel", "MODELS", "render", "raster",
+           "write_image"]

@@ -30,6 +30,8 @@ import math
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.extending import overload
 
 from .._numba import FAST, JIT, PARALLEL
 
@@ -342,8 +344,8 @@ tiles skip segments whose pixels are all opaque."""
 
 
 @numba.njit(**INLINE)
-def _scan(buf, stride, tw, th, rowmask, colmask):
-    """Bit masks of the tile's opaque pixels (transmittance ``buf[2i]`` < OPAQUE), per row and per
+def _scan(buf, px, stride, tw, th, rowmask, colmask):
+    """Bit masks of the tile's opaque pixels (transmittance ``buf[px i]`` < OPAQUE), per row and per
     column; returns how many there are."""
     total = 0
     for j in range(tw):
@@ -351,7 +353,7 @@ def _scan(buf, stride, tw, th, rowmask, colmask):
     for i in range(th):
         m = np.uint64(0)
         for j in range(tw):
-            if buf[2 * ((i + 1) * stride + j + 1)] < OPAQUE:
+            if buf[px * ((i + 1) * stride + j + 1)] < OPAQUE:
                 m |= np.uint64(1) << np.uint64(j)
                 colmask[j] |= np.uint64(1) << np.uint64(i)
                 total += 1
@@ -382,20 +384,125 @@ def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
     return True
 
 
-@numba.njit(**INLINE)
-def _put(buf, i, c, val):
-    """Front-to-back ("under") compositing of a fragment of coverage c and value val into pixel i.
+# -- channels: one kernel source, two specialisations -------------------------------------------
+# A table of values (V,) 1-D is the paper's scalar path (one channel, the specular D: colour =
+# base + D x highlight); (V, C) 2-D is the general path of C channels per fragment (RGB). numba
+# compiles raster_tiles once per type of ``values``, and these helpers pick their body by that type,
+# so the scalar path runs exactly the arithmetic it always did, with no per-fragment loop.
+def _is_table(values) -> bool:
+    return isinstance(values, types.Array) and values.ndim == 2
 
-    ``buf[2i]`` is the transmittance T left for what lies behind, ``buf[2i + 1]`` the
-    accumulated value; the fragment adds T c val and leaves T (1 - c). An opaque pixel
+
+def _pixel_floats(values):
+    """Floats per pixel of the tile buffer: the transmittance, then one per channel."""
+
+
+@overload(_pixel_floats, inline="always")
+def _ov_pixel_floats(values):
+    if _is_table(values):
+        return lambda values: values.shape[1] + 1
+    return lambda values: 2
+
+
+def _gather_channels(loc, pos, row, values):
+    """``loc[pos, 7:]`` = the channels of table row ``row``."""
+
+
+@overload(_gather_channels, inline="always")
+def _ov_gather_channels(loc, pos, row, values):
+    if _is_table(values):
+        def table(loc, pos, row, values):
+            for k in range(values.shape[1]):
+                loc[pos, 7 + k] = values[row, k]
+        return table
+
+    def scalar(loc, pos, row, values):
+        loc[pos, 7] = values[row]
+    return scalar
+
+
+def _fragment(loc, i, values):
+    """The channels of the i-th gathered segment: a float (scalar path) or a (C,) view."""
+
+
+@overload(_fragment, inline="always")
+def _ov_fragment(loc, i, values):
+    if _is_table(values):
+        return lambda loc, i, values: loc[i, 7:7 + values.shape[1]]
+    return lambda loc, i, values: loc[i, 7]
+
+
+def _deposit(buf, j, wgt, val):
+    """``buf[j + k] += wgt val[k]`` for every channel k."""
+
+
+@overload(_deposit, inline="always")
+def _ov_deposit(buf, j, wgt, val):
+    if isinstance(val, types.Array):
+        def table(buf, j, wgt, val):
+            for k in range(val.shape[0]):
+                buf[j + k] += wgt * val[k]
+        return table
+
+    def scalar(buf, j, wgt, val):
+        buf[j] += wgt * val
+    return scalar
+
+
+def _assign(buf, j, val):
+    """``buf[j + k] = val[k]`` for every channel k."""
+
+
+@overload(_assign, inline="always")
+def _ov_assign(buf, j, val):
+    if isinstance(val, types.Array):
+        def table(buf, j, val):
+            for k in range(val.shape[0]):
+                buf[j + k] = val[k]
+        return table
+
+    def scalar(buf, j, val):
+        buf[j] = val
+    return scalar
+
+
+def _compose(out, y, x, buf, j, tr, base_rgb, value_rgb, background):
+    """Pixel (y, x) of ``out``: ``base_rgb (1 - T) + acc @ value_rgb + T background``, acc = buf[j:]."""
+
+
+@overload(_compose, inline="always")
+def _ov_compose(out, y, x, buf, j, tr, base_rgb, value_rgb, background):
+    if _is_table(value_rgb):
+        def table(out, y, x, buf, j, tr, base_rgb, value_rgb, background):
+            for k in range(3):
+                rgb = base_rgb[k] * (1.0 - tr)
+                for c in range(value_rgb.shape[0]):
+                    rgb += value_rgb[c, k] * buf[j + c]
+                out[y, x, k] = rgb + tr * background[y, x, k]
+        return table
+
+    def scalar(out, y, x, buf, j, tr, base_rgb, value_rgb, background):
+        acc = buf[j]
+        for k in range(3):
+            out[y, x, k] = base_rgb[k] * (1.0 - tr) + value_rgb[k] * acc + tr * background[y, x, k]
+    return scalar
+
+
+@numba.njit(**INLINE)
+def _put(buf, px, i, c, val):
+    """Front-to-back ("under") compositing of a fragment of coverage c and values val into pixel i.
+
+    A pixel is ``px`` floats of ``buf`` from ``px i``: the transmittance T left for what lies
+    behind, then the ``px - 1`` accumulated channels (one scalar for the paper's shading, RGB for
+    others); the fragment adds T c val[k] to channel k and leaves T (1 - c). An opaque pixel
     (T < OPAQUE) takes no more fragments.
     """
-    tr = buf[2 * i]
+    tr = buf[px * i]
     if tr < OPAQUE:  # opaque: nothing behind can show (the padding ring is opaque too)
         return
     wgt = tr * min(c, 1.0)
-    buf[2 * i + 1] += wgt * val
-    buf[2 * i] = tr - wgt
+    _deposit(buf, px * i + 1, wgt, val)
+    buf[px * i] = tr - wgt
 
 
 @numba.njit(**INLINE)
@@ -442,11 +549,12 @@ def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
 
 
 @numba.njit(**INLINE)
-def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+def _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
     """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
     ``buf`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer of
-    (transmittance, value) pairs; its one-pixel ring is opaque, so fragments that rounding puts
+    pixels of ``px`` floats (transmittance, channels; see :func:`_put`), ``val`` the fragment's
+    channels; its one-pixel ring is opaque, so fragments that rounding puts
     just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
     clipped to the tile and walked along its major axis one pixel column (or row) at a time;
     within a column it lies in at most two pixels, and each gets coverage w x (length of the
@@ -469,14 +577,14 @@ def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
             zc = zoff + 0.5 * (c0 + c1) * dz
             if r0 == r1:
                 if not (test_head and zc >= hd[i0]):
-                    _put(buf, i0, (c1 - c0) * per_u, val)
+                    _put(buf, px, i0, (c1 - c0) * per_u, val)
             else:  # the centre line crosses into the next row inside this column, at u = uc
                 uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
                 i1 = base + col * ustep + r1 * vstep
                 if not (test_head and zc >= hd[i0]):
-                    _put(buf, i0, (uc - c0) * per_u, val)
+                    _put(buf, px, i0, (uc - c0) * per_u, val)
                 if not (test_head and zc >= hd[i1]):
-                    _put(buf, i1, (c1 - uc) * per_u, val)
+                    _put(buf, px, i1, (c1 - uc) * per_u, val)
         c0 = c1
         r0 = r1
         col += 1
@@ -484,11 +592,11 @@ def _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
 
 
 @numba.njit(**INLINE)
-def _line_aliased(buf, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val):
+def _line_aliased(buf, px, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val):
     """Draw one aliased 1-pixel line into a tile, z-buffered (``zb``), opaque.
 
     The same pixels as :func:`_line_aa` (those the centre line crosses); a drawn pixel gets
-    transmittance 0 and the line's value. Fragments at or behind the head (``hd``) are hidden.
+    transmittance 0 and the line's channels ``val``. Fragments at or behind the head (``hd``) are hidden.
     """
     t0, t1, ua, ub, col, last, off, slope, _, zoff, dz, ustep, vstep, _ = _walk(
         stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
@@ -504,15 +612,15 @@ def _line_aliased(buf, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1
                 i = base + col * ustep + r * vstep
                 if zc < zb[i] and not (test_head and zc >= hd[i]):
                     zb[i] = zc
-                    buf[2 * i] = 0.0
-                    buf[2 * i + 1] = val
+                    buf[px * i] = 0.0
+                    _assign(buf, px * i + 1, val)
         c0 = c1
         col += 1
 
 
 @numba.njit(**INLINE)
 def _gather(loc, pos, proj, a, color_index, values):
-    """Row ``pos`` of the tile's segment table: segment a's x0, y0, x1, y1, z0, z1, width, value."""
+    """Row ``pos`` of the tile's segment table: segment a's x0, y0, x1, y1, z0, z1, width, channels."""
     loc[pos, 0] = proj[a, 0]
     loc[pos, 1] = proj[a, 1]
     loc[pos, 2] = proj[a + 1, 0]
@@ -520,7 +628,7 @@ def _gather(loc, pos, proj, a, color_index, values):
     loc[pos, 4] = proj[a, 2]
     loc[pos, 5] = proj[a + 1, 2]
     loc[pos, 6] = 0.5 * (proj[a, 3] + proj[a + 1, 3])
-    loc[pos, 7] = values[color_index[a]]
+    _gather_channels(loc, pos, color_index[a], values)
 
 
 def balanced_tile_order(tile_start, threads):
@@ -540,8 +648,15 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
     ``proj`` is :func:`project_points`' output and ``tile_segs`` :func:`bin_segments`'; segment a
-    carries the value ``values[color_index[a]]`` (the shading D, so that branches can share their
-    guide's shading without a per-segment copy) and has colour ``base_rgb + value * value_rgb``.
+    carries the channels ``values[color_index[a]]`` (a table, so that branches can share their
+    guide's shading without a per-segment copy). Each pixel composites its fragments' channels,
+    and its colour is ``base_rgb (1 - T) + acc @ value_rgb + T background`` (T its transmittance,
+    acc its accumulated channels). Two specialisations, by the type of ``values``:
+
+    - (V,) float32 and ``value_rgb`` (3,): one channel, the paper's specular term D (colour
+      ambient + D x highlight): the fast scalar path;
+    - (V, C) float32 and ``value_rgb`` (C, 3): C channels per fragment; per-fragment RGB has C = 3,
+      ``base_rgb`` 0 and ``value_rgb`` the identity.
     ``background`` (H, W, 4) is what lies behind all hair (the shaded head, premultiplied) and
     ``head_depth`` (H, W) its depth (inf where there is no head).
 
@@ -553,7 +668,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     is opaque throughout, and stops when all its pixels are. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
     aliased 1-pixel lines with a z-buffer over the background.
 
-    ``scratch`` is (threads, most, 8) float32 with ``most`` >= the largest tile's segment count.
+    ``scratch`` is (threads, most, 7 + C) float32 (C = 1 on the scalar path) with ``most`` >= the largest tile's segment count.
     Each tile is written by one thread only; ``tile_order`` (a permutation of the tiles, see
     :func:`balanced_tile_order`) spreads the heavy tiles over the threads' contiguous shares of
     the loop.
@@ -564,10 +679,11 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     # per-thread scratch (threads = numba.get_num_threads()): no allocation per tile
     threads, most = scratch.shape[0], scratch.shape[1]
     padded = (tile + 2) * (tile + 2)
+    px = _pixel_floats(values)  # floats per pixel: transmittance, channels
     key_scratch = np.empty((threads, most), np.float32)
     bucket_scratch = np.empty((threads, most), np.int32)
     count_scratch = np.empty((threads, TILE_DEPTH_BUCKETS + 1), np.int64)
-    buf_scratch = np.empty((threads, 2 * padded), np.float32)
+    buf_scratch = np.empty((threads, px * padded), np.float32)
     zb_scratch = np.empty((threads, padded), np.float32)
     hd_scratch = np.empty((threads, padded), np.float32)
     mask_scratch = np.zeros((threads, 2, tile), np.uint64)  # opaque pixels per row, per column
@@ -582,8 +698,8 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
         buf, zb, hd = buf_scratch[me], zb_scratch[me], hd_scratch[me]
         rowmask, colmask = mask_scratch[me, 0], mask_scratch[me, 1]
         for i in range((th + 2) * stride):  # the padding ring: opaque, nothing drawn, never nearer
-            buf[2 * i] = 0.0
-            buf[2 * i + 1] = 0.0
+            for k in range(px):
+                buf[px * i + k] = 0.0
             zb[i] = -np.inf
             hd[i] = np.inf
         head_far = -np.inf  # farthest head depth in the tile (inf if some pixel has no head)
@@ -595,7 +711,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 hd[q] = d
                 head_far = max(head_far, d)
                 head_near = min(head_near, d)
-                buf[2 * q] = 1.0
+                buf[px * q] = 1.0
                 zb[q] = np.inf
         ids = tile_segs[tile_start[t]:tile_start[t + 1]]
         n = ids.shape[0]
@@ -629,21 +745,21 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
         since = 0.0  # coverage deposited since then
         for i in range(n):
             if aa and since > 0.5 * npx:
-                opaque = _scan(buf, stride, tw, th, rowmask, colmask)
+                opaque = _scan(buf, px, stride, tw, th, rowmask, colmask)
                 since = 0.0
             if opaque >= npx:
                 break  # every pixel of the tile is opaque: nothing farther can show
             x0, y0, x1, y1 = loc[i, 0], loc[i, 1], loc[i, 2], loc[i, 3]
-            z0, z1, w, val = loc[i, 4], loc[i, 5], loc[i, 6], loc[i, 7]
+            z0, z1, w, val = loc[i, 4], loc[i, 5], loc[i, 6], _fragment(loc, i, values)
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
             if opaque > 0 and _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
                 continue  # every pixel it could touch is already opaque
             test_head = max(z0, z1) >= head_near
             if not aa:
-                _line_aliased(buf, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
+                _line_aliased(buf, px, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
             elif w <= 1.0:
-                since += _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
+                since += _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
             else:
                 strips = int(math.ceil(w))
                 dx, dy = x1 - x0, y1 - y0
@@ -653,15 +769,13 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 nx, ny = -dy / ln, dx / ln
                 for k in range(strips):
                     off = ((k + 0.5) / strips - 0.5) * w
-                    since += _line_aa(buf, hd, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
+                    since += _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
                                       x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val)
         for i in range(th):
             for j in range(tw):
                 q = (i + 1) * stride + j + 1
-                tr, acc = buf[2 * q], buf[2 * q + 1]
-                for k in range(3):
-                    out[oy + i, ox + j, k] = (base_rgb[k] * (1.0 - tr) + value_rgb[k] * acc
-                                              + tr * background[oy + i, ox + j, k])
+                tr = buf[px * q]
+                _compose(out, oy + i, ox + j, buf, px * q + 1, tr, base_rgb, value_rgb, background)
                 out[oy + i, ox + j, 3] = 1.0 - tr * (1.0 - background[oy + i, ox + j, 3])
 
 

@@ -9,18 +9,19 @@ head -> RGBA.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
 
+from ..camera import Camera, auto
 from ..errors import ValidationError
 from ..model import Groom, Strands
 from . import _kernels as K
-from .camera import Camera
+from .shading import Segments, Shading, ShadingModel, _unit, paper_specular
+from .shading import model as shading_model
 
-__all__ = ["Shading", "render", "raster", "prepare_strands", "project_segments", "shade_values",
-           "segment_starts", "guide_segment_source"]
+__all__ = ["render", "raster", "prepare_strands", "project_segments", "shade_values", "segment_starts",
+           "guide_segment_source"]
 
 
 _WORK = threading.local()
@@ -42,43 +43,6 @@ def _workspace(name: str, shape: tuple, dtype) -> np.ndarray:
 def release_workspace() -> None:
     """Free this thread's reusable render buffers (the next render allocates them again)."""
     _WORK.__dict__.clear()
-
-
-def _unit(v) -> np.ndarray:
-    v = np.asarray(v, np.float64)
-    return v / np.linalg.norm(v)
-
-
-@dataclass(frozen=True)
-class Shading:
-    """Parameters of the paper's shading model (§3) and of the head and background.
-
-    light : direction towards the light (normalised); default from the upper front left, so that
-        the highlight of hair falling over the crown forms the "angel ring" band of Fig. 5.
-    ambient : constant ambient factor applied to ``hair_color``.
-    specular, gloss : highlight strength and the exponent n of D = cos^n(alpha).
-    hair_color, highlight_color : linear RGB.
-    skin_color, skin_ambient, skin_diffuse : the head (Lambert-shaded, opaque).
-    background : linear RGB behind everything, or None for a transparent background.
-    shade_branches_by_guide : the paper's choice (§4): a branch takes its guide's shading result
-        segment by segment; False shades every hair by its own tangents, for comparison.
-    """
-
-    light: tuple = (-0.2, 0.55, 0.85)
-    ambient: float = 1.0
-    specular: float = 1.0
-    gloss: float = 250.0
-    hair_color: tuple = (0.05, 0.035, 0.025)
-    highlight_color: tuple = (1.0, 0.92, 0.82)
-    skin_color: tuple = (0.80, 0.58, 0.46)
-    skin_ambient: float = 0.25
-    skin_diffuse: float = 0.75
-    background: tuple | None = (0.62, 0.66, 0.72)
-    shade_branches_by_guide: bool = True
-    extra: dict = field(default_factory=dict)
-
-    def with_(self, **changes) -> Shading:
-        return replace(self, **changes)
 
 
 def segment_starts(counts: np.ndarray) -> np.ndarray:
@@ -160,8 +124,8 @@ def _expanded(groom: Groom, camera: Camera, space: str, translate_axis) -> _Hair
                   np.repeat(np.arange(groom.n_bundles, dtype=np.int32), hairs), is_guide)
 
 
-def render(obj, camera: Camera | None = None, width: int = 512, height: int = 512, aa: bool = True,
-           space: str = "screen", guides_only: bool = False, shading: Shading | None = None,
+def render(obj, camera: Camera | None = None, width: int | None = None, height: int | None = None, aa: bool = True,
+           space: str = "screen", guides_only: bool = False, shading: ShadingModel | str | None = None,
            head: bool = True, head_samples: int = 2, translate_axis=None) -> np.ndarray:
     """Render a Groom or Strands to a (height, width, 4) float32 linear RGBA image.
 
@@ -171,14 +135,19 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
         A Groom is expanded into branch hairs on the fly in ``space`` ("screen": the paper's
         image-plane expansion for this camera; "object": view-independent 3D branches).
     camera : Camera, optional
-        Default :meth:`Camera.paper`. It is resized to ``width`` x ``height``.
+        Default: the automatic view of ``obj`` (:func:`fhm.camera.auto`: the paper's view for the
+        paper head). Drawn at its own size unless ``width`` or ``height`` is given.
+    width, height : int, optional
+        Image size; default the camera's (512 x 512 for the automatic camera).
     aa : bool
         True: analytic area coverage of sub-pixel-wide segments, composited far to near (§3).
         False: aliased 1-pixel lines with a z-buffer (Fig. 3, Fig. 7).
     guides_only : bool
         Draw only the guides of a Groom (Fig. 3, 4).
-    shading : Shading, optional
-        Light, gloss, colours, background; :class:`Shading` documents the defaults.
+    shading : ShadingModel or str, optional
+        A model of :mod:`fhm.render.shading` or its name ("paper", "bundle-color"); default the
+        paper's (:class:`~fhm.render.shading.Shading`, which documents light, gloss, colours and
+        background).
     head : bool
         Draw the head (ray-cast ellipsoid, ``head_samples``^2 rays per pixel) when the object has one.
     translate_axis : (3,) array_like, optional
@@ -189,8 +158,10 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
     -------
     (H, W, 4) float32, linear RGB premultiplied by alpha; alpha is 1 where the background is opaque.
     """
-    shading = shading or Shading()
-    camera = (camera or Camera.paper()).with_size(width, height)
+    shading = shading_model(shading)
+    if camera is None:
+        camera = auto(obj, width or height or 512, height or width or 512)
+    camera = camera.with_size(width or camera.width, height or camera.height)
     if isinstance(obj, Groom) and not guides_only:
         strands = _expanded(obj, camera, space, translate_axis)
     else:
@@ -198,10 +169,11 @@ def render(obj, camera: Camera | None = None, width: int = 512, height: int = 51
                                   translate_axis=translate_axis)
     occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
     background, head_depth = _background(occluder, camera, shading, head_samples)
-    return _draw(strands, camera, shading, aa, background, head_depth, occluder)
+    return _draw(strands, camera, shading, aa, background, head_depth, occluder,
+                 bundle_color=obj.color if isinstance(obj, Groom) else None)
 
 
-def _background(head, camera: Camera, shading: Shading, samples: int):
+def _background(head, camera: Camera, shading: ShadingModel, samples: int):
     h, w = camera.height, camera.width
     depth = np.full((h, w), np.inf, np.float32)
     opaque = shading.background is not None
@@ -220,12 +192,6 @@ def _background(head, camera: Camera, shading: Shading, samples: int):
             bg[..., :3] = background
             bg[..., 3] = 1.0
     return bg, depth
-
-
-def _colour_basis(shading: Shading):
-    """(base_rgb, value_rgb): a segment with specular term D has colour base + D * value (§3)."""
-    return (float(shading.ambient) * np.asarray(shading.hair_color, np.float64),
-            float(shading.specular) * np.asarray(shading.highlight_color, np.float64))
 
 
 def _occluder(camera: Camera, occluder):
@@ -260,16 +226,15 @@ def project_segments(strands: Strands, camera: Camera) -> np.ndarray:
 def shade_values(strands: Strands, camera: Camera, shading: Shading, seg_a=None) -> np.ndarray:
     """(S,) float32 specular term D = cos^n(alpha) of every segment (or of those starting at points ``seg_a``).
 
-    A segment's colour is ``ambient * hair_color + specular * D * highlight_color``.
+    A segment's colour is ``ambient * hair_color + specular * D * highlight_color`` (the paper's
+    :class:`~fhm.render.shading.Shading`).
     """
     seg_a = segment_starts(strands.counts) if seg_a is None else np.asarray(seg_a, np.int64)
-    out = np.empty(len(seg_a), np.float32)
-    K.shade_segments(strands.flat_points, seg_a, camera.eye, _unit(shading.light), float(shading.gloss), out)
-    return out
+    return paper_specular(strands.flat_points, seg_a, camera.eye, shading.light, shading.gloss)
 
 
-def _draw(strands: Strands | _Hairs, camera: Camera, shading: Shading, aa: bool, background, head_depth,
-          occluder=None) -> np.ndarray:
+def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: bool, background, head_depth,
+          occluder=None, bundle_color=None) -> np.ndarray:
     n = strands.n_points
     proj, hidden = _project(strands, camera, occluder)
     ranges = _workspace("tile_ranges", (n,), np.int64)
@@ -278,15 +243,38 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: Shading, aa: bool,
     bins = _fill(ranges, strands.offsets, bounds, camera.width, counts)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
-        values = shade_values(strands, camera, shading, shaded)
     else:
-        values = shade_values(strands, camera, shading)
+        shaded = segment_starts(strands.counts)
         # the segment starting at point a of hair i is segment a - i (hairs' last points: unused)
         hair = np.repeat(np.arange(strands.n_strands), strands.counts)
-        color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(values) - 1, 0)).astype(np.int32)
-    base, value_rgb = _colour_basis(shading)
+        color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+    values = _channels(shading, Segments(strands.flat_points, shaded, strands.offsets, strands.bundle_id, camera,
+                                         bundle_color))
+    base, value_rgb = _basis(shading)
     return _raster(proj, bins, color_index, values, camera.width, camera.height, background, head_depth, aa, base,
                    value_rgb)
+
+
+def _channels(shading: ShadingModel, segments: Segments) -> np.ndarray:
+    """The channels of the shaded segments, checked: (max(S, 1),) float32 for a one-channel model
+    (the compositor's scalar path), else (max(S, 1), C); a table row 0 always exists."""
+    c = int(shading.channels)
+    values = np.asarray(shading.shade(segments), np.float32).reshape(len(segments), -1)
+    if values.shape[1] != c:
+        raise ValidationError(f"{type(shading).__name__}.shade gave {values.shape[1]} channels per segment, "
+                              f"its channels say {c}", attribute="shading")
+    if not len(values):
+        values = np.zeros((1, c), np.float32)
+    return np.ascontiguousarray(values[:, 0] if c == 1 else values)
+
+
+def _basis(shading: ShadingModel):
+    """(base_rgb (3,), value_rgb): (3,) for a one-channel model, else (C, 3)."""
+    c = int(shading.channels)
+    base, value_rgb = shading.basis()
+    base = np.asarray(base, np.float64).reshape(3)
+    value_rgb = np.asarray(value_rgb, np.float64).reshape(c, 3)
+    return base, np.ascontiguousarray(value_rgb[0] if c == 1 else value_rgb)
 
 
 def _chunks(n_points: int) -> int:
@@ -310,11 +298,14 @@ def _raster(proj, bins, color_index, values, width, height, background, head_dep
     start, segs = bins
     out = np.empty((height, width, 4), np.float32)
     most = max(1, int(np.diff(start).max(initial=0)))
-    scratch = _workspace("raster_scratch", (threads, most, 8), np.float32)
-    K.raster_tiles(proj, np.ascontiguousarray(color_index), np.ascontiguousarray(values, np.float32), start, segs,
+    values = np.ascontiguousarray(values, np.float32)  # (V,): the scalar path; (V, C): C channels
+    channels = 1 if values.ndim == 1 else values.shape[1]
+    value_rgb = np.ascontiguousarray(value_rgb, np.float64).reshape((3,) if values.ndim == 1 else (channels, 3))
+    scratch = _workspace("raster_scratch", (threads, most, 7 + channels), np.float32)
+    K.raster_tiles(proj, np.ascontiguousarray(color_index), values, start, segs,
                    K.balanced_tile_order(start, threads), np.ascontiguousarray(background, np.float32),
                    np.ascontiguousarray(head_depth, np.float32), bool(aa),
-                   np.asarray(base, np.float64), np.asarray(value_rgb, np.float64), scratch, out)
+                   np.asarray(base, np.float64), value_rgb, scratch, out)
     return out
 
 
@@ -339,9 +330,8 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
 
     Returns
     -------
-    (H, W, 4) float32 premultiplied RGBA. Arbitrary colours cost three passes (one per channel:
-    the transmittance, and so the compositing weights, do not depend on colour); :func:`render`
-    needs one, its colours being ambient + D x highlight.
+    (H, W, 4) float32 premultiplied RGBA: the fragments' RGB composited in one pass (three
+    channels per pixel, as for any per-fragment RGB shading model).
     """
     seg = np.asarray(seg, np.float32)
     if seg.ndim != 2 or seg.shape[1] not in (7, 8):
@@ -360,14 +350,5 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
     index = np.repeat(np.arange(n, dtype=np.int32), 2)
     bins = K.bin_segments(proj, hidden, offsets, width, height, _chunks(2 * n))
-    out = None
-    for k in range(3):
-        unit = np.zeros(3)
-        unit[k] = 1.0
-        img = _raster(proj, bins, index, seg_rgb[color_index, k], width, height, background, head_depth, aa,
-                      np.zeros(3), unit)
-        if out is None:
-            out = img
-        else:
-            out[..., k] = img[..., k]
-    return out
+    values = np.ascontiguousarray(seg_rgb[color_index] if n else np.zeros((1, 3), np.float32), np.float32)
+    return _raster(proj, bins, index, values, width, height, background, head_depth, aa, np.zeros(3), np.eye(3))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ._files import atomic_path
+from .._files import atomic_path
 
 
 def _storage(out: Path, quick: bool) -> str:
@@ -139,8 +139,8 @@ EXTRA_HAIR: list[Path] = []
 
 def _fit_study(path: str, name: str) -> dict:
     """The rate-distortion study of one hair file (a task of its own on a cluster)."""
-    from . import io
-    from .fit import study
+    from .. import io
+    from ..fit import study
 
     return study.rate_distortion(io.load(path), name=name)
 
@@ -148,10 +148,10 @@ def _fit_study(path: str, name: str) -> dict:
 def _fitting(out: Path, quick: bool) -> str:
     from benchmarks._common import write_json
 
-    from . import farm
-    from .fit import study
+    from .. import farm
+    from ..fit import study
 
-    data = Path(__file__).resolve().parents[1] / "tests" / "data" / "tressfx"  # the repository's real hair
+    data = Path(__file__).resolve().parents[2] / "tests" / "data" / "tressfx"  # the repository's real hair
     names = ("tail", "back") if quick else ("tail", "back", "front_top", "side")
     jobs = [(str(data / f"ponytail_{n}.tfx"), f"ponytail_{n}") for n in names
             if (data / f"ponytail_{n}.tfx").exists()]  # an installed package may lack the repository's data
@@ -201,9 +201,9 @@ def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), sched
     besides the repository's TressFX ponytails. ``scheduler``: a running dask scheduler's address;
     the scale study and the fitting sweep then run there, one task per size and per hair file.
     """
-    from .errors import FhmError
-    from .io import load
-    from .model import Strands
+    from ..errors import FhmError
+    from ..io import load
+    from ..model import Strands
 
     extra = []
     for path in hair:

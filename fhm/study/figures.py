@@ -29,7 +29,7 @@ class Figure:
 
 @lru_cache(maxsize=4)
 def _paper(randomness_scale: float = 1.0):
-    from . import generate
+    from .. import generate
 
     return generate.paper(seed=0, randomness_scale=randomness_scale)
 
@@ -40,7 +40,7 @@ FIG1_LINE_PX = 1.2
 
 def _fig1(variant: str):
     def make():
-        from . import generate, render
+        from .. import generate, render
 
         cam = render.Camera.fig1(SIZE, SIZE)
         groom = generate.fig1(variant)
@@ -54,7 +54,7 @@ def _fig1(variant: str):
 
 def _head(*, guides_only=False, aa=True, space="screen", randomness_scale=1.0, camera="paper", expand_camera=None):
     def make():
-        from . import generate, render
+        from .. import generate, render
 
         groom = _paper(randomness_scale)
         cam = render.Camera.named(camera)
@@ -67,14 +67,14 @@ def _head(*, guides_only=False, aa=True, space="screen", randomness_scale=1.0, c
 
 @lru_cache(maxsize=2)
 def _wind(randomness_gain: float):
-    from . import animate
+    from .. import animate
 
     return animate.simulate(_paper(), frames=21, randomness_gain=randomness_gain, start_frame=0.0)
 
 
 def _windy(frame: int, *, gain: float = 0.0, guides_only: bool = False, aa: bool = True):
     def make():
-        from . import render
+        from .. import render
 
         groom = _wind(gain).frame_at_time(frame)
         return render.render(groom, camera=render.Camera.paper(), width=SIZE, height=SIZE, aa=aa,
@@ -150,7 +150,7 @@ FIGURES: tuple[Figure, ...] = (
 
 def make(figure: Figure, out_dir: str | Path) -> Path:
     """Render ``figure`` to ``out_dir/<name>.png`` and return the path."""
-    from .render import write_image
+    from ..render import write_image
 
     path = Path(out_dir) / f"{figure.name}.png"
     write_image(figure.render(), path)

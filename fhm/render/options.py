@@ -1,0 +1,97 @@
+"""What to render, as one value: the options every render path takes (one image, frames, tiles).
+
+``fhm render`` builds one :class:`RenderOptions` from its arguments and hands it to whichever
+path runs (:func:`fhm.render.render` here, :func:`fhm.farm.render_frames` or
+:func:`fhm.farm.render_tiled` on Dask workers), so an option can never reach one path and not
+another. It is a small picklable value: Dask ships it to the workers as it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from ..camera import VIEWS, Camera, auto
+from ..errors import ValidationError
+
+__all__ = ["RenderOptions"]
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Options of one render, whatever path draws it.
+
+    size : image width and height in pixels.
+    camera : ``"auto"`` (:func:`fhm.camera.auto`: framed on the whole object, an animation on its
+        rest pose, so every frame and every tile gets the same view) or a name of
+        :data:`fhm.camera.VIEWS`.
+    aa, space, guides_only, translate_axis, shading : as :func:`fhm.render.render` takes them
+        (``shading`` by name, :data:`fhm.render.MODELS`).
+
+    Examples
+    --------
+    >>> RenderOptions(size=64, camera="fig1").camera_for(None) == Camera.fig1(64, 64)
+    True
+    """
+
+    size: int = 512
+    camera: str = "auto"
+    aa: bool = True
+    space: str = "screen"
+    guides_only: bool = False
+    translate_axis: tuple | None = None
+    shading: str = "paper"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)) or not 1 <= self.size <= 65536:
+            raise ValidationError(f"must be an integer in [1, 65536], got {self.size!r}", attribute="size")
+        if self.camera != "auto" and self.camera not in VIEWS:
+            raise ValidationError(f"unknown view {self.camera!r}: use auto or one of {', '.join(VIEWS)}",
+                                  attribute="camera")
+        if self.space not in ("screen", "object"):
+            raise ValidationError(f"must be 'screen' or 'object', got {self.space!r}", attribute="space")
+        if self.translate_axis is not None:
+            object.__setattr__(self, "translate_axis", tuple(float(v) for v in self.translate_axis))
+        from .shading import MODELS
+
+        if self.shading not in MODELS:
+            raise ValidationError(f"unknown shading model {self.shading!r}: use one of {', '.join(MODELS)}",
+                                  attribute="shading")
+
+    @classmethod
+    def coerce(cls, options) -> RenderOptions:
+        """``options`` as RenderOptions: one already, a dict of its fields, or None (the defaults)."""
+        if isinstance(options, cls):
+            return options
+        options = dict(options or {})
+        unknown = set(options) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValidationError(f"unknown render options {sorted(unknown)}", attribute="options")
+        return cls(**options)
+
+    def with_(self, **changes) -> RenderOptions:
+        return RenderOptions(**{**asdict(self), **changes})
+
+    def camera_for(self, obj) -> Camera:
+        """The camera these options give for ``obj`` (the object of the whole file: a Groom,
+        Strands or Animation), at ``size`` x ``size``."""
+        if self.camera == "auto":
+            return auto(obj, self.size, self.size)
+        return Camera.named(self.camera, self.size, self.size)
+
+    def check(self, obj, source: str | None = None) -> None:
+        """Raise when these options cannot apply to ``obj`` (the file's object; ``source`` names it)."""
+        from ..model import Strands
+
+        if self.guides_only and isinstance(obj, Strands):
+            raise ValidationError("--guides-only needs a groom; this holds explicit strands", file=source)
+
+    def render(self, obj, camera: Camera | None = None) -> np.ndarray:
+        """Render ``obj`` (a Groom or Strands) with these options; ``camera`` overrides :meth:`camera_for`
+        (a tile's camera, or the view chosen on a whole animation)."""
+        from .pipeline import render
+
+        self.check(obj)
+        return render(obj, camera=camera or self.camera_for(obj), aa=self.aa, space=self.space,
+                      guides_only=self.guides_only, translate_axis=self.translate_axis, shading=self.shading)

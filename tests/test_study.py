@@ -1,0 +1,188 @@
+"""The study layer and the benchmark registry: the library never imports `benchmarks`; `fhm bench` uses the registry."""
+
+import ast
+import inspect
+import json
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+import benchmarks
+from benchmarks import OPTIONS, REGISTRY, Benchmark
+from fhm.cli import BENCHMARKS, main
+from fhm.errors import FhmError
+
+ROOT = Path(__file__).resolve().parents[1]
+FHM = ROOT / "fhm"
+
+
+def test_registry_lists_every_benchmark_module_in_order():
+    assert tuple(REGISTRY) == ("storage", "generate", "render", "animate", "io", "scale", "fit") == BENCHMARKS
+    on_disk = {p.stem for p in (ROOT / "benchmarks").glob("*.py") if not p.stem.startswith("_")}
+    assert set(REGISTRY) == on_disk
+    for name, entry in REGISTRY.items():
+        assert entry.name == name and entry.module == f"benchmarks.{name}" and entry.description
+
+
+@pytest.mark.parametrize("entry", REGISTRY.values(), ids=REGISTRY)
+def test_declared_options_are_what_the_module_run_takes(entry):
+    params = inspect.signature(entry.load().run).parameters
+    assert entry.options == frozenset(OPTIONS) & set(params)
+    assert all(p.default is not p.empty for p in params.values())  # run() alone is a valid call
+
+
+def test_table_is_the_module_table_or_the_generic_one(monkeypatch):
+    from benchmarks._common import generic_table
+
+    doc = {"benchmark": "x", "machine": {}, "cases": [{"name": "x", "median_s": 1.0, "runs": 3}]}
+    own = SimpleNamespace(table=lambda d: "own table")
+    monkeypatch.setattr(Benchmark, "load", lambda self: own if self.name == "scale" else SimpleNamespace())
+    assert REGISTRY["scale"].table(doc) == "own table"
+    assert REGISTRY["io"].table(doc) == generic_table(doc)
+
+
+def test_registry_rejects_an_unknown_option():
+    with pytest.raises(ValueError, match="frames"):
+        Benchmark("x", "benchmarks.x", "x", frozenset({"frames"}))
+
+
+@pytest.fixture
+def fake_runs(monkeypatch):
+    """Replace every benchmark module by one whose run() records its keyword arguments."""
+    calls = []
+
+    def load(self):
+        def run(**kwargs):
+            calls.append((self.name, kwargs))
+            return {"benchmark": self.name, "machine": {}, "cases": []}
+        return SimpleNamespace(run=run, table=lambda doc: f"table of {doc['benchmark']}")
+
+    monkeypatch.setattr(Benchmark, "load", load)
+    return calls
+
+
+def test_run_passes_the_declared_options_only(fake_runs):
+    REGISTRY["scale"].run(quick=True, workers="1,2", scheduler="tcp://h:1")
+    REGISTRY["scale"].run(workers=[3])
+    REGISTRY["render"].run(quick=True)
+    REGISTRY["storage"].run()
+    assert fake_runs == [("scale", {"quick": True, "workers": [1, 2], "scheduler": "tcp://h:1"}),
+                         ("scale", {"quick": False, "workers": [3]}),
+                         ("render", {"quick": True}), ("storage", {})]
+
+
+@pytest.mark.parametrize("name,options,words", [
+    ("render", {"workers": "2"}, "--workers applies to `fhm bench scale`, not `render`"),
+    ("fit", {"scheduler": "tcp://h:1"}, "--scheduler applies to `fhm bench scale`, not `fit`"),
+    ("storage", {"quick": True}, "--quick applies to `fhm bench generate|render|animate|io|scale|fit`, not `storage`"),
+])
+def test_run_refuses_an_option_the_benchmark_does_not_take(fake_runs, name, options, words):
+    with pytest.raises(FhmError) as err:
+        REGISTRY[name].run(**options)
+    assert str(err.value) == words and not fake_runs
+
+
+def test_bad_worker_counts_fail_before_the_benchmark_runs(fake_runs):
+    with pytest.raises(FhmError, match="--workers takes worker counts"):
+        REGISTRY["scale"].run(workers="0,x")
+    assert not fake_runs
+
+
+def test_get_names_the_known_benchmarks():
+    assert benchmarks.get("io") is REGISTRY["io"]
+    with pytest.raises(FhmError, match="known: storage, generate"):
+        benchmarks.get("nonsense")
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["bench", "render", "--workers", "2"], "--workers applies to `fhm bench scale`, not `render`"),
+    (["bench", "--workers", "2"], "--workers applies to `fhm bench scale`, not `storage`"),
+    (["bench", "io", "--scheduler", "tcp://h:1"], "--scheduler applies to `fhm bench scale`, not `io`"),
+    (["bench", "storage", "--quick"], "--quick applies to"),
+])
+def test_bench_option_errors_exit_2_without_running_anything(monkeypatch, capsys, argv, words):
+    def load(self):
+        raise AssertionError(f"{self.name} was loaded")
+
+    monkeypatch.setattr(Benchmark, "load", load)
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert not out
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0]
+
+
+def test_bench_all_quick_gives_quick_to_the_benchmarks_that_take_it(fake_runs, capsys, tmp_path):
+    out = tmp_path / "all.json"
+    assert main(["bench", "--quick", "--json", str(out)]) == 0
+    assert fake_runs == [(n, {} if n == "storage" else {"quick": True}) for n in BENCHMARKS]
+    printed = capsys.readouterr().out
+    assert all(f"## {n}\ntable of {n}\n" in printed for n in BENCHMARKS)
+    doc = json.loads(out.read_text())
+    assert doc["benchmark"] == "all" and [d["benchmark"] for d in doc["results"]] == list(BENCHMARKS)
+
+
+def test_bench_storage_writes_the_design_json_shape(tmp_path, capsys):
+    out = tmp_path / "storage.json"
+    assert main(["bench", "storage", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert {"benchmark", "machine", "cases"} <= set(doc) and doc["benchmark"] == "storage"
+    assert "cpu_count" in doc["machine"] and doc["cases"]
+    assert all("name" in c and "values" in c and "bytes" in c for c in doc["cases"])
+    printed = capsys.readouterr().out
+    assert printed.startswith("## storage\n") and REGISTRY["storage"].table(doc) in printed
+
+
+def _imports_benchmarks(tree: ast.AST) -> list[int]:
+    """Line numbers of absolute imports of `benchmarks` (or a submodule), static or by importlib / __import__."""
+    def hit(name):
+        return name == "benchmarks" or name.startswith("benchmarks.")
+
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import) and any(hit(a.name) for a in node.names):
+            lines.append(node.lineno)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and hit(node.module or ""):
+            lines.append(node.lineno)
+        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str) and hit(node.args[0].value)
+              and getattr(node.func, "attr", getattr(node.func, "id", None)) in ("import_module", "__import__")):
+            lines.append(node.lineno)
+    return lines
+
+
+def test_the_import_graph_check_sees_every_form():
+    src = ("import benchmarks\nfrom benchmarks import scale\nimport benchmarks.io as b\nfrom benchmarks._common import x\n"
+           "importlib.import_module('benchmarks.fit')\nfrom . import benchmarks_like\nimport benchmarksx\n"
+           "from .benchmarks import y\n")
+    assert _imports_benchmarks(ast.parse(src)) == [1, 2, 3, 4, 5]
+
+
+def test_the_library_never_imports_benchmarks():
+    allowed = {FHM / "cli.py"}
+    files = [p for p in sorted(FHM.rglob("*.py")) if p not in allowed and (FHM / "study") not in p.parents]
+    assert len(files) > 20 and FHM / "farm.py" in files
+    offenders = {str(p.relative_to(ROOT)): lines for p in files
+                 if (lines := _imports_benchmarks(ast.parse(p.read_text(), filename=str(p))))}
+    assert not offenders, f"only fhm/study and fhm/cli.py may import benchmarks: {offenders}"
+
+
+def test_the_study_layer_is_where_reproduce_and_figures_live():
+    import fhm
+    import fhm.study
+
+    assert fhm.study.reproduce.run and fhm.study.figures.FIGURES and fhm.study is fhm.study
+    assert not (FHM / "reproduce.py").exists() and not (FHM / "figures.py").exists()
+
+
+def test_importing_the_registry_and_building_the_parser_stay_cheap():
+    code = ("import sys, benchmarks; before = set(sys.modules)\n"
+            "from fhm.cli import build_parser; build_parser()\n"
+            "heavy = ('numpy', 'pxr', 'pyvista', 'vtk', 'fhm.study', 'benchmarks.')\n"
+            "print(sorted(m for m in before if m.startswith(heavy)))\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('pxr', 'pyvista', 'vtk', 'fhm.study', 'benchmarks.'))))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert proc.stdout.splitlines() == ["[]", "[]"]
