@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from benchmarks import REGISTRY as BENCH_REGISTRY  # the bare package: names and options, no benchmark module
+from benchmarks import REGISTRY as BENCH_REGISTRY  # noqa: TID251 (the CLI may: names and options only)
 
 from . import __version__
 from .errors import FhmError
@@ -194,7 +194,7 @@ def _cmd_bench(args) -> int:
         print(entry.table(doc))
         print()
     if args.json:
-        from benchmarks._common import write_json
+        from benchmarks._common import write_json  # noqa: TID251 (the CLI may)
 
         write_json(docs[0] if len(docs) == 1 else {"benchmark": "all", "results": docs}, args.json)
         _say(args, f"wrote {args.json}")

@@ -14,7 +14,6 @@ __all__ = [
     "LimitError",
     "FileFormatError",
     "SchemaVersionError",
-    "NotImplementedYet",
 ]
 
 
@@ -88,6 +87,3 @@ class FileFormatError(FhmError):
 class SchemaVersionError(FileFormatError):
     """A native fhm file written with a schema version this fhm does not know."""
 
-
-class NotImplementedYet(FhmError):
-    """A documented capability that has not been built yet."""

@@ -90,3 +90,31 @@ def test_render_draws_at_the_cameras_size():
     assert img.shape == (32, 48, 4)
     assert fhm.render.render(groom, camera=Camera.fig1(48, 32), width=24, height=16).shape == (16, 24, 4)
     assert fhm.render.render(groom, width=40, height=40).shape == (40, 40, 4)  # auto camera at that size
+
+
+def test_cli_camera_choices_are_the_named_views():
+    from fhm.cli import CAMERA_CHOICES
+    from fhm.inspect.cli import CAMERA_CHOICES as INSPECT_CHOICES
+    from fhm.inspect.scene import CAMERAS
+
+    assert CAMERA_CHOICES == ("auto", *C.VIEWS)
+    assert INSPECT_CHOICES == CAMERAS
+
+
+def test_cli_render_takes_the_automatic_view_and_a_shading_model(tmp_path, capsys):
+    from fhm.cli import main
+    from fhm.render.image import read_image
+
+    far = fhm.Strands(fhm.generate.expand(fhm.generate.fig1("f")).points * 30.0 + np.float32([2.0, 0, 0]), widths=0.02)
+    src = fhm.io.save(far, tmp_path / "far.usda")
+    auto_png, paper_png = tmp_path / "auto.png", tmp_path / "paper.png"
+    assert main(["-q", "render", str(src), "-o", str(auto_png), "--size", "64"]) == 0
+    assert main(["-q", "render", str(src), "-o", str(paper_png), "--size", "64", "--camera", "paper"]) == 0
+    assert read_image(auto_png)[..., :3].std(axis=(0, 1)).max() > 0.02  # framed
+    assert read_image(paper_png)[..., :3].std(axis=(0, 1)).max() < 1e-3  # the paper view sees nothing of it
+    groom = fhm.io.save(fhm.generate.paper(bundles=100, hairs=2000), tmp_path / "g.usdc")
+    out = tmp_path / "c.png"
+    assert main(["-q", "render", str(groom), "-o", str(out), "--size", "64", "--shading", "bundle-color"]) == 0
+    with pytest.raises(SystemExit) as exit_:  # argparse: a usage error, status 2
+        main(["render", str(groom), "-o", str(out), "--shading", "phong"])
+    assert exit_.value.code == 2 and "phong" in capsys.readouterr().err

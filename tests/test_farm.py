@@ -137,3 +137,25 @@ def test_a_huge_frame_as_tiles_on_a_cluster_equals_the_plain_render(tmp_path):
     plain = render(groom, camera=Camera.paper(192, 192), width=192, height=192)
     assert tiled.shape == plain.shape
     np.testing.assert_allclose(tiled, plain, atol=1e-4)  # the same image up to float rounding at tile seams
+
+
+@pytest.mark.slow
+def test_every_render_option_reaches_frames_and_tiles(tmp_path):
+    """One RenderOptions for every path: --translate-axis and --camera auto are not dropped (issue 14)."""
+    bundle = fhm.io.save(fhm.generate.fig1("c"), tmp_path / "fig1c.usda")
+    far = fhm.Strands(fhm.generate.expand(fhm.generate.fig1("f")).points * 30.0 + np.float32([2.0, 0, 0]), widths=0.02)  # no named view sees it
+    foreign = fhm.io.save(far, tmp_path / "far.usda")
+    for src, flags in ((bundle, ["--translate-axis", "1,0,0"]), (foreign, [])):
+        common = ["-q", "render", str(src), "--size", "64", *flags]
+        single, tiled = tmp_path / f"{src.stem}.png", tmp_path / f"{src.stem}-tiles.png"
+        assert main([*common, "-o", str(single)]) == 0
+        assert main([*common, "-o", str(tiled), "--tiles", "2", "--workers", "1"]) == 0
+        assert main([*common, "-o", str(tmp_path / f"{src.stem}.#.png"), "--frames", "0", "--workers", "1"]) == 0
+        want = read_image(single)
+        assert want[..., :3].std(axis=(0, 1)).max() > 2e-3  # hair in view (an empty frame: < 1e-4)
+        np.testing.assert_allclose(read_image(tiled), want, atol=1.5 / 255)
+        np.testing.assert_array_equal(read_image(tmp_path / f"{src.stem}.0.png"), want)
+    plain = tmp_path / "plain.png"  # the option matters: without it the image differs
+    assert main(["-q", "render", str(bundle), "--size", "64", "-o", str(plain)]) == 0
+    moved = np.abs(read_image(plain) - read_image(tmp_path / "fig1c.png")).max(axis=-1) > 1.5 / 255
+    assert moved.sum() > 10, moved.sum()
