@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -12,3 +14,16 @@ def test_ci_runs_the_readme_test_command():
     readme = (ROOT / "README.md").read_text()
     assert f"\n{cmd}\n" in readme, "README.md must show the exact test command .ci/run executes"
     assert "\npython3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/fhm reproduce\n" in readme
+
+
+def test_the_readmes_python_examples_run(tmp_path, monkeypatch):
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) >= 2
+    monkeypatch.chdir(tmp_path)  # the examples write files
+    scopes = []
+    for block in blocks:
+        scopes.append({})
+        exec(compile(block, "README.md", "exec"), scopes[-1])  # noqa: S102 (our own documentation)
+    (img,) = [scope["img"] for scope in scopes if "img" in scope]  # the shading example's image
+    assert img.shape == (512, 512, 4) and img[..., 3].min() == 1.0
+    assert (np.abs(img[..., :3] - np.float32([0.2, 0.4, 0.6])).max(axis=-1) < 2e-3).sum() > 1000  # opaque Flat hair
