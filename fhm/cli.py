@@ -8,7 +8,13 @@ is printed as ``error: ...`` on stderr with exit status 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
+import math
+import os
+import re
+import signal
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from benchmarks import REGISTRY as BENCH_REGISTRY  # noqa: TID251 (the CLI may: names and options only)
@@ -18,7 +24,26 @@ from .errors import FhmError
 
 BENCHMARKS = tuple(BENCH_REGISTRY)
 
+MAX_SIZE = 16384
+"""Largest ``fhm render --size`` (a 16384^2 float RGBA image is 4 GB)."""
 
+MAX_WORKERS = 1024
+"""Most processes of a local Dask cluster (``--workers``)."""
+
+MAX_TILES = 64
+"""Most tiles per side of ``fhm render --tiles`` (and never more than ``--size``)."""
+
+MAX_ANIMATION_FRAMES = 100_000
+"""Most frames of ``fhm animate --frames`` (the guide points of all frames are capped too)."""
+
+MIN_FPS, MAX_FPS = 1e-3, 1e6
+"""``fhm animate --fps`` range."""
+
+SCHEDULER_TIMEOUT = 10
+"""Seconds to reach a ``--scheduler`` before giving up."""
+
+DEBUG_ENV = "FHM_DEBUG"
+"""``FHM_DEBUG=1``: an internal error (a bug) shows its Python traceback instead of one line."""
 
 # --------------------------------------------------------------------------------------------
 # subcommands
@@ -92,8 +117,9 @@ def _render_options(args):
     """The one RenderOptions of ``fhm render``'s arguments: every path (image, frames, tiles) takes it."""
     from fhm.render.options import RenderOptions
 
-    if not 1 <= args.size <= 16384:
-        raise FhmError(f"--size must be in [1, 16384], got {args.size}")
+    _check_range("--size", args.size, 1, MAX_SIZE)
+    if args.tiles is not None:
+        _check_range("--tiles", args.tiles, 1, min(args.size, MAX_TILES), "(and at most --size)")
     return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space,
                          guides_only=args.guides_only, translate_axis=_vector(args.translate_axis, "--translate-axis"),
                          shading=args.shading)
@@ -102,13 +128,16 @@ def _render_options(args):
 def _cmd_render(args) -> int:
     import fhm.io
 
+    if args.workers is not None:
+        _check_range("--workers", args.workers, 1, MAX_WORKERS)
     options = _render_options(args)
     if args.frames is not None and args.tiles is not None:
         raise FhmError("give --frames (a range of images) or --tiles (one image in tiles), not both")
     if args.workers is not None and args.scheduler is not None:
         raise FhmError("--workers starts a local cluster; --scheduler uses a running one: give one of them")
-    if args.workers is not None and not 1 <= args.workers <= 1024:
-        raise FhmError(f"--workers must be in [1, 1024], got {args.workers}")
+    if args.frames is None and args.tiles is None and (args.workers is not None or args.scheduler is not None):
+        raise FhmError("--workers and --scheduler render a frame range (--frames) or tiles (--tiles)")
+    _check_scheduler_form(args.scheduler)
     if args.frames is not None:
         return _render_frames(args, options)
     obj = fhm.io.load(args.input)  # bad input fails here, with the file named
@@ -117,17 +146,17 @@ def _cmd_render(args) -> int:
     if args.tiles is not None:
         from . import farm
 
-        out = farm.render_tiled(args.input, args.output, tiles=args.tiles, frame=args.frame, options=options,
-                                workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler)
+        with _dask_run(args):
+            out = farm.render_tiled(args.input, args.output, tiles=args.tiles, frame=args.frame, options=options,
+                                    workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler)
         _say(args, f"wrote {out}: {args.size}x{args.size} from {args.tiles}x{args.tiles} tiles")
         return 0
-    if args.workers is not None or args.scheduler is not None:
-        raise FhmError("--workers and --scheduler render a frame range (--frames) or tiles (--tiles)")
     import fhm.render
 
     camera = options.camera_for(obj)  # on the whole file (an animation: its rest pose), as frames and tiles
     img = options.render(_pick_frame(obj, args.frame, args.input), camera)
-    fhm.render.write_image(img, args.output)
+    with _held_sigint():  # Ctrl-C between OpenImageIO's calls would make libpng complain on stderr
+        fhm.render.write_image(img, args.output)
     _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
     return 0
 
@@ -170,7 +199,7 @@ def _render_frames(args, options) -> int:
         if bad:
             raise FhmError(f"frame {bad[0]:g} is not in the animation (time codes {obj.time_codes[0]:g}-"
                            f"{obj.time_codes[-1]:g})", file=args.input)
-    with tqdm(total=len(frames), desc="frames", unit="frame", disable=args.quiet or None) as bar:
+    with _dask_run(args), tqdm(total=len(frames), desc="frames", unit="frame", disable=args.quiet or None) as bar:
         outs = farm.render_frames(args.input, frames, args.output, workers=args.workers, scheduler=args.scheduler,
                                   overwrite=args.overwrite, progress=lambda done, total: bar.update(done - bar.n),
                                   options=options)
@@ -180,6 +209,11 @@ def _render_frames(args, options) -> int:
 
 def _cmd_bench(args) -> int:
     every = args.name == "all"
+    if args.workers is not None:
+        _worker_counts(args.workers)
+    _check_scheduler_form(args.scheduler)
+    if args.json is not None:
+        _check_output_path(args.json, "--json")
     # `all --quick` runs the quick variant of each benchmark that has one; a named benchmark must take it
     runs = [(entry, {"quick": args.quick and (not every or "quick" in entry.options), "workers": args.workers,
                      "scheduler": args.scheduler})
@@ -187,12 +221,13 @@ def _cmd_bench(args) -> int:
     for entry, options in runs:  # every option is checked before anything runs
         entry.check(**options)
     docs = []
-    for entry, options in runs:
-        doc = entry.run(**options)
-        docs.append(doc)
-        print(f"## {entry.name}")
-        print(entry.table(doc))
-        print()
+    with _dask_run(args, uses_dask=bool(args.workers or args.scheduler)):
+        for entry, options in runs:
+            doc = entry.run(**options)
+            docs.append(doc)
+            print(f"## {entry.name}")
+            print(entry.table(doc))
+            print()
     if args.json:
         from benchmarks._common import write_json  # noqa: TID251 (the CLI may)
 
@@ -202,10 +237,19 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    out = Path(args.out)
+    if not args.out.strip():
+        raise FhmError("--out needs a directory name, got ''")
+    if out.exists() and not out.is_dir():
+        raise FhmError("--out must be a directory, this is a file: give another --out", file=args.out)
+    for hair in args.hair:
+        _check_input_path(hair, "--hair")
+    _check_scheduler_form(args.scheduler)
     from .study import reproduce
 
-    path = reproduce.run(Path(args.out), quick=args.quick, progress=not args.quiet, hair=args.hair,
-                         scheduler=args.scheduler)
+    with _dask_run(args, uses_dask=args.scheduler is not None):
+        path = reproduce.run(out, quick=args.quick, progress=not args.quiet, hair=args.hair,
+                             scheduler=args.scheduler)
     _say(args, f"wrote {path}")
     return 0
 
@@ -225,16 +269,22 @@ def _pick_frame(obj, frame: float | None, path: str):
 def _cmd_animate(args) -> int:
     import fhm.animate
     import fhm.io
-    from fhm.model import Animation, Groom
+    from fhm.model import Animation, Groom, limits
 
+    _check_range("--frames", args.frames, 1, MAX_ANIMATION_FRAMES)
+    if not MIN_FPS <= args.fps <= MAX_FPS:  # beyond, the time step's square overflows
+        raise FhmError(f"--fps must be in [{MIN_FPS:g}, {MAX_FPS:g}], got {args.fps:g}")
+    wind = _vector(args.wind, "--wind") if args.wind is not None else None
     groom = fhm.io.load(args.input)
     if isinstance(groom, Animation):
         groom = groom.frame(-1) if args.continue_ else groom.groom
     if not isinstance(groom, Groom):
         raise FhmError("holds explicit strands; animation moves the guides of a groom", file=args.input)
-    if not 1 <= args.frames <= 100_000:
-        raise FhmError(f"--frames must be in [1, 100000], got {args.frames}")
-    wind = _vector(args.wind, "--wind") if args.wind is not None else None
+    points = args.frames * groom.n_bundles * groom.points_per_guide
+    if points > limits.MAX_POINTS:
+        raise FhmError(f"--frames {args.frames} of {groom.n_bundles * groom.points_per_guide:,} guide points is "
+                       f"{points:,} points, over the cap of {limits.MAX_POINTS:,} (fhm.model.limits.MAX_POINTS): "
+                       "give fewer --frames", file=args.input)
     from tqdm import tqdm
 
     with tqdm(total=args.frames, desc="simulating", unit="frame", disable=args.quiet or None) as bar:
@@ -244,6 +294,150 @@ def _cmd_animate(args) -> int:
     _say(args, f"wrote {args.output}: {anim.n_frames} frames of {_n(groom.n_bundles, 'guide')} at {anim.fps:g} fps "
                f"(time codes {anim.time_codes[0]:g}-{anim.time_codes[-1]:g})")
     return 0
+
+
+def _check_range(flag: str, value: int, lo: int, hi: int, note: str = "") -> None:
+    """A count argument outside [lo, hi] is an FhmError naming the flag, the value and the cap."""
+    if not lo <= value <= hi:
+        raise FhmError(f"{flag} must be in [{lo}, {hi}]{' ' + note if note else ''}, got {value}")
+
+
+def _finite_float(text: str) -> float:
+    """argparse ``type=``: a finite number (NaN and inf are usage errors, reported by argparse)."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    """argparse ``type=``: a finite number > 0."""
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return value
+
+
+def _worker_counts(text: str) -> list[int]:
+    """``fhm bench --workers N,M``: each in [1, MAX_WORKERS], at most 16 of them (checked before any run)."""
+    try:
+        counts = [int(w) for w in text.split(",")]
+    except ValueError:
+        raise FhmError(f"--workers takes worker counts like 1,2, got {text!r}") from None
+    if not 1 <= len(counts) <= 16:
+        raise FhmError(f"--workers takes 1 to 16 worker counts, got {len(counts)}")
+    for n in counts:
+        _check_range("--workers", n, 1, MAX_WORKERS)
+    return counts
+
+
+def _check_input_path(path: str, flag: str) -> None:
+    """A path to read that is empty, missing or a directory fails before any work."""
+    if not str(path).strip():
+        raise FhmError(f"{flag} needs a file name, got {path!r}")
+    if Path(path).is_dir():
+        raise FhmError("is a directory, not a file", file=path)
+    if not Path(path).exists():
+        raise FhmError("no such file", file=path)
+
+
+def _check_output_path(path: str, flag: str) -> None:
+    """A path to write that is empty, a directory or in a missing directory fails before any work."""
+    if not str(path).strip():
+        raise FhmError(f"{flag} needs a file name, got {path!r}")
+    out = Path(path)
+    if out.is_dir():
+        raise FhmError("is a directory: give a file name", file=path)
+    if not out.parent.is_dir():
+        raise FhmError(f"directory '{out.parent}' does not exist", file=path)
+
+
+_HOST_PORT = re.compile(r"(?:(?:tcp|tls)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_](?:[A-Za-z0-9_.-]*[A-Za-z0-9_])?)"
+                        r":(?P<port>[0-9]{1,5})")
+
+
+def _check_scheduler_form(address: str | None) -> None:
+    """``--scheduler``: tcp://host:port, tls://host:port, inproc://... or host:port (checked before any work)."""
+    if address is None:
+        return
+    m = _HOST_PORT.fullmatch(address)
+    if (m and 1 <= int(m["port"]) <= 65535) or re.fullmatch(r"inproc://\S+", address):
+        return
+    raise FhmError(f"--scheduler takes a dask scheduler address like tcp://HOST:8786 (or tls://HOST:PORT, "
+                   f"inproc://..., HOST:PORT), got {address!r}")
+
+
+def _reach_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Connect to the dask scheduler at ``address`` and hang up: an FhmError when it cannot be reached."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    async def probe():
+        comm = await connect(address, timeout=timeout, **Security().get_connection_args("client"))
+        await comm.close()
+
+    try:
+        asyncio.run(probe())
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise FhmError(f"cannot reach the dask scheduler at {address}: {exc}") from None
+
+
+_QUIET_ENV = {"DASK_LOGGING__DISTRIBUTED": "error", "PYTHONWARNINGS": "ignore"}
+"""With -q, the environment a local cluster's worker processes start in (they set up logging on import)."""
+
+
+@contextmanager
+def _dask_run(args, uses_dask: bool = True):
+    """Around a command's Dask work: reach ``--scheduler`` first (within :data:`SCHEDULER_TIMEOUT`), and
+    with ``-q`` silence dask.distributed's logging and warnings (here and in local worker processes).
+    A connection failure is an FhmError naming the scheduler."""
+    if not uses_dask:
+        yield
+        return
+    import logging
+    import warnings
+
+    import dask
+    import distributed  # noqa: F401 (first: it adds its defaults to dask's config, and sets up its loggers)
+
+    quiet = getattr(args, "quiet", False)
+    scheduler = getattr(args, "scheduler", None)
+    config = {"distributed.comm.timeouts.connect": f"{SCHEDULER_TIMEOUT}s"}
+    saved_env = {k: os.environ.get(k) for k in _QUIET_ENV}
+    levels = {}
+    if quiet:
+        config["logging.distributed"] = "error"
+        os.environ.update(_QUIET_ENV)
+    try:
+        with dask.config.set(config), warnings.catch_warnings():
+            if quiet:
+                warnings.simplefilter("ignore")
+                names = ["distributed", "tornado", "bokeh",
+                         *(n for n in logging.root.manager.loggerDict if n.startswith("distributed."))]
+                levels = {n: logging.getLogger(n).level for n in names}
+                for n in names:
+                    logging.getLogger(n).setLevel(logging.CRITICAL)
+            if scheduler is not None:
+                _reach_scheduler(scheduler)
+            try:
+                yield
+            except OSError as exc:
+                if scheduler is None or exc.filename is not None:
+                    raise
+                raise FhmError(f"cannot reach the dask scheduler at {scheduler}: {exc}") from None
+    finally:
+        for n, level in levels.items():
+            logging.getLogger(n).setLevel(level)
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _vector(text: str | None, flag: str):
@@ -290,7 +484,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fhm",
         description="The fractional hair model: hair as bundles (one guide + four attributes), "
                     "expanded, rendered, animated, inspected and exported to USD.",
-        epilog="Run `fhm COMMAND --help` for the options of each command.")
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Run `fhm COMMAND --help` for the options of each command.\n\n"
+               "Bad arguments or input print one line `error: ...` and exit with status 2; Ctrl-C prints\n"
+               "`interrupted` and exits with 130. An unexpected failure inside fhm (a bug) prints one line\n"
+               f"`error: internal error: ...` and exits with 2; set {DEBUG_ENV}=1 to see its Python traceback.")
     p.add_argument("--version", action="version", version=f"fhm {__version__}")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -317,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--space", choices=("object", "screen"), default="object",
                     help="object: view-independent 3D branches (default); screen: the paper's image-plane "
                          "branches for the paper camera")
-    sp.add_argument("--frame", type=float, help="time code of an animation file to expand (default: its first)")
+    sp.add_argument("--frame", type=_finite_float, help="time code of an animation file to expand (default: its first)")
     sp.add_argument("--translate-axis", metavar="X,Y,Z",
                     help="restrict branch translation to one world direction (Fig. 1(c): 1,0,0; 1(d): 0,1,0)")
     _camera_argument(sp, "with --space screen: the view the branches are made for; ")
@@ -334,7 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--shading", choices=SHADING_CHOICES, default="paper",
                     help="paper: the paper's ambient + specular cos^n (default); bundle-color: the same lighting "
                          "with each bundle in the groom's colour (primvars:displayColor), per-fragment RGB")
-    sp.add_argument("--frame", type=float, help="time code of an animation file to render (default: its first)")
+    sp.add_argument("--frame", type=_finite_float, help="time code of an animation file to render (default: its first)")
     sp.add_argument("--frames", metavar="A-B", help="render a frame range (1-240, 1,5,10-20) on a Dask cluster; "
                                                     "-o is then a pattern like frames/hair.####.png")
     sp.add_argument("--workers", type=int, metavar="N", help="with --frames or --tiles: local cluster of N "
@@ -354,10 +552,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--wind", default=None, metavar="X,Y,Z",
                     help="wind acceleration in m/s^2 (default 4,0,0 = fhm.animate.DEFAULT_WIND: from the left of the "
                          "paper's screen, with gusts)")
-    sp.add_argument("--randomness-gain", type=float, default=0.0, metavar="K",
+    sp.add_argument("--randomness-gain", type=_finite_float, default=0.0, metavar="K",
                     help="randomness grows with deformation: r = r_rest (1 + K d), d the guide's mean displacement "
                          "over its length; 0 keeps it constant (Fig. 8), 20 is Fig. 9's")
-    sp.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24)")
+    sp.add_argument("--fps", type=_positive_float, default=24.0, help="frames per second (default 24)")
     sp.add_argument("--continue", dest="continue_", action="store_true",
                     help="with an animation file as IN: start from its last frame instead of its rest pose")
 
@@ -380,7 +578,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"output strands file: {formats.describe('write', 'Strands')}")
     unitless = "/".join(s for f in formats.formats_with("scale") for s in f.suffixes)
     known = "; ".join(f"{'/'.join(f.suffixes)}: {f.units}" for f in formats.supported("read") if not f.accepts("scale"))
-    sp.add_argument("--scale", type=float, metavar="S",
+    sp.add_argument("--scale", type=_positive_float, metavar="S",
                     help=f"multiply coordinates and widths by S (e.g. 0.01 for a centimetre {unitless} file); "
                          f"the others are converted to metres on reading ({known})")
     z_up = "/".join(s for f in formats.formats_with("z_up") for s in f.suffixes)
@@ -419,24 +617,162 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``fhm`` console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)  # usage errors exit with status 2 (argparse)
+    """Entry point of the ``fhm`` console script (and ``python -m fhm``); returns the exit status.
+
+    Never a traceback: usage errors exit 2 (argparse's SystemExit), bad input prints ``error: ...``
+    and returns 2, Ctrl-C at any point (building the parser, importing a command's modules, running
+    it) prints ``interrupted`` and returns 130, and an unexpected exception (a bug) prints one
+    ``error: internal error: ...`` line and returns 2 unless ``FHM_DEBUG=1`` asks for its traceback.
+    ``argv`` None (the console script) also ignores Ctrl-C once the command is over, so that the
+    interpreter's shutdown is not interrupted either.
+    """
+    handler, hook = signal.getsignal(signal.SIGINT), sys.unraisablehook
+    sys.unraisablehook = _unraisable_hook(hook)
+    if handler is signal.default_int_handler:
+        _set_sigint(_on_sigint)
+    _MAIN_FRAMES.append(sys._getframe())
     try:
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:
+            _set_sigint(signal.SIG_IGN)  # a second Ctrl-C must not interrupt the message
+            print("interrupted", file=sys.stderr)
+            return 130
+    finally:
+        # the console script's process is exiting: a late Ctrl-C must not interrupt the interpreter's shutdown;
+        # called from Python (argv given), Ctrl-C is as it was
+        _set_sigint(signal.SIG_IGN if argv is None else handler)
+        sys.unraisablehook = hook
+        _MAIN_FRAMES.pop()
+
+
+FRAGILE_CODE = tuple(f"{os.sep}{name}{os.sep}" for name in ("numba", "llvmlite", "pxr"))
+"""Code a KeyboardInterrupt must not be raised in: numba's compiler and its cache (llvmlite calls back
+into Python through ctypes, where an exception is "ignored" and leaves a broken function: a crash
+later), and pxr's module loader (which catches it, prints its traceback and carries on). Code run by
+``exec`` of a string (``<string>``: dataclasses make their methods so) is fragile too: on Python 3.11 a
+KeyboardInterrupt leaving it makes the interpreter exit by SIGINT at the end, even when it was handled."""
+
+
+_MAIN_FRAMES: list = []
+"""The frames of the :func:`main` calls running: the search for fragile code stops there (main's caller,
+``python -c`` code say, is ``<string>`` too)."""
+
+
+def _in_fragile_code(frame) -> bool:
+    if frame is not None and frame.f_code.co_name == "cb" and "importlib" in frame.f_code.co_filename:
+        return True  # an import lock's weakref callback, called from C
+    while frame is not None and not any(frame is f for f in _MAIN_FRAMES):
+        name = frame.f_code.co_filename
+        if name == "<string>" or any(part in name for part in FRAGILE_CODE):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _signal_again(delay: float = 0.02) -> None:
+    """Deliver SIGINT again in ``delay`` s, from another thread (the main thread takes it where it is then)."""
+    import threading
+
+    timer = threading.Timer(delay, signal.raise_signal, (signal.SIGINT,))
+    timer.daemon = True
+    timer.start()
+
+
+def _on_sigint(signum, frame) -> None:
+    """fhm's Ctrl-C: KeyboardInterrupt, raised once the main thread is out of :data:`FRAGILE_CODE`."""
+    if _in_fragile_code(frame):
+        _signal_again()
+        return
+    raise KeyboardInterrupt
+
+
+def _unraisable_hook(previous):
+    """A Ctrl-C that lands in a callback from C (llvmlite's object cache, an import lock's weakref) is
+    "ignored" with a printed traceback: deliver it again instead, to the code that called into C."""
+    def hook(unraisable):
+        if isinstance(unraisable.exc_type, type) and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            _signal_again()  # raised here, it would be ignored again
+        else:
+            previous(unraisable)
+
+    return hook
+
+
+PREIMPORT = {"inspect": ("fhm.io.usd", "fhm.inspect.scene")}
+"""Modules each command imports while Ctrl-C is held (:func:`_held_sigint`); others: :data:`PREIMPORT_ALL`."""
+
+PREIMPORT_ALL = ("fhm.io.usd",)
+"""pxr (every command reads or writes USD): its C++ module loader catches a KeyboardInterrupt raised
+while it imports, prints the traceback and carries on, so pxr is imported with Ctrl-C held."""
+
+
+@contextmanager
+def _held_sigint():
+    """Hold Ctrl-C inside the block and raise KeyboardInterrupt once it is over: extension modules
+    (pxr, vtk) swallow one raised while they import, printing its traceback."""
+    caught = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    except ValueError:  # not the main thread: signals go elsewhere
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` comes of a Ctrl-C (e.g. an ImportError raised while a KeyboardInterrupt stopped an import)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _main(argv: list[str] | None) -> int:
+    try:
+        with _held_sigint():  # building the parser and importing what the command needs
+            parser = build_parser()
+            args = parser.parse_args(argv)  # usage errors exit with status 2 (argparse)
+            for module in PREIMPORT.get(args.command, PREIMPORT_ALL):
+                importlib.import_module(module)
         return int(args.func(args) or 0)
     except FhmError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        _error(str(exc))
     except OSError as exc:  # unreadable or unwritable paths outside fhm.io
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
+        _error(f"{where}{exc.strerror or exc}")
     except MemoryError:
-        print("error: out of memory; try fewer hairs or a smaller size", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        _error("out of memory; try fewer hairs or a smaller size")
+    except Exception as exc:  # a bug: one line (FHM_DEBUG=1: the traceback)
+        if _interrupted(exc):
+            raise KeyboardInterrupt from exc
+        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+            raise
+        _error(f"internal error: {type(exc).__name__}: {exc} (please report: fhm {__version__}; "
+               f"{DEBUG_ENV}=1 shows the traceback)")
+    return 2
+
+
+def _error(text: str) -> None:
+    """Print ``error: text`` as one line on stderr."""
+    print("error: " + re.sub(r"\s*[\r\n]+\s*", " ", text.strip()), file=sys.stderr)
+
+
+def _set_sigint(handler) -> None:
+    if handler is None:  # not installed from Python: leave it
+        return
+    try:
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread: nothing to do
+        pass
 
 
 if __name__ == "__main__":

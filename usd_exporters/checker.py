@@ -42,14 +42,17 @@ mesh
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Sdf, Tf, Usd, UsdGeom
 
+from fhm.errors import FhmError, FileFormatError, LimitError
 from fhm.io.formats import format_for
-from fhm.io.usd import open_stage
+from fhm.io.usd import FLOATS, INTS, NUMBERS, VEC3, meters_per_unit, open_stage, read_array, read_value, usd_message
+from fhm.model import limits
 
 from . import targets as T
 
@@ -90,8 +93,9 @@ def errors(findings: list[Finding]) -> list[Finding]:
 
 
 class _Report:
-    def __init__(self) -> None:
+    def __init__(self, source: str) -> None:
         self.findings: list[Finding] = []
+        self.source = source
 
     def add(self, severity, prim, attribute, rule, message) -> None:
         self.findings.append(Finding(severity, str(prim), attribute, message, rule))
@@ -121,21 +125,42 @@ def check(path_or_stage: str | os.PathLike | Usd.Stage, target: str | None = Non
     Raises
     ------
     fhm.FileFormatError
-        The file is not USD (a pipeline file must be; the message lists the suffixes) or cannot be
-        opened as USD at all.
+        The file is not USD (a pipeline file must be; the message lists the suffixes), cannot be
+        opened as USD at all, or holds what no rule can judge: a metersPerUnit that is not a positive
+        finite number, an attribute of the wrong type (``string[] points``, ``float widths``,
+        ``float4[] points``), a value USD fails to read (a corrupt crate). One line naming the file,
+        prim and attribute.
+    fhm.LimitError
+        A prim has more time samples than :data:`fhm.model.limits.MAX_TIME_SAMPLES`, or its time
+        samples hold more points than :data:`fhm.model.limits.MAX_POINTS` (checked before they are read).
     """
     if isinstance(path_or_stage, Usd.Stage):
         stage = path_or_stage
+        source = stage.GetRootLayer().identifier
     else:
         format_for(path_or_stage, "pipeline")
         stage = open_stage(path_or_stage)
+        source = str(path_or_stage)
+    try:
+        return _check(stage, target, source)
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:  # a USD read outside the checked ones
+        raise FileFormatError(f"USD cannot read the file: {usd_message(exc, source)}", file=source) from None
+
+
+def _check(stage: Usd.Stage, target: str | None, source: str) -> list[Finding]:
     if target is None:
-        target = stage.GetRootLayer().customLayerData.get(T.TARGET_KEY, "generic")
-    tgt = T.get_target(target)
-    rep = _Report()
+        data = stage.GetRootLayer().customLayerData
+        target = data.get(T.TARGET_KEY, "generic") if isinstance(data, dict) else "generic"
+        try:
+            tgt = T.get_target(target)
+        except FhmError as exc:
+            raise FileFormatError(f"customLayerData {T.TARGET_KEY}: {exc.message}", file=source) from None
+    else:
+        tgt = T.get_target(target)
+    mpu = meters_per_unit(stage, source)
+    rep = _Report(source)
     _check_stage(stage, tgt, rep)
     curves = [p for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)]
-    mpu = UsdGeom.GetStageMetersPerUnit(stage)
     guides = [p for p in curves if p.GetRelationship(T.GUIDES_OF)]
     hair = [p for p in curves if p not in guides]
     if not hair:
@@ -223,9 +248,20 @@ def _check_curves(prim: Usd.Prim, tgt: T.Target, mpu: float, rep: _Report, *, is
     if not curves.GetExtentAttr().HasValue():
         rep.error(path, "extent", "extent.missing", "missing: bounds must be computed on load (and include widths)")
     bad_before = len(rep.findings)
+    for attr in (points_attr, widths_attr, curves.GetExtentAttr()):
+        if attr.GetNumTimeSamples() > limits.MAX_TIME_SAMPLES:
+            raise LimitError(f"{attr.GetNumTimeSamples():,} time samples exceed the cap of {limits.MAX_TIME_SAMPLES:,} "
+                             "(fhm.model.limits.MAX_TIME_SAMPLES)", file=rep.source, prim=str(path),
+                             attribute=attr.GetName())
     samples = sorted(set(points_attr.GetTimeSamples()) | set(widths_attr.GetTimeSamples())
                      | set(curves.GetExtentAttr().GetTimeSamples()))
     times = [Usd.TimeCode(t) for t in samples] or [Usd.TimeCode.Default()]
+    # the time samples are read one by one, but their count is bounded as fhm.io.load bounds it
+    counts = read_array(counts_attr, times[0], INTS, file=rep.source)
+    n_points = int(np.asarray(counts, np.int64).sum())
+    if len(times) * n_points > limits.MAX_POINTS:
+        raise LimitError(f"{len(times):,} time samples x {n_points:,} points exceed the cap of {limits.MAX_POINTS:,} "
+                         "points (fhm.model.limits.MAX_POINTS)", file=rep.source, prim=str(path), attribute="points")
     for t in times:
         _check_curves_at(curves, t, tgt, mpu, rep)
         if len(rep.findings) > bad_before + 20:
@@ -236,7 +272,8 @@ def _check_curves(prim: Usd.Prim, tgt: T.Target, mpu: float, rep: _Report, *, is
 def _check_curves_at(curves: UsdGeom.BasisCurves, t, tgt: T.Target, mpu: float, rep: _Report) -> None:
     path = curves.GetPath()
     at = "" if t.IsDefault() else f" at time {t.GetValue():g}"
-    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(t), np.int64)
+    src = dict(file=rep.source, at=at)
+    counts = read_array(curves.GetCurveVertexCountsAttr(), t, INTS, **src).astype(np.int64)
     if counts.size == 0:
         rep.error(path, "curveVertexCounts", "curves.counts", f"empty{at}: no curves")
         return
@@ -245,8 +282,8 @@ def _check_curves_at(curves: UsdGeom.BasisCurves, t, tgt: T.Target, mpu: float, 
         rep.error(path, "curveVertexCounts", "curves.counts", f"curve {i} has {counts[i]} vertices{at}; "
                   "linear curves need at least 2")
         return
-    points = np.asarray(curves.GetPointsAttr().Get(t), np.float64).reshape(-1, 3)
-    expected = curves.ComputeVertexDataSize(t)
+    points = read_array(curves.GetPointsAttr(), t, VEC3, **src).astype(np.float64)
+    expected = int(counts.sum())
     if len(points) != expected:
         rep.error(path, "points", "curves.points",
                   f"curveVertexCounts sum to {expected} vertices but points has {len(points)}{at}")
@@ -258,7 +295,7 @@ def _check_curves_at(curves: UsdGeom.BasisCurves, t, tgt: T.Target, mpu: float, 
     widths_attr = curves.GetWidthsAttr()
     w = None
     if widths_attr.HasValue():
-        raw = np.asarray(widths_attr.Get(t), np.float64)
+        raw = read_array(widths_attr, t, FLOATS, **src).astype(np.float64)
         interp = curves.GetWidthsInterpolation()
         size = _expected_size(curves, interp, t)
         if size is None or len(raw) != size:
@@ -273,7 +310,7 @@ def _check_curves_at(curves: UsdGeom.BasisCurves, t, tgt: T.Target, mpu: float, 
             _check_diameter(curves.GetPrim(), raw, mpu, rep, at)
     ext_attr = curves.GetExtentAttr()
     if ext_attr.HasValue():
-        ext = np.asarray(ext_attr.Get(t), np.float64)
+        ext = read_array(ext_attr, t, VEC3, **src).astype(np.float64)
         half = 0.5 * (w if w is not None else np.zeros(len(points)))[:, None]
         lo, hi = (points - half).min(axis=0), (points + half).max(axis=0)
         tol = 4 * np.finfo(np.float32).eps * max(1.0, float(np.abs(points).max()))
@@ -288,6 +325,10 @@ def _check_diameter(prim: Usd.Prim, widths: np.ndarray, mpu: float, rep: _Report
     path = prim.GetPath()
     median_m = float(np.median(widths)) * mpu
     recorded = prim.GetCustomDataByKey(T.HAIR_WIDTH_KEY)
+    if recorded is not None and (isinstance(recorded, bool) or not isinstance(recorded, (int, float))
+                                 or not math.isfinite(recorded) or recorded <= 0):
+        raise FileFormatError(f"customData {T.HAIR_WIDTH_KEY} is {str(recorded)[:40]!r}, not a positive number of "
+                              "metres", file=rep.source, prim=str(path))
     if recorded:
         ratio = median_m / float(recorded)
         if abs(ratio - 1.0) <= WIDTH_RTOL:
@@ -327,19 +368,7 @@ def _check_primvars(curves: UsdGeom.BasisCurves, tgt: T.Target, rep: _Report, *,
             if tgt.name == "blender":
                 rep.warn(path, attr, "blender.primvar", "is not an array: Blender skips it")
         else:
-            value = pv.Get(t)
-            n_values = len(value)
-            size = len(pv.GetIndices(t)) if pv.IsIndexed() else n_values
-            elem = max(pv.GetElementSize(), 1)
-            expected = _expected_size(curves, interp, t)
-            if expected is None:
-                rep.error(path, attr, "primvar.size", f"unknown interpolation '{interp}'")
-            elif size != expected * elem:
-                rep.error(path, attr, "primvar.size", _size_message(curves, size, interp, expected * elem, t))
-            if pv.IsIndexed():
-                idx = np.asarray(pv.GetIndices(t), np.int64)
-                if idx.size and (idx.min() < 0 or idx.max() >= n_values):
-                    rep.error(path, attr, "primvar.indices", f"indices outside [0, {n_values})")
+            _check_primvar_size(curves, pv, t, rep)
         spec = T.KNOWN_PRIMVARS.get(name)
         if spec is not None:
             if type_name not in spec.types:
@@ -361,8 +390,8 @@ def _check_primvars(curves: UsdGeom.BasisCurves, tgt: T.Target, rep: _Report, *,
             if spec.name not in present:
                 rep.error(path, f"primvars:{spec.name}", "unreal.primvar", "missing")
         pv = present.get(T.GROOM_GUIDE.name)
-        if pv is not None and pv.HasValue() and pv.GetTypeName().isArray:
-            flags = np.asarray(pv.ComputeFlattened(t))
+        if pv is not None and pv.HasValue() and _numeric_array(pv):
+            flags = _flattened(pv, t, rep)
             want = 1 if is_guides else 0
             if flags.size and (flags != want).any():
                 rep.error(path, pv.GetName(), "unreal.guideFlag",
@@ -376,6 +405,29 @@ def _check_primvars(curves: UsdGeom.BasisCurves, tgt: T.Target, rep: _Report, *,
                       f"is {pv.GetTypeName()} '{pv.GetInterpolation()}', expected point3f[] 'vertex'")
 
 
+def _check_primvar_size(curves: UsdGeom.BasisCurves, pv: UsdGeom.Primvar, t, rep: _Report) -> None:
+    """Rules primvar.size and primvar.indices for an array primvar (of any type)."""
+    path, attr, interp = curves.GetPath(), pv.GetName(), pv.GetInterpolation()
+    value = read_value(pv.GetAttr(), t, file=rep.source)
+    if value is None:
+        return  # no value at the earliest time (time samples that start later): nothing to size
+    try:
+        n_values = len(value)
+    except TypeError:
+        raise FileFormatError(f"holds a {type(value).__name__}, expected {pv.GetTypeName()}", file=rep.source,
+                              prim=str(path), attribute=attr) from None
+    idx = read_array(pv.GetIndicesAttr(), t, INTS, file=rep.source) if pv.IsIndexed() else None
+    size = n_values if idx is None else len(idx)
+    elem = max(pv.GetElementSize(), 1)
+    expected = _expected_size(curves, interp, t)
+    if expected is None:
+        rep.error(path, attr, "primvar.size", f"unknown interpolation '{interp}'")
+    elif size != expected * elem:
+        rep.error(path, attr, "primvar.size", _size_message(curves, size, interp, expected * elem, t))
+    if idx is not None and idx.size and (idx.min() < 0 or idx.max() >= n_values):
+        rep.error(path, attr, "primvar.indices", f"indices outside [0, {n_values})")
+
+
 def _check_guides_of(prim: Usd.Prim, rep: _Report) -> None:
     rel = prim.GetRelationship(T.GUIDES_OF)
     targets = rel.GetTargets()
@@ -386,9 +438,11 @@ def _check_guides_of(prim: Usd.Prim, rep: _Report) -> None:
                   f"must target one BasisCurves prim, targets {[str(t) for t in targets]}")
         return
     flags = UsdGeom.PrimvarsAPI(hair[0]).GetPrimvar(T.IS_GUIDE.name)
-    n_guides = UsdGeom.BasisCurves(prim).GetCurveCount(Usd.TimeCode.EarliestTime())
-    if flags and flags.HasValue():
-        marked = int(np.asarray(flags.Get(Usd.TimeCode.EarliestTime()), bool).sum())
+    t = Usd.TimeCode.EarliestTime()
+    counts = UsdGeom.BasisCurves(prim).GetCurveVertexCountsAttr()
+    n_guides = len(read_array(counts, t, INTS, file=rep.source)) if counts.HasValue() else 0
+    if flags and flags.HasValue() and _numeric_array(flags):
+        marked = int(_flattened(flags, t, rep).astype(bool).sum())
         if marked != n_guides:
             rep.warn(prim.GetPath(), T.GUIDES_OF, "structure.guidesOf",
                      f"{n_guides} guides but {hair[0].GetPath()} marks {marked} hairs as guides")
@@ -396,14 +450,39 @@ def _check_guides_of(prim: Usd.Prim, rep: _Report) -> None:
 
 def _check_mesh(prim: Usd.Prim, rep: _Report) -> None:
     mesh = UsdGeom.Mesh(prim)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], np.int64)
-    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], np.int64)
-    n_points = len(mesh.GetPointsAttr().Get() or [])
+
+    def array(attr, kind):
+        return read_array(attr, _time(attr), kind, file=rep.source) if attr.HasValue() else np.zeros(0, np.int64)
+
+    counts = array(mesh.GetFaceVertexCountsAttr(), INTS).astype(np.int64)
+    index = array(mesh.GetFaceVertexIndicesAttr(), INTS).astype(np.int64)
+    n_points = len(array(mesh.GetPointsAttr(), VEC3))
     if index.size != counts.sum() or (index.size and (index.min() < 0 or index.max() >= n_points)):
         rep.error(prim.GetPath(), "faceVertexIndices", "mesh.topology",
                   f"{index.size} indices for faces needing {int(counts.sum())}, over {n_points} points")
     if not mesh.GetExtentAttr().HasValue():
         rep.error(prim.GetPath(), "extent", "extent.missing", "missing")
+
+
+def _time(attr: Usd.Attribute) -> Usd.TimeCode:
+    """The default value when there is one, else the earliest time sample."""
+    return Usd.TimeCode.EarliestTime() if attr.GetNumTimeSamples() else Usd.TimeCode.Default()
+
+
+def _numeric_array(pv: UsdGeom.Primvar) -> bool:
+    """Whether the primvar is declared a numeric array (other types are the type rules' business)."""
+    tn = pv.GetTypeName()
+    return bool(tn) and tn.isArray and tn.scalarType.type.typeName in NUMBERS.types
+
+
+def _flattened(pv: UsdGeom.Primvar, t, rep: _Report, kind=NUMBERS) -> np.ndarray:
+    """A primvar's values through its indices; indices out of range are dropped (rule primvar.indices
+    reports them)."""
+    values = read_array(pv.GetAttr(), t, kind, file=rep.source)
+    if not pv.IsIndexed():
+        return values
+    idx = read_array(pv.GetIndicesAttr(), t, INTS, file=rep.source)
+    return values[idx[(idx >= 0) & (idx < len(values))]]
 
 
 def applied_schemas(prim: Usd.Prim) -> list[str]:

@@ -56,32 +56,69 @@ def _summary(doc: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+MAX_GUIDE_POINTS = 10_000
+"""Most ``--points`` per guide (the input's strands, resampled to that many points, are capped too)."""
+
+
+def _check_output(path: str, flag: str) -> None:
+    from pathlib import Path
+
+    if not str(path).strip():
+        raise FhmError(f"{flag} needs a file name, got {path!r}")
+    out = Path(path)
+    if out.is_dir():
+        raise FhmError("is a directory: give a file name", file=str(path))
+    if not out.parent.is_dir():
+        raise FhmError(f"directory '{out.parent}' does not exist", file=str(path))
+
+
 def run(args) -> int:
-    """Run ``fhm fit``; raises :class:`fhm.errors.FhmError` on bad input."""
+    """Run ``fhm fit``; raises :class:`fhm.errors.FhmError` on bad input.
+
+    Every argument is checked before the input is read; the fit and its evaluation run before
+    anything is written; then OUT and the ``--json`` report are written, each atomically (a temp
+    file renamed over the path), so a failure leaves neither behind.
+    """
     from .. import io
-    from ..model import Strands
+    from .._files import atomic_path
+    from ..io.formats import format_for
+    from ..model import Strands, limits
     from .fitting import fit_details
     from .metrics import evaluate
 
-    if args.bundles < 1:
-        raise FhmError(f"--bundles must be >= 1, got {args.bundles}")
-    if args.points is not None and args.points < 2:
-        raise FhmError(f"--points must be >= 2, got {args.points}")
+    if not 1 <= args.bundles <= limits.MAX_HAIRS:
+        raise FhmError(f"--bundles must be in [1, {limits.MAX_HAIRS}], got {args.bundles}")
+    if args.points is not None and not 2 <= args.points <= MAX_GUIDE_POINTS:
+        raise FhmError(f"--points must be in [2, {MAX_GUIDE_POINTS}], got {args.points}")
     if not args.no_image and not 8 <= args.image_size <= 4096:
         raise FhmError(f"--image-size must be in [8, 4096], got {args.image_size}")
+    _check_output(args.output, "-o")
+    format_for(args.output, "write", "Groom")  # a bad OUT fails before IN is read
+    if args.json is not None:
+        _check_output(args.json, "--json")
     obj = io.load(args.input)
     if not isinstance(obj, Strands):
         raise FhmError(f"holds a {type(obj).__name__}, not explicit hair; fit needs strands "
                        "(fhm expand or fhm import makes them)", file=args.input)
+    if args.points is not None and obj.n_strands * args.points > limits.MAX_POINTS:
+        raise FhmError(f"--points {args.points} for {obj.n_strands:,} strands is {obj.n_strands * args.points:,} "
+                       f"points, over the cap of {limits.MAX_POINTS:,} (fhm.model.limits.MAX_POINTS): "
+                       f"give at most --points {max(limits.MAX_POINTS // obj.n_strands, 2)}", file=args.input)
     t0 = time.perf_counter()
     f = fit_details(obj, args.bundles, seed=args.seed, points=args.points)
     dt = time.perf_counter() - t0
-    io.save(f.groom, args.output)
     doc = {"command": "fit", "input": str(args.input), "output": str(args.output), "seed": args.seed, "fit_s": dt}
-    doc.update(evaluate(obj, f, image_size=None if args.no_image else args.image_size))
-    sys.stdout.write(_summary(doc))
+    try:
+        doc.update(evaluate(obj, f, image_size=None if args.no_image else args.image_size))
+    except (FhmError, OSError) as exc:  # its scratch files are no business of the user's: name IN and OUT
+        why = exc.message if isinstance(exc, FhmError) else (exc.strerror or str(exc))
+        raise FhmError(f"evaluating the fit failed: {why}; nothing was written to {args.output}",
+                       file=args.input) from None
+    text = json.dumps(doc, indent=2) + "\n" if args.json else None
+    io.save(f.groom, args.output)  # atomic, and an error names OUT
     if args.json:
-        from pathlib import Path
-
-        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
+        with atomic_path(args.json, FhmError) as tmp:
+            tmp.write_text(text)
+    if not getattr(args, "quiet", False):
+        sys.stdout.write(_summary(doc))
     return 0

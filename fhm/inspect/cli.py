@@ -6,6 +6,7 @@ Importing this module is cheap (no VTK): :func:`run` imports the scene when it r
 from __future__ import annotations
 
 import argparse
+import re
 import time
 
 from ..errors import FhmError
@@ -14,22 +15,89 @@ COLOR_CHOICES = ("bundle", "branchCount", "thickness", "randomness")
 CAMERA_CHOICES = ("auto", "paper", "front", "side", "top")
 
 
-def _bundles(text: str):
-    """``"0,5,10-20"`` -> [0, 5, 10, ..., 20]."""
-    out = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                lo, hi = part.split("-", 1)
-                out.extend(range(int(lo), int(hi) + 1))
-            elif part:
-                out.append(int(part))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected bundle indices like 0,5,10-20, got {text!r}") from None
-    if not out:
+class BundleRanges(tuple):
+    """``--bundles``: the ranges (lo, hi), inclusive, as given; expanded only once checked (:func:`select_bundles`)."""
+
+    @property
+    def count(self) -> int:
+        return sum(hi - lo + 1 for lo, hi in self)
+
+    def __str__(self) -> str:
+        return ",".join(str(lo) if lo == hi else f"{lo}-{hi}" for lo, hi in self)
+
+
+def _bundles(text: str) -> BundleRanges:
+    """``"0,5,10-20"`` -> the ranges ((0, 0), (5, 5), (10, 20)), never expanded here; at most
+    :data:`fhm.model.limits.MAX_HAIRS` indices in all."""
+    from ..model import limits
+
+    shown = text if len(text) <= 60 else text[:57] + "..."
+    ranges = []
+    total = 0
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        m = re.fullmatch(r"([0-9]{1,12})(?:-([0-9]{1,12}))?", part)
+        if not m:
+            raise argparse.ArgumentTypeError(f"expected bundle indices >= 0 like 0,5,10-20, got {shown!r}")
+        lo = int(m[1])
+        hi = lo if m[2] is None else int(m[2])
+        if hi < lo:
+            raise argparse.ArgumentTypeError(f"the range {part!r} runs backwards: write it low-high, like {hi}-{lo}")
+        total += hi - lo + 1
+        if total > limits.MAX_HAIRS:
+            raise argparse.ArgumentTypeError(f"{shown!r} names more than {limits.MAX_HAIRS:,} bundles "
+                                             "(fhm.model.limits.MAX_HAIRS): give fewer")
+        ranges.append((lo, hi))
+    if not ranges:
         raise argparse.ArgumentTypeError("no bundle index given")
-    return out
+    return BundleRanges(ranges)
+
+
+def select_bundles(bundles, obj, groom=None):
+    """The int64 array of ``--bundles`` for ``obj`` (a Groom, Strands or Animation), in the order given
+    without repeats; None stays None. An index past the groom's bundles (or, for strands without
+    ``groom``, past the file's bundle ids) is an FhmError, raised before anything is expanded."""
+    import numpy as np
+
+    from ..model import Groom, Strands
+
+    if bundles is None:
+        return None
+    ranges = bundles if isinstance(bundles, BundleRanges) else BundleRanges((int(b), int(b)) for b in bundles)
+    if isinstance(obj, Strands):
+        if groom is not None:
+            n, what = groom.n_bundles, f"the groom has {groom.n_bundles:,} bundles (0-{groom.n_bundles - 1})"
+        else:
+            bid = obj.bundle_id
+            n = int(bid.max()) + 1 if len(bid) and bid.max() >= 0 else 0
+            what = f"the file's bundle ids are 0-{n - 1}" if n else "the file's hairs belong to no bundle"
+    else:
+        g = obj if isinstance(obj, Groom) else getattr(obj, "groom", None)
+        if not isinstance(g, Groom):  # not hair fhm knows: the scene says so
+            return np.fromiter((i for lo, hi in ranges for i in range(lo, hi + 1)), np.int64)
+        n, what = g.n_bundles, f"the groom has {g.n_bundles:,} bundles (0-{g.n_bundles - 1})"
+    for lo, hi in ranges:
+        if hi >= n:
+            raise FhmError(f"--bundles {lo if lo == hi else f'{lo}-{hi}'}: no such bundle; {what}")
+    sel = np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in ranges])
+    _, first = np.unique(sel, return_index=True)
+    return sel[np.sort(first)]
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``--size``: "W,H", "WxH" or one number (square), each in [16, 8192]; an FhmError naming the flag."""
+    parts = str(text).lower().replace("x", ",").split(",")
+    try:
+        size = [int(p) for p in parts]
+    except ValueError:
+        size = []
+    if len(size) == 1:
+        size *= 2
+    if len(size) != 2 or not all(16 <= v <= 8192 for v in size):
+        raise FhmError(f"--size must be W,H in pixels, each in [16, 8192] (e.g. 1024,768), got {text!r}")
+    return size[0], size[1]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,32 +128,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     """Run ``fhm inspect`` with parsed ``args``; returns the exit status (FhmError for bad input)."""
-    from . import _vtk
-
-    if args.screenshot is None and not _vtk.has_display():
-        raise FhmError("no display: use --screenshot OUT.png to render off screen")
     from pathlib import Path
 
-    import fhm.io
-    from fhm.model import Groom
-
-    from .scene import Inspector, parse_size
-
-    size = parse_size(args.size)
+    size = _size(args.size)  # every argument is checked before the display, the files and VTK
+    if args.frame is not None and not 0 <= args.frame <= 10_000_000:
+        raise FhmError(f"--frame must be a frame index in [0, 10000000], got {args.frame}")
     if args.screenshot is not None:  # fail before loading and rendering
         out = Path(args.screenshot)
         if out.suffix.lower() != ".png":
             raise FhmError(f"screenshots are PNG: give a .png path, got '{out.suffix or out.name}'", file=str(out))
         if not out.parent.is_dir():
             raise FhmError(f"directory '{out.parent}' does not exist", file=str(out))
+        if out.is_dir():
+            raise FhmError("is a directory: give a file name for the screenshot", file=str(out))
+    from . import _vtk
+
+    if args.screenshot is None and not _vtk.has_display():
+        raise FhmError("no display: use --screenshot OUT.png to render off screen")
+    import fhm.io
+    from fhm.model import Groom
+
+    from .scene import Inspector
+
     obj = fhm.io.load(args.input)
     groom = None
     if args.groom is not None:
         groom = fhm.io.load(args.groom)
         if not isinstance(groom, Groom):
             raise FhmError("--groom must be a groom file (bundles), this holds strands", file=args.groom)
+    bundles = select_bundles(args.bundles, obj, groom)
     options = dict(color_by=args.color_by, guides=not args.no_guides, branches=not args.no_branches,
-                   head=not args.no_head, envelopes=args.envelopes, bundles=args.bundles, frame=args.frame,
+                   head=not args.no_head, envelopes=args.envelopes, bundles=bundles, frame=args.frame,
                    groom=groom, size=size, camera=args.camera)
     if args.screenshot is not None:
         start = time.perf_counter()

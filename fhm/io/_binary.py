@@ -1,25 +1,57 @@
-"""Small helpers for binary hair formats: whole-file reads and atomic writes with clear errors."""
+"""Small helpers for hair files: checks that a path is a readable regular file, whole-file reads and
+atomic writes with clear errors."""
 
 from __future__ import annotations
 
 import os
-from pathlib import Path
+import stat
 
 from .._files import atomic_path
 from ..errors import FileFormatError
 
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+
+
+def _not_regular(mode: int, name: str) -> FileFormatError:
+    kind = next((what for test, what in _KINDS if test(mode)), "a special file")
+    return FileFormatError(f"is not a regular file (it is {kind}): fhm reads regular files only", file=name)
+
+
+def check_regular(path: str | os.PathLike) -> os.stat_result:
+    """The ``os.stat`` of ``path``, or FileFormatError when it is missing, not a regular file (a
+    directory, FIFO, socket or device, which would hang or never end a read) or not readable."""
+    name = str(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise FileFormatError("no such file", file=name) from None
+    except OSError as exc:
+        raise FileFormatError(f"cannot read: {exc.strerror or exc}", file=name) from None
+    if not stat.S_ISREG(st.st_mode):
+        raise _not_regular(st.st_mode, name)
+    if not os.access(path, os.R_OK):
+        raise FileFormatError("permission denied", file=name)
+    return st
+
 
 def read_file(path: str | os.PathLike) -> bytes:
-    """The bytes of ``path``, or FileFormatError saying why they cannot be read."""
-    path = Path(path)
-    if not path.exists():
-        raise FileFormatError("no such file", file=str(path))
-    if path.is_dir():
-        raise FileFormatError("is a directory, not a file", file=str(path))
+    """The bytes of ``path``, or FileFormatError saying why they cannot be read (see :func:`check_regular`)."""
+    name = str(path)
+    check_regular(path)
     try:
-        return path.read_bytes()
+        # O_NONBLOCK: should the path have become a FIFO since the check, opening it does not hang
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
     except OSError as exc:
-        raise FileFormatError(f"cannot read: {exc.strerror or exc}", file=str(path)) from None
+        raise FileFormatError(f"cannot read: {exc.strerror or exc}", file=name) from None
+    with os.fdopen(fd, "rb") as f:
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode):
+                raise _not_regular(st.st_mode, name)
+            return f.read()
+        except OSError as exc:
+            raise FileFormatError(f"cannot read: {exc.strerror or exc}", file=name) from None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

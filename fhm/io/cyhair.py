@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FileFormatError, LimitError
+from ..errors import FileFormatError, LimitError, ValidationError
 from ..model import DEFAULT_HAIR_WIDTH, Strands, limits
 from ._binary import atomic_write_bytes, read_file
 
@@ -56,7 +56,9 @@ def read_hair(path: str | os.PathLike, *, scale: float = 1.0, z_up: bool = False
     z_up : rotate Z-up coordinates to fhm's Y-up
 
     Raises FileFormatError naming the byte offset of the first problem (truncation, sizes that
-    disagree with the header, unknown flags, NaN points, non-positive thickness).
+    disagree with the header, unknown flags, NaN points, non-positive thickness), and LimitError
+    for counts over fhm's caps. Every count of the header is checked against the caps and the
+    file's size before anything of that size is allocated.
     """
     name = str(path)
     data = read_file(path)
@@ -96,6 +98,16 @@ def read_hair(path: str | os.PathLike, *, scale: float = 1.0, z_up: bool = False
         if d_segments < 1:
             raise FileFormatError(f"no segments array and the default segment count at byte 16 is {d_segments}",
                                   file=name)
+        # every hair has the default count: check the sizes it implies before allocating per hair
+        implied = hairs * (d_segments + 1)
+        if implied != points:
+            raise FileFormatError(f"the header's point count (byte 8) is {points:,} but {hairs:,} hairs of the "
+                                  f"default {d_segments:,} segments (byte 16) have {implied:,} points", file=name)
+        per_point = 12 + 4 * bool(flags & THICKNESS) + 4 * bool(flags & TRANSPARENCY) + 12 * bool(flags & COLORS)
+        if HEADER_SIZE + per_point * points > len(data):
+            take(3 * points, "<f4", "points")  # says which array does not fit
+            raise FileFormatError(f"truncated: the header's {points:,} points need {per_point * points:,} bytes of "
+                                  f"arrays after byte {HEADER_SIZE - 1}, the file has {len(data)} bytes", file=name)
         segments, seg_at = np.full(hairs, d_segments, np.int64), 16
     if (segments < 1).any():
         i = int(np.flatnonzero(segments < 1)[0])
@@ -130,7 +142,12 @@ def read_hair(path: str | os.PathLike, *, scale: float = 1.0, z_up: bool = False
     p = xyz.astype(np.float64)
     if z_up:
         p = p @ _Z_UP_TO_Y_UP
-    return Strands((p * scale).astype(np.float32), counts, widths=(widths * np.float32(scale)).astype(np.float32))
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # a scale that overflows is reported by the model
+            pts, w = (p * scale).astype(np.float32), (widths * np.float32(scale)).astype(np.float32)
+        return Strands(pts, counts, widths=w)
+    except ValidationError as exc:
+        raise exc.located(file=name) from None
 
 
 def write_hair(strands: Strands, path: str | os.PathLike, *, info: str = "written by fhm") -> Path:

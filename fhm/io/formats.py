@@ -286,7 +286,7 @@ def format_for(path: str | os.PathLike, mode: str = "read", obj=None) -> Format:
     elif mode == "write":
         message = _cannot_save(path, fmt)
     elif mode == "stage":
-        message = f"unsupported file type {q}: a USD stage is {describe('stage')}"
+        message = f"unsupported file type {q}: fhm opens {describe('stage')} files as USD stages"
         if fmt is not None:
             message += f"; read {fmt.label} files with fhm.io.load"
     else:

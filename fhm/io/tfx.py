@@ -21,7 +21,7 @@ import struct
 
 import numpy as np
 
-from ..errors import FileFormatError, LimitError
+from ..errors import FileFormatError, LimitError, ValidationError
 from ..model import Strands, limits
 from ._binary import read_file
 
@@ -33,7 +33,8 @@ def read_tfx(path: str | os.PathLike, *, scale: float = 0.01) -> Strands:
     """Read a TressFX 3 or 4 file as Strands (see the module docstring).
 
     Raises FileFormatError naming the byte offset for unknown versions, truncated files and
-    counts or offsets that disagree with the file's size.
+    counts or offsets that disagree with the file's size (checked, with fhm's caps, before any
+    array is allocated).
     """
     name = str(path)
     data = read_file(path)
@@ -76,5 +77,9 @@ def read_tfx(path: str | os.PathLike, *, scale: float = 0.01) -> Strands:
         i = int(np.flatnonzero(bad)[0])
         raise FileFormatError(f"vertex {i} (strand {i // per_strand}) at byte {offset + stride * i} is "
                               f"{pos[i].tolist()}: NaN or inf", file=name)
-    pts = (pos.astype(np.float64) * scale).astype(np.float32).reshape(strands, per_strand, 3)
-    return Strands(pts, bundle_id=np.arange(strands), is_guide=np.ones(strands, bool))
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # a scale that overflows is reported by the model
+            pts = (pos.astype(np.float64) * scale).astype(np.float32).reshape(strands, per_strand, 3)
+        return Strands(pts, bundle_id=np.arange(strands), is_guide=np.ones(strands, bool))
+    except ValidationError as exc:
+        raise exc.located(file=name) from None

@@ -7,18 +7,22 @@ from a file (topology, primvar sizes and interpolation, types, values) and raise
 
 from __future__ import annotations
 
+import math
 import os
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, Vt
 
 from .._files import atomic_path
-from ..errors import FhmError, FileFormatError, SchemaVersionError, ValidationError
-from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands
+from ..errors import FhmError, FileFormatError, LimitError, SchemaVersionError, ValidationError
+from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands, limits
 from ..model._validate import first_index
-from . import formats
+from . import _crate, formats
 from . import schema as S
+from ._binary import check_regular
 
 USD_SUFFIXES = formats.USD.suffixes
 
@@ -178,38 +182,104 @@ def export_layer(layer: Sdf.Layer, path: str | os.PathLike) -> None:
         try:
             ok = layer.Export(str(tmp))
         except Tf.ErrorException as exc:
-            raise FileFormatError(f"USD could not write the file: {_tf_message(exc)}", file=str(path)) from None
+            raise FileFormatError(f"USD could not write the file: {usd_message(exc, tmp)}", file=str(path)) from None
         if not ok:
             raise FileFormatError("USD could not write the file", file=str(path))
 
 
 # --------------------------------------------------------------------------------------------
-# reading
+# reading: USD's messages, files, stages
 # --------------------------------------------------------------------------------------------
-def _tf_message(exc: Exception) -> str:
-    """The human part of a Tf.ErrorException ("... : 'the message'")."""
-    text = str(exc).strip()
-    if " : '" in text:
-        text = text.split(" : '", 1)[1].rstrip("'").strip()
-    return " ".join(text.split())
+MESSAGE_CAP = 300
+"""Most characters of USD's own error text quoted in an fhm error (whitespace collapsed)."""
+
+_NAMESPACE = re.compile(r"pxrInternal_v[0-9_]*?__pxrReserved__::")
+_NOT_UTF8 = "USD's message holds bytes that are not UTF-8"
 
 
-def _check_readable(path: Path, what: str = "a file") -> None:
-    name = str(path)
-    if not path.exists():
-        raise FileFormatError("no such file", file=name)
-    if path.is_dir():
-        raise FileFormatError(f"is a directory, not {what}", file=name)
-    if not os.access(path, os.R_OK):
-        raise FileFormatError("permission denied", file=name)
+def _short(text: str, cap: int = MESSAGE_CAP) -> str:
+    """``text`` on one line (whitespace collapsed, USD's C++ namespace dropped), at most ``cap`` characters."""
+    text = _NAMESPACE.sub("", " ".join(str(text).split()))
+    return text if len(text) <= cap else text[:cap - 3].rstrip() + "..."
+
+
+def usd_message(exc: BaseException, file: str | os.PathLike | None = None) -> str:
+    """The human part of a Tf.ErrorException (each error's commentary), one short line.
+
+    USD quotes the file's bytes in its messages; when they are not UTF-8, pxr cannot even turn the
+    message into a str (UnicodeDecodeError): that case gets a fixed text instead. With ``file``
+    (which the fhm error names anyway), USD's ``/abs/path/f.usda:12:34:`` becomes ``line 12,
+    column 34:`` and other mentions of the path its name.
+    """
+    if isinstance(exc, UnicodeDecodeError):  # raised by pxr turning the file's text into a str
+        return _NOT_UTF8
+    parts: list[str] = []
+    for err in getattr(exc, "args", None) or (exc,):
+        try:
+            text = getattr(err, "commentary", None)
+            if not isinstance(text, str):
+                text = str(err)
+        except UnicodeDecodeError:
+            text = _NOT_UTF8
+        text = " ".join(text.split())
+        if file is not None:
+            text = _without_path(text, file)
+        if text and text not in parts:
+            parts.append(text)
+    return _short("; ".join(parts) or type(exc).__name__)
+
+
+def _without_path(text: str, file: str | os.PathLike) -> str:
+    path = Path(file)
+    try:
+        names = {str(path.resolve()), str(path.absolute()), str(path)}
+    except OSError:
+        names = {str(path)}
+    for name in sorted(names, key=len, reverse=True):
+        text = re.sub(re.escape(name) + r":(\d+):(\d+):", r"line \1, column \2:", text)
+        text = text.replace(name, path.name)
+    return text
+
+
+def _first_invalid_utf8(path: Path) -> str | None:
+    """Where a text file first holds bytes that are not UTF-8 ("0xff at byte 197, line 12"), or None."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        return f"0x{data[exc.start]:02x} at byte {exc.start}, line {line}"
+    return None
+
+
+def _unreadable(path: Path, exc: BaseException, what: str) -> FileFormatError:
+    message = usd_message(exc, path)
+    if message == _NOT_UTF8:
+        where = _first_invalid_utf8(path)
+        message = (f"it holds bytes that are not UTF-8 text ({where})" if where else
+                   "it holds bytes that are not UTF-8 text")
+        message += ": the file is corrupt (USD text files are UTF-8)"
+    return FileFormatError(f"{what}: {message}", file=str(path))
+
+
+def _check_readable(path: Path) -> None:
+    check_regular(path)
 
 
 def open_stage(path: str | os.PathLike) -> Usd.Stage:
-    """Open a USD file as a stage, or raise FileFormatError saying why it cannot be read."""
+    """Open a USD file as a stage, or raise FileFormatError saying why it cannot be read.
+
+    The path must be a regular file (a FIFO, socket or device is refused before USD reads it) of a
+    USD suffix (:func:`fhm.io.formats.format_for`, mode "stage").
+    """
     path = Path(path)
     name = str(path)
-    _check_readable(path, "a USD file")
+    _check_readable(path)
     formats.format_for(path, "stage")
+    _crate.check(path)  # sizes USD would allocate before failing
     resolved = str(path.resolve())
     try:
         layer = Sdf.Layer.Find(resolved)
@@ -217,21 +287,41 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
             layer.Reload(True)  # the file may have been rewritten since it was last opened
         else:
             layer = Sdf.Layer.FindOrOpen(resolved)
-    except Tf.ErrorException as exc:
-        raise FileFormatError(f"not a readable USD file: {_tf_message(exc)}", file=name) from None
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:
+        raise _unreadable(path, exc, "not a readable USD file") from None
     if layer is None:
         raise FileFormatError("not a USD file (neither usda text nor usdc crate)", file=name)
+    _check_layer_paths(layer, name)
     try:
         return Usd.Stage.Open(layer)
-    except Tf.ErrorException as exc:
-        raise FileFormatError(f"USD could not open the stage: {_tf_message(exc)}", file=name) from None
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:
+        raise _unreadable(path, exc, "USD could not open the stage") from None
+
+
+def _check_layer_paths(layer: Sdf.Layer, name: str) -> None:
+    """Refuse a layer whose specs have invalid paths (a corrupt crate: composing it crashes USD)."""
+    bad: list[str] = []
+
+    def visit(p: Sdf.Path) -> None:
+        if not bad and (p.isEmpty or not (p.IsAbsoluteRootOrPrimPath() or p.IsPropertyPath()
+                                          or p.IsPrimVariantSelectionPath() or p.IsTargetPath())):
+            bad.append(str(p))
+
+    try:
+        layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"not a readable USD file: {usd_message(exc, name)}", file=name) from None
+    if bad:
+        raise FileFormatError(f"not a readable USD file: it holds an invalid scene path {bad[0]!r} (corrupt?)",
+                              file=name)
 
 
 def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Strands:
     """Read a Groom or Strands from a USD file (or, by suffix, a .hair or .tfx hair file).
 
     The format comes from the suffix (:data:`fhm.io.formats.FORMATS`); an unknown one is a
-    FileFormatError listing every suffix fhm reads.
+    FileFormatError listing every suffix fhm reads. The path must be a regular file: a directory,
+    FIFO, socket or device is refused up front (reading one would hang or never end).
 
     Native fhm files (``fhm:schemaVersion`` in the layer metadata) give a Groom (a
     ``Guides`` prim) or Strands (a ``Strands`` prim). Any other USD file with BasisCurves is
@@ -246,23 +336,47 @@ def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Stra
 
     Raises
     ------
-    FileFormatError, SchemaVersionError, ValidationError
-        With the file, prim, attribute and index (or byte offset) of the first problem found.
+    FileFormatError, SchemaVersionError, ValidationError, LimitError
+        One line with the file, prim, attribute and index (or byte offset) of the first problem
+        found; USD's own error text, when quoted, is cut to :data:`MESSAGE_CAP` characters.
     """
     _check_readable(Path(path))
     return formats.format_for(path, "read").read(path, convert_units=convert_units)
 
 
+def meters_per_unit(stage: Usd.Stage, source: str) -> float:
+    """The stage's ``metersPerUnit``; FileFormatError (naming ``source``) unless positive and finite."""
+    try:
+        mpu = UsdGeom.GetStageMetersPerUnit(stage)
+    except Tf.ErrorException as exc:
+        raise FileFormatError(f"USD cannot read metersPerUnit: {usd_message(exc, source)}", file=source) from None
+    if isinstance(mpu, bool) or not isinstance(mpu, (int, float)) or not math.isfinite(mpu) or mpu <= 0:
+        raise FileFormatError(f"metersPerUnit is {mpu!r}: the stage's unit must be a positive, finite number of "
+                              "metres (1 for metres, 0.01 for centimetres); fix the layer metadata", file=source)
+    return float(mpu)
+
+
 def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bool = True) -> Groom | Strands:
-    """Read a Groom or Strands from an open stage (see :func:`load`). ``source`` names it in errors."""
+    """Read a Groom or Strands from an open stage (see :func:`load`). ``source`` names it in errors.
+
+    Every value is read with its type checked first; a value USD fails to read (a corrupt crate
+    value, unpacked only when asked for) is a FileFormatError naming the prim and attribute.
+    """
     source = source or stage.GetRootLayer().identifier
+    try:
+        return _read_stage(stage, source, convert_units)
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:  # a USD read outside the checked ones below
+        raise FileFormatError(f"USD cannot read the file: {usd_message(exc, source)}", file=source) from None
+
+
+def _read_stage(stage: Usd.Stage, source: str, convert_units: bool) -> Groom | Strands:
     version = _schema_version(stage, source)
+    mpu = meters_per_unit(stage, source)
     if version is None:
-        return _read_foreign(stage, source, convert_units)
+        return _read_foreign(stage, source, convert_units, mpu)
     root = stage.GetDefaultPrim() or stage.GetPrimAtPath(f"/{S.ROOT}")
     if not root or not root.IsValid():
         raise FileFormatError(f"native fhm file without a default prim or /{S.ROOT}", file=source)
-    mpu = UsdGeom.GetStageMetersPerUnit(stage)
     up = UsdGeom.GetStageUpAxis(stage)
     if abs(mpu - S.METERS_PER_UNIT) > 1e-9 or up != S.UP_AXIS:
         raise FileFormatError(
@@ -283,15 +397,129 @@ def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bo
 
 
 def _schema_version(stage: Usd.Stage, source: str) -> int | None:
-    data = stage.GetRootLayer().customLayerData
-    if S.SCHEMA_VERSION_KEY not in data:
+    try:
+        data = stage.GetRootLayer().customLayerData
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"USD cannot read the layer's customLayerData: {usd_message(exc, source)}",
+                              file=source) from None
+    if not isinstance(data, dict) or S.SCHEMA_VERSION_KEY not in data:
         return None
     version = data[S.SCHEMA_VERSION_KEY]
     if isinstance(version, bool) or not isinstance(version, int) or version != S.SCHEMA_VERSION:
         raise SchemaVersionError(
-            f"unknown {S.SCHEMA_VERSION_KEY} {version!r}: this fhm reads version {S.SCHEMA_VERSION} "
+            f"unknown {S.SCHEMA_VERSION_KEY} {_short(repr(version), 60)}: this fhm reads version {S.SCHEMA_VERSION} "
             "(upgrade fhm to read newer files)", file=source)
     return version
+
+
+# --------------------------------------------------------------------------------------------
+# reading: values, with their types checked before and after USD reads them
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Kind:
+    types: frozenset  # C++ element types USD may store (pxr's ValueTypeName.scalarType.type.typeName)
+    width: int  # 3 for vectors, 1 for scalars
+    want: str  # for messages
+
+
+_FLOAT_TYPES = frozenset({"float", "double", "pxr_half::half"})
+VEC3 = _Kind(frozenset({"GfVec3f", "GfVec3d", "GfVec3h"}), 3, "point3f[] (or float3[], double3[], half3[])")
+FLOATS = _Kind(_FLOAT_TYPES, 1, "float[] (or double[], half[])")
+INTS = _Kind(frozenset({"int"}), 1, "int[]")
+BOOLS = _Kind(frozenset({"bool"}), 1, "bool[]")
+NUMBERS = _Kind(frozenset({"bool", "int", "unsigned int", "long", "unsigned long", "unsigned char"} | _FLOAT_TYPES),
+                1, "a numeric array (int[], float[], bool[], ...)")
+"""Array kinds of :func:`read_array`."""
+
+
+def _type_name(attr: Usd.Attribute) -> Sdf.ValueTypeName:
+    return attr.GetTypeName()
+
+
+def _type_label(tn: Sdf.ValueTypeName) -> str:
+    return str(tn) or "unknown (corrupt?)"
+
+
+def read_value(attr: Usd.Attribute, time=None, *, file: str, prim: str | None = None, attribute: str | None = None):
+    """``attr.Get(time)``; a USD error (a corrupt crate value) is a FileFormatError naming file, prim, attribute."""
+    where = dict(file=file, prim=prim if prim is not None else str(attr.GetPrimPath()),
+                 attribute=attribute or attr.GetName())
+    try:
+        return attr.Get(Usd.TimeCode.Default() if time is None else time)
+    except (Tf.ErrorException, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"USD cannot read the value: {usd_message(exc, file)}", **where) from None
+
+
+def read_array(attr: Usd.Attribute, time=None, kind: _Kind = FLOATS, *, file: str, prim: str | None = None,
+               attribute: str | None = None, at: str = "") -> np.ndarray:
+    """The value of an array attribute as a numpy array ((N,) or (N, 3) for :data:`VEC3`), its type
+    checked before it is read (``kind``) and its content after. ``at`` (" at time code 3") goes
+    into messages.
+
+    Raises FileFormatError naming ``file``, the prim and the attribute: a wrong declared type
+    (``string[] points``, ``float widths``), no value, a value USD cannot read, or a value that
+    is not what its type says (a corrupt crate).
+    """
+    where = dict(file=file, prim=prim if prim is not None else str(attr.GetPrimPath()),
+                 attribute=attribute or attr.GetName())
+    tn = _type_name(attr)
+    if not tn or not tn.isArray or tn.scalarType.type.typeName not in kind.types:
+        raise FileFormatError(f"has type {_type_label(tn)}, expected {kind.want}", **where)
+    value = read_value(attr, time, **where)
+    if value is None:
+        raise FileFormatError(f"has no value{at}", **where)
+    try:
+        arr = np.asarray(value)
+    except Exception:  # noqa: BLE001 - whatever pxr handed back, it is not the declared array
+        arr = None
+    shape_ok = arr is not None and (arr.ndim == 2 and arr.shape[1] == 3 if kind.width == 3 else arr.ndim == 1)
+    if not shape_ok or arr.dtype.kind not in "biuf":
+        raise FileFormatError(f"holds {_describe(value, arr)}{at}, expected {tn}: fix the attribute's type", **where)
+    return arr
+
+
+def _describe(value, arr: np.ndarray | None) -> str:
+    """What a value that is not the expected array is, for messages ("strings", "a single float")."""
+    if arr is None or arr.dtype == object:
+        return f"a value of type {type(value).__name__}"
+    if arr.dtype.kind in "USO":
+        return "text" if arr.ndim == 0 else "strings"
+    if arr.ndim == 0:
+        return f"a single {arr.dtype.name} value"
+    if arr.ndim == 2:
+        return f"{arr.shape[1]}-component vectors"
+    return f"{arr.dtype.name} values of shape {arr.shape}"
+
+
+def _read_flattened(pv: UsdGeom.Primvar, time, kind: _Kind, *, file: str, prim: str) -> np.ndarray:
+    """A primvar's values, expanded through its indices when it is indexed (indices checked in range)."""
+    name = pv.GetName()
+    values = read_array(pv.GetAttr(), time, kind, file=file, prim=prim, attribute=name)
+    if not pv.IsIndexed():
+        return values
+    iname = pv.GetIndicesAttr().GetName()
+    idx = read_array(pv.GetIndicesAttr(), time, INTS, file=file, prim=prim, attribute=iname)
+    bad = (idx < 0) | (idx >= len(values))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise FileFormatError(f"index {int(idx[i])} is outside the {len(values)} values of {name}: fix or remove "
+                              "the indices", file=file, prim=prim, attribute=iname, index=i)
+    return values[idx]
+
+
+def _primvar_size(pv: UsdGeom.Primvar, time, *, file: str, prim: str) -> int:
+    """The element count an array primvar (of any type) authors: of its indices when indexed, else of its values."""
+    if pv.IsIndexed():
+        return len(read_array(pv.GetIndicesAttr(), time, INTS, file=file, prim=prim))
+    value = read_value(pv.GetAttr(), time, file=file, prim=prim)
+    if value is None:
+        raise FileFormatError("has no value at the time the points are read", file=file, prim=prim,
+                              attribute=pv.GetName())
+    try:
+        return len(value)
+    except TypeError:
+        raise FileFormatError(f"holds {_describe(value, None)}, expected {_type_label(pv.GetTypeName())}",
+                              file=file, prim=prim, attribute=pv.GetName()) from None
 
 
 def _time(attr: Usd.Attribute) -> Usd.TimeCode:
@@ -302,14 +530,16 @@ def _time(attr: Usd.Attribute) -> Usd.TimeCode:
     return Usd.TimeCode.Default() if source == Usd.ResolveInfoSourceDefault else Usd.TimeCode.EarliestTime()
 
 
-def _get(prim: Usd.Prim, name: str, source: str, *, required: bool = True):
+def _has_value(attr: Usd.Attribute) -> bool:
+    return bool(attr) and attr.HasValue()
+
+
+def _required(prim: Usd.Prim, name: str, source: str) -> Usd.Attribute:
     attr = prim.GetAttribute(name)
-    if not attr or not attr.HasValue():
-        if required:
-            raise FileFormatError("required attribute is missing or has no value", file=source,
-                                  prim=str(prim.GetPath()), attribute=name)
-        return None
-    return attr.Get(_time(attr))
+    if not _has_value(attr):
+        raise FileFormatError("required attribute is missing or has no value", file=source,
+                              prim=str(prim.GetPath()), attribute=name)
+    return attr
 
 
 def _read_head(prim: Usd.Prim, source: str) -> Head | None:
@@ -318,9 +548,14 @@ def _read_head(prim: Usd.Prim, source: str) -> Head | None:
     where = dict(file=source, prim=str(prim.GetPath()))
     if not prim.IsA(UsdGeom.Mesh):
         raise FileFormatError(f"expected a Mesh, found {prim.GetTypeName() or 'an untyped prim'}", **where)
-    verts = np.asarray(_get(prim, "points", source), np.float32)
-    fcounts = np.asarray(_get(prim, "faceVertexCounts", source), np.int64)
-    findex = np.asarray(_get(prim, "faceVertexIndices", source), np.int64)
+
+    def array(name, kind):
+        attr = _required(prim, name, source)
+        return read_array(attr, _time(attr), kind, **where)
+
+    verts = array("points", VEC3)
+    fcounts = array("faceVertexCounts", INTS)
+    findex = array("faceVertexIndices", INTS)
     if fcounts.size and (fcounts != 3).any():
         i = int(np.flatnonzero(fcounts != 3)[0])
         raise FileFormatError(f"head faces must be triangles, face {i} has {fcounts[i]} vertices",
@@ -328,15 +563,30 @@ def _read_head(prim: Usd.Prim, source: str) -> Head | None:
     if findex.size != 3 * fcounts.size:
         raise FileFormatError(f"{findex.size} indices for {fcounts.size} triangles", attribute="faceVertexIndices",
                               **where)
-    radii = _get(prim, S.ELLIPSOID_RADII, source, required=False)
-    center = _get(prim, S.ELLIPSOID_CENTER, source, required=False)
+    radii, center = (_read_vec3(prim, name, where) for name in (S.ELLIPSOID_RADII, S.ELLIPSOID_CENTER))
     try:
-        return Head(verts.reshape(-1, 3), findex.reshape(-1, 3),
-                    ellipsoid_radii=None if radii is None else np.asarray(radii),
-                    ellipsoid_center=None if center is None else np.asarray(center))
+        return Head(verts, findex.reshape(-1, 3), ellipsoid_radii=radii, ellipsoid_center=center)
     except ValidationError as exc:
         attr = _HEAD_ATTRIBUTE.get(exc.attribute, exc.attribute)
         raise type(exc)(exc.message, attribute=attr, index=exc.index, **where) from None
+
+
+def _read_vec3(prim: Usd.Prim, name: str, where: dict) -> np.ndarray | None:
+    """An optional float3 (non-array) attribute as a (3,) array, or None when it is not authored."""
+    attr = prim.GetAttribute(name)
+    if not _has_value(attr):
+        return None
+    tn = _type_name(attr)
+    if not tn or tn.isArray or tn.type.typeName not in VEC3.types:
+        raise FileFormatError(f"has type {_type_label(tn)}, expected float3", attribute=name, **where)
+    value = read_value(attr, _time(attr), attribute=name, **where)
+    try:
+        arr = np.asarray(value, np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (3,):
+        raise FileFormatError(f"holds {_describe(value, None)}, expected {tn}", attribute=name, **where)
+    return arr
 
 
 _HEAD_ATTRIBUTE = {"vertices": "points", "faces": "faceVertexIndices", "ellipsoid_radii": S.ELLIPSOID_RADII,
@@ -352,27 +602,32 @@ class _Curves:
         self.where = dict(file=source, prim=str(prim.GetPath()))
         curves = UsdGeom.BasisCurves(prim)
         self.curves = curves
-        kind = curves.GetTypeAttr().Get() or UsdGeom.Tokens.cubic
+        kind = self._token(curves.GetTypeAttr(), UsdGeom.Tokens.cubic)
         if kind != UsdGeom.Tokens.linear:
-            basis = curves.GetBasisAttr().Get() or UsdGeom.Tokens.bezier
+            basis = self._token(curves.GetBasisAttr(), UsdGeom.Tokens.bezier)
             raise FileFormatError(
-                f"cubic curves ({basis}) are not supported: fhm reads linear polylines; resample the "
-                "curves to type = \"linear\" first (e.g. in Houdini: Resample SOP; Blender: curve to polyline)",
-                attribute="type", **self.where)
+                f"{_short(kind, 40)} curves ({_short(basis, 40)}) are not supported: fhm reads linear polylines; "
+                "resample the curves to type = \"linear\" first (e.g. in Houdini: Resample SOP; Blender: curve to "
+                "polyline)", attribute="type", **self.where)
         # `basis` is ignored for linear curves, as USD specifies.
-        wrap = curves.GetWrapAttr().Get() or UsdGeom.Tokens.nonperiodic
+        wrap = self._token(curves.GetWrapAttr(), UsdGeom.Tokens.nonperiodic)
         if wrap != UsdGeom.Tokens.nonperiodic:
-            raise FileFormatError(f"wrap = \"{wrap}\" curves are not hair: fhm reads open (nonperiodic) polylines",
-                                  attribute="wrap", **self.where)
+            raise FileFormatError(f"wrap = \"{_short(wrap, 40)}\" curves are not hair: fhm reads open (nonperiodic) "
+                                  "polylines", attribute="wrap", **self.where)
         counts_attr = curves.GetCurveVertexCountsAttr()
-        if not counts_attr.HasValue():
+        if not _has_value(counts_attr):
             raise FileFormatError("required attribute is missing or has no value", attribute="curveVertexCounts",
                                   **self.where)
-        self.time = _time(curves.GetPointsAttr()) if curves.GetPointsAttr().HasValue() else Usd.TimeCode.Default()
-        counts = np.asarray(counts_attr.Get(self.time), np.int64)
+        points_attr = curves.GetPointsAttr()
+        self.time = _time(points_attr) if _has_value(points_attr) else Usd.TimeCode.Default()
+        counts = self.array(counts_attr, INTS)
         if counts.size == 0:
             raise FileFormatError("no curves (curveVertexCounts is empty)", attribute="curveVertexCounts",
                                   **self.where)
+        if counts.size > limits.MAX_HAIRS:
+            raise LimitError(f"{counts.size:,} curves exceed the cap of {limits.MAX_HAIRS:,} "
+                             "(fhm.model.limits.MAX_HAIRS)", attribute="curveVertexCounts", **self.where)
+        counts = counts.astype(np.int64)
         if (counts < 0).any():
             i = int(np.flatnonzero(counts < 0)[0])
             raise FileFormatError(f"negative vertex count {counts[i]}", attribute="curveVertexCounts", index=i,
@@ -381,14 +636,17 @@ class _Curves:
             i = int(np.flatnonzero(counts < 2)[0])
             raise FileFormatError(f"linear curves need at least 2 vertices, curve {i} has {counts[i]}",
                                   attribute="curveVertexCounts", index=i, **self.where)
-        points_attr = curves.GetPointsAttr()
-        if not points_attr.HasValue():
+        self.n_vertices = int(counts.sum())
+        if self.n_vertices > limits.MAX_POINTS:
+            raise LimitError(f"curveVertexCounts sum to {self.n_vertices:,} points, over the cap of "
+                             f"{limits.MAX_POINTS:,} (fhm.model.limits.MAX_POINTS)", attribute="curveVertexCounts",
+                             **self.where)
+        if not _has_value(points_attr):
             raise FileFormatError("required attribute is missing or has no value", attribute="points", **self.where)
-        points = np.asarray(points_attr.Get(self.time), np.float32)
-        expected = curves.ComputeVertexDataSize(self.time)
-        if points.ndim != 2 or points.shape[1] != 3 or len(points) != expected:
+        points = self.array(points_attr, VEC3).astype(np.float32)
+        if len(points) != self.n_vertices:
             raise FileFormatError(
-                f"curveVertexCounts sum to {expected} vertices but points has {len(points)}",
+                f"curveVertexCounts sum to {self.n_vertices} vertices but points has {len(points)}",
                 attribute="points", **self.where)
         bad = ~np.isfinite(points)
         if bad.any():
@@ -401,22 +659,39 @@ class _Curves:
         self.api = UsdGeom.PrimvarsAPI(prim)
         self._check_primvar_sizes()
 
+    def _token(self, attr: Usd.Attribute, fallback: str) -> str:
+        if not _has_value(attr):
+            return fallback
+        value = read_value(attr, None, **self.where)
+        if not isinstance(value, str):
+            raise FileFormatError(f"holds {_describe(value, None)}, expected a token",
+                                  attribute=attr.GetName(), **self.where)
+        return value or fallback
+
+    def array(self, attr: Usd.Attribute, kind: _Kind, attribute: str | None = None) -> np.ndarray:
+        return read_array(attr, self.time, kind, attribute=attribute, **self.where)
+
     def _expected_size(self, interpolation: str) -> int | None:
-        c, t = self.curves, self.time
+        # linear nonperiodic curves (checked above): varying and faceVarying data are per vertex
         return {
             UsdGeom.Tokens.constant: 1,
-            UsdGeom.Tokens.uniform: c.ComputeUniformDataSize(t),
-            UsdGeom.Tokens.vertex: c.ComputeVertexDataSize(t),
-            UsdGeom.Tokens.varying: c.ComputeVaryingDataSize(t),
-            UsdGeom.Tokens.faceVarying: c.ComputeVaryingDataSize(t),
+            UsdGeom.Tokens.uniform: len(self.counts),
+            UsdGeom.Tokens.vertex: self.n_vertices,
+            UsdGeom.Tokens.varying: self.n_vertices,
+            UsdGeom.Tokens.faceVarying: self.n_vertices,
         }.get(interpolation)
 
     def _check_size(self, name: str, interpolation: str, size: int, element_size: int = 1) -> None:
         expected = self._expected_size(interpolation)
         if expected is None:
-            raise FileFormatError(f"unknown interpolation '{interpolation}'", attribute=name, **self.where)
+            raise FileFormatError(f"unknown interpolation '{_short(interpolation, 40)}'", attribute=name,
+                                  **self.where)
+        if element_size < 1:
+            raise FileFormatError(f"elementSize is {element_size}, must be at least 1", attribute=name, **self.where)
         if size != expected * element_size:
-            fits = self.curves.ComputeInterpolationForSize(size // max(element_size, 1), self.time)
+            n = size // element_size
+            fits = next((k for k in (UsdGeom.Tokens.constant, UsdGeom.Tokens.uniform, UsdGeom.Tokens.varying)
+                         if size % element_size == 0 and self._expected_size(k) == n), None)
             hint = f" (that size fits '{fits}' interpolation)" if fits else ""
             raise FileFormatError(
                 f"{size} values for '{interpolation}' interpolation, expected {expected * element_size}{hint}",
@@ -425,22 +700,21 @@ class _Curves:
     def _check_primvar_sizes(self) -> None:
         """Every authored array primvar (and widths) must match its interpolation's size."""
         widths = self.curves.GetWidthsAttr()
-        if widths.HasValue():
-            w = widths.Get(self.time)
+        if _has_value(widths):
+            w = self.array(widths, FLOATS)
             self._check_size("widths", self.curves.GetWidthsInterpolation(), len(w))
         for pv in self.api.GetPrimvarsWithValues():
             if not pv.GetTypeName().isArray:
                 continue
-            value = pv.Get(self.time)
-            size = len(pv.GetIndices(self.time)) if pv.IsIndexed() else len(value)
+            size = _primvar_size(pv, self.time, **self.where)
             self._check_size(pv.GetName(), pv.GetInterpolation(), size, pv.GetElementSize())
 
     def widths(self) -> np.ndarray | None:
         """(M,) per-vertex diameters, or None when widths are not authored."""
         attr = self.curves.GetWidthsAttr()
-        if not attr.HasValue():
+        if not _has_value(attr):
             return None
-        w = np.asarray(attr.Get(self.time), np.float32)
+        w = self.array(attr, FLOATS).astype(np.float32)
         interp = self.curves.GetWidthsInterpolation()
         if interp == UsdGeom.Tokens.constant:
             w = np.full(len(self.points), w[0], np.float32)
@@ -462,14 +736,17 @@ class _Curves:
                 raise FileFormatError("required primvar is missing", **where)
             return None
         if pv.GetTypeName() != spec.type_name:
-            raise FileFormatError(f"has type {pv.GetTypeName()}, expected {spec.type_name}", **where)
+            raise FileFormatError(f"has type {_type_label(pv.GetTypeName())}, expected {spec.type_name}", **where)
         if pv.GetInterpolation() != spec.interpolation:
-            raise FileFormatError(f"has interpolation '{pv.GetInterpolation()}', expected '{spec.interpolation}'",
-                                  **where)
-        value = pv.ComputeFlattened(self.time)
+            raise FileFormatError(f"has interpolation '{_short(pv.GetInterpolation(), 40)}', expected "
+                                  f"'{spec.interpolation}'", **where)
         if not spec.is_array:
+            value = read_value(pv.GetAttr(), self.time, **where)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise FileFormatError(f"holds {_describe(value, None)}, expected {spec.type_name}", **where)
             return int(value)
-        arr = np.asarray(value, spec.dtype)
+        kind = {np.int32: INTS, np.float32: FLOATS, np.bool_: BOOLS}[spec.dtype] if spec.width == 1 else VEC3
+        arr = _read_flattened(pv, self.time, kind, **self.where).astype(spec.dtype)
         return arr.reshape(-1, 3) if spec.width == 3 else arr
 
     def located(self, exc: ValidationError) -> FhmError:
@@ -503,32 +780,44 @@ def _read_animation(stage: Usd.Stage, prim: Usd.Prim, source: str, groom: Groom)
     """The frames of a native file whose guide points are time-sampled (``groom`` is its rest pose)."""
     where = dict(file=source, prim=str(prim.GetPath()))
     points = prim.GetAttribute("points")
+    b, p = groom.n_bundles, groom.points_per_guide
+    n_frames = points.GetNumTimeSamples()  # the sizes are checked before any sample is read
+    if n_frames > limits.MAX_TIME_SAMPLES:
+        raise LimitError(f"{n_frames:,} time samples exceed the cap of {limits.MAX_TIME_SAMPLES:,} "
+                         "(fhm.model.limits.MAX_TIME_SAMPLES)", attribute="points", **where)
+    if n_frames * b * p > limits.MAX_POINTS:
+        raise LimitError(f"{n_frames:,} time samples x {b * p:,} guide points exceed the cap of "
+                         f"{limits.MAX_POINTS:,} points (fhm.model.limits.MAX_POINTS)", attribute="points", **where)
     times = np.asarray(points.GetTimeSamples(), np.float64)
+    if not np.isfinite(times).all():
+        raise FileFormatError("guide points are sampled at a time code that is not finite", attribute="points",
+                              **where)
     if len(times) > 1 and not np.allclose(np.diff(times), 1.0):
         i = int(np.flatnonzero(~np.isclose(np.diff(times), 1.0))[0])
         raise FileFormatError(f"guide points are sampled at time codes {times[i]:g} and {times[i + 1]:g}: an "
                               "fhm animation has one sample per frame, at consecutive time codes",
                               attribute="points", **where)
-    b, p = groom.n_bundles, groom.points_per_guide
     frames = np.empty((len(times), b, p, 3), np.float32)
     for i, t in enumerate(times):
-        value = np.asarray(points.Get(Usd.TimeCode(float(t))), np.float32)
+        at = f" at time code {t:g}"
+        value = read_array(points, Usd.TimeCode(float(t)), VEC3, at=at, **where)
         if value.shape != (b * p, 3):
-            raise FileFormatError(f"at time code {t:g}: {len(value)} points, the {b} guides of {p} points need "
+            raise FileFormatError(f"{at[1:]}: {len(value)} points, the {b} guides of {p} points need "
                                   f"{b * p}", attribute="points", **where)
         bad = ~np.isfinite(value).all(axis=1)
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
-            raise FileFormatError(f"at time code {t:g}: point {k} is {value[k].tolist()}: NaN or inf",
+            raise FileFormatError(f"{at[1:]}: point {k} is {value[k].tolist()}: NaN or inf",
                                   attribute="points", index=k, **where)
         frames[i] = value.reshape(b, p, 3)
     pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(_RANDOMNESS.name)
     randomness = np.repeat(groom.randomness[None], len(times), axis=0)
     if pv.GetAttr().GetNumTimeSamples():
         for i, t in enumerate(times):
-            r = np.asarray(pv.Get(Usd.TimeCode(float(t))), np.float32)
+            at = f" at time code {t:g}"
+            r = read_array(pv.GetAttr(), Usd.TimeCode(float(t)), FLOATS, at=at, **where)
             if r.shape != (b,):
-                raise FileFormatError(f"at time code {t:g}: {r.size} values, expected {b} (one per bundle)",
+                raise FileFormatError(f"{at[1:]}: {r.size} values, expected {b} (one per bundle)",
                                       attribute=_RANDOMNESS.attribute, **where)
             randomness[i] = r
     try:
@@ -557,32 +846,49 @@ def _is_guide_copy(prim: Usd.Prim, curve_paths: set) -> bool:
     return bool(rel) and any(t != prim.GetPath() and t in curve_paths for t in rel.GetTargets())
 
 
-def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool) -> Strands:
+def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float) -> Strands:
     prims = [p for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)]
     if not prims:
         raise FileFormatError("no BasisCurves prims: nothing that fhm can read as hair", file=source)
     paths = {p.GetPath() for p in prims}
     prims = [p for p in prims if not _is_guide_copy(p, paths)]
-    scale = UsdGeom.GetStageMetersPerUnit(stage) if convert_units else 1.0
+    scale = mpu if convert_units else 1.0
     rotate = convert_units and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
-    pts, cnts, bids, guides, widths = [], [], [], [], []
+    pts, cnts, bids, guides, widths, wheres = [], [], [], [], [], []
+    total_hairs = total_points = 0
     for prim in prims:
         c = _Curves(prim, source)
+        total_hairs += len(c.counts)
+        total_points += len(c.points)
+        if total_hairs > limits.MAX_HAIRS or total_points > limits.MAX_POINTS:
+            raise LimitError(f"the curves up to this prim hold {total_hairs:,} hairs and {total_points:,} points, "
+                             f"over fhm's caps ({limits.MAX_HAIRS:,} hairs, {limits.MAX_POINTS:,} points)",
+                             **c.where)
         p = c.points.astype(np.float64)
-        xform = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(c.time), np.float64)
+        try:
+            xform = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(c.time), np.float64)
+        except Tf.ErrorException as exc:
+            raise FileFormatError(f"USD cannot compute the prim's transform: {usd_message(exc, source)}",
+                                  attribute="xformOpOrder", **c.where) from None
+        if xform.shape != (4, 4) or not np.isfinite(xform).all():
+            raise FileFormatError("the prim's world transform is not finite (NaN or inf): fix its xformOps or "
+                                  "those of its ancestors", attribute="xformOpOrder", **c.where)
         if not np.allclose(xform, np.eye(4)):
             p = p @ xform[:3, :3] + xform[3, :3]
         if rotate:
             p = p @ _Z_UP_TO_Y_UP
-        pts.append((p * scale).astype(np.float32))
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is reported by the model
+            pts.append((p * scale).astype(np.float32))
         cnts.append(c.counts)
         w = c.widths()
-        widths.append(None if w is None else (w * np.float32(scale)).astype(np.float32))
+        with np.errstate(over="ignore", invalid="ignore"):
+            widths.append(None if w is None else (w * np.float32(scale)).astype(np.float32))
         n = len(c.counts)
         bid = c.primvar(S.STRANDS_PRIMVARS[0], required=False)
         guide = c.primvar(S.STRANDS_PRIMVARS[1], required=False)
         bids.append(np.full(n, -1, np.int32) if bid is None else bid)
         guides.append(np.zeros(n, bool) if guide is None else guide)
+        wheres.append(c.where)
     if all(w is None for w in widths):
         width = None
     else:  # prims without widths get the default diameter
@@ -592,5 +898,24 @@ def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool) -> Strands
         return Strands(np.concatenate(pts), np.concatenate(cnts), bundle_id=np.concatenate(bids),
                        is_guide=np.concatenate(guides), widths=width)
     except ValidationError as exc:
-        raise exc.located(file=source) from None
+        raise _locate_concatenated(exc, wheres, [len(c) for c in cnts], [len(p) for p in pts], source) from None
 
+
+_PER_CURVE = {"counts", "bundle_id", "is_guide"}
+_PER_POINT = {"points", "flat_points", "widths"}
+
+
+def _locate_concatenated(exc: ValidationError, wheres: list, n_curves: list, n_points: list, source: str) -> FhmError:
+    """A model error about the concatenated curves of several prims, located in the prim it is about."""
+    attr = S.MODEL_ATTRIBUTE.get(exc.attribute, exc.attribute)
+    index = exc.index
+    i = index[0] if isinstance(index, tuple) else index
+    sizes = n_curves if exc.attribute in _PER_CURVE else n_points if exc.attribute in _PER_POINT else None
+    if i is None or sizes is None:
+        return type(exc)(exc.message, file=source, attribute=attr, index=index)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    k = int(np.searchsorted(starts, int(i), side="right")) - 1
+    k = min(max(k, 0), len(wheres) - 1)
+    local = int(i) - int(starts[k])
+    index = (local, *index[1:]) if isinstance(index, tuple) else local
+    return type(exc)(exc.message, attribute=attr, index=index, **wheres[k])

@@ -46,6 +46,9 @@ class Animation:
             raise ValidationError(f"must be a fhm.Groom, got {type(self.groom).__name__}", attribute="groom")
         b, p = self.groom.n_bundles, self.groom.points_per_guide
         shape = np.shape(self.points)
+        if len(shape) == 4 and shape[0] > limits.MAX_TIME_SAMPLES:
+            raise LimitError(f"{shape[0]:,} frames exceed the cap of {limits.MAX_TIME_SAMPLES:,} "
+                             "(fhm.model.limits.MAX_TIME_SAMPLES)", attribute="points")
         if len(shape) == 4 and shape[0] * b * p > limits.MAX_POINTS:
             raise LimitError(f"{shape[0]:,} frames x {b * p:,} guide points exceed the cap of {limits.MAX_POINTS:,}",
                              attribute="points")

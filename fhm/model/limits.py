@@ -14,5 +14,9 @@ MAX_HAIRS = 50_000_000
 MAX_POINTS = 500_000_000
 """Most polyline points one object may describe once expanded (6 GB of float32 xyz)."""
 
+MAX_TIME_SAMPLES = 1_000_000
+"""Most frames (USD time samples) one animation may have, whatever their size: the sample times
+alone are a Python list, read before any frame's points (a corrupt or hostile file can claim billions)."""
+
 MAX_SEED = 2**31 - 1
 """Largest seed: seeds are stored as a USD ``int`` (32-bit) primvar."""

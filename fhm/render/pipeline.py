@@ -202,12 +202,22 @@ def _occluder(camera: Camera, occluder):
 
 
 def _project(strands: Strands, camera: Camera, occluder=None):
-    """(P, 4) projected points (x, y, z, pixel width) and (P,) hidden-by-the-head flags, reused buffers."""
+    """(P, 4) projected points (x, y, z, pixel width) and (P,) hidden-by-the-head flags, reused buffers.
+
+    A tile's camera (``camera.window``) projects in the full image's pixel frame and then moves
+    the points by the tile's whole-pixel origin, so that a tile's pixels are the untiled
+    render's (``fhm render --tiles``): the float32 subtraction of an integer origin is exact for
+    every point no farther left of (or above) the tile than the tile's own offset.
+    """
     n = strands.n_points
     proj = _workspace("proj", (n, K.PROJ_FIELDS), np.float32)
     hidden = _workspace("hidden", (n,), np.uint8)
-    K.project_points(strands.flat_points, strands.widths, camera.basis, camera.focal_px, camera.cx, camera.cy,
-                     *_occluder(camera, occluder), proj, hidden)
+    x0, y0 = camera.window[:2] if camera.window is not None else (0, 0)
+    K.project_points(strands.flat_points, strands.widths, camera.basis, camera.focal_px, camera.cx + x0,
+                     camera.cy + y0, *_occluder(camera, occluder), proj, hidden)
+    if x0 or y0:
+        proj[:, 0] -= np.float32(x0)
+        proj[:, 1] -= np.float32(y0)
     return proj, hidden
 
 
