@@ -36,8 +36,11 @@ MAX_TILES = 64
 MAX_ANIMATION_FRAMES = 100_000
 """Most frames of ``fhm animate --frames`` (the guide points of all frames are capped too)."""
 
-MIN_FPS, MAX_FPS = 1e-3, 1e6
+MIN_FPS, MAX_FPS = 0.001, 1_000_000
 """``fhm animate --fps`` range."""
+
+MAX_RANDOMNESS_GAIN = 1_000_000
+"""Largest ``fhm animate --randomness-gain`` K in absolute value (Fig. 9's is 20)."""
 
 SCHEDULER_TIMEOUT = 10
 """Seconds to reach a ``--scheduler`` before giving up."""
@@ -105,6 +108,16 @@ def _cmd_import(args) -> int:
     if args.scale is not None and "scale" not in options:
         if not isinstance(obj, Strands):
             raise FhmError("--scale applies to hair strands, this file holds a groom", file=args.input)
+        import numpy as np
+
+        largest = max(float(np.abs(obj.flat_points).max(initial=0.0)), float(obj.widths.max(initial=0.0)))
+        if largest * args.scale > float(np.finfo(np.float32).max):
+            raise FhmError(f"--scale {args.scale:g} takes coordinates past float32's range (the largest, "
+                           f"{largest:g}, becomes {largest * args.scale:g}): give a smaller --scale", file=args.input)
+        thinnest = float(obj.widths.min(initial=1.0))
+        if thinnest * args.scale < float(np.finfo(np.float32).tiny):
+            raise FhmError(f"--scale {args.scale:g} makes hairs {thinnest * args.scale:g} wide, below float32's "
+                           "smallest number: give a larger --scale", file=args.input)
         obj = obj.with_(points=obj.flat_points * args.scale, widths=obj.widths * args.scale)
     if not isinstance(obj, Strands):
         raise FhmError("holds a fhm groom, not third-party hair: nothing to import", file=args.input)
@@ -273,7 +286,10 @@ def _cmd_animate(args) -> int:
 
     _check_range("--frames", args.frames, 1, MAX_ANIMATION_FRAMES)
     if not MIN_FPS <= args.fps <= MAX_FPS:  # beyond, the time step's square overflows
-        raise FhmError(f"--fps must be in [{MIN_FPS:g}, {MAX_FPS:g}], got {args.fps:g}")
+        raise FhmError(f"--fps must be in [{MIN_FPS}, {MAX_FPS}], got {args.fps:g}")
+    if not abs(args.randomness_gain) <= MAX_RANDOMNESS_GAIN:  # beyond, the randomness overflows float32
+        raise FhmError(f"--randomness-gain must be in [-{MAX_RANDOMNESS_GAIN}, {MAX_RANDOMNESS_GAIN}], "
+                       f"got {args.randomness_gain:g}")
     wind = _vector(args.wind, "--wind") if args.wind is not None else None
     groom = fhm.io.load(args.input)
     if isinstance(groom, Animation):
@@ -646,8 +662,8 @@ def main(argv: list[str] | None = None) -> int:
         _MAIN_FRAMES.pop()
 
 
-FRAGILE_CODE = tuple(f"{os.sep}{name}{os.sep}" for name in ("numba", "llvmlite", "pxr"))
-"""Code a KeyboardInterrupt must not be raised in: numba's compiler and its cache (llvmlite calls back
+FRAGILE_PACKAGES = ("numba", "llvmlite", "pxr")
+"""Packages whose code a KeyboardInterrupt must not be raised in: numba's compiler and its cache (llvmlite calls back
 into Python through ctypes, where an exception is "ignored" and leaves a broken function: a crash
 later), and pxr's module loader (which catches it, prints its traceback and carries on). Code run by
 ``exec`` of a string (``<string>``: dataclasses make their methods so) is fragile too: on Python 3.11 a
@@ -662,9 +678,11 @@ _MAIN_FRAMES: list = []
 def _in_fragile_code(frame) -> bool:
     if frame is not None and frame.f_code.co_name == "cb" and "importlib" in frame.f_code.co_filename:
         return True  # an import lock's weakref callback, called from C
+    fragile = tuple(os.path.join(path, "") for name in FRAGILE_PACKAGES
+                    for path in getattr(sys.modules.get(name), "__path__", None) or ())
     while frame is not None and not any(frame is f for f in _MAIN_FRAMES):
         name = frame.f_code.co_filename
-        if name == "<string>" or any(part in name for part in FRAGILE_CODE):
+        if name == "<string>" or name.startswith(fragile):
             return True
         frame = frame.f_back
     return False
@@ -680,7 +698,7 @@ def _signal_again(delay: float = 0.02) -> None:
 
 
 def _on_sigint(signum, frame) -> None:
-    """fhm's Ctrl-C: KeyboardInterrupt, raised once the main thread is out of :data:`FRAGILE_CODE`."""
+    """fhm's Ctrl-C: KeyboardInterrupt, raised once the main thread is out of :data:`FRAGILE_PACKAGES`."""
     if _in_fragile_code(frame):
         _signal_again()
         return

@@ -113,11 +113,9 @@ def test_sigkill_during_a_long_write_never_leaves_a_broken_file(tmp_path, delay)
     out = tmp_path / "big.usda"
     good = fhm.io.save(fhm.generate.fig1("a"), out).read_bytes()
     code, _ = _kill_during(["groom", "--preset", "paper", "-o", out], tmp_path, delay, signal.SIGKILL)
-    if code == 0:
-        assert type(fhm.io.load(out)).__name__ == "Groom"
-    else:
-        assert code == -signal.SIGKILL
-        assert out.read_bytes() == good  # the rename never happened
+    assert code in (0, -signal.SIGKILL)
+    if out.read_bytes() != good:  # finished, or killed after the rename: then the new file is whole
+        assert fhm.io.load(out).n_bundles == 1722
     # the next write of the same file sweeps what the killed process left
     assert _run(["groom", "--preset", "fig1", "-o", out], tmp_path).returncode == 0
     assert _temp_files(tmp_path) == []

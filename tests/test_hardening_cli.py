@@ -228,6 +228,13 @@ def test_randomness_scale_nan_stays_a_clear_error(tmp_path, capfd):
         "error: attribute 'randomness_scale': must be a finite number >= 0, got nan")
 
 
+def test_an_overflowing_scale_is_one_line_without_numpy_warnings(tmp_path):
+    done = fhm_process("import", TFX, "-o", tmp_path / "i.usdc", "--scale", "1e308")
+    assert done.returncode == 2 and done.stderr == (
+        f"error: {TFX}: --scale 1e+308 takes coordinates past float32's range (the largest, 1.03921, becomes "
+        "1.03921e+308): give a smaller --scale\n")
+
+
 def test_frame_nan_of_an_animation_prints_no_traceback(files, tmp_path):
     done = fhm_process("render", files["anim"], "-o", tmp_path / "x.png", "--frame", "nan")
     assert done.returncode == 2 and "Traceback" not in done.stderr
@@ -360,8 +367,12 @@ def test_ctrl_c_in_fragile_code_is_raised_once_out_of_it(tmp_path, where):
             "    for _ in range(500):\n        time.sleep(0.01)  # the Ctrl-C, delivered again, lands here\n"
             "    print('not interrupted')\n"
             "fhm.cli._cmd_groom = command\nsys.exit(fhm.cli.main())\n")
-    argv = [sys.executable, "-c", code, "groom", "--preset", "fig1", "-o", str(tmp_path / "g.usda")]
-    done = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, timeout=60)
+    package = tmp_path / "ctrl_c_case"  # run with -m, as `python -m fhm` (a script exits another way)
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "__main__.py").write_text(code)
+    argv = [sys.executable, "-m", package.name, "groom", "--preset", "fig1", "-o", tmp_path / "g.usda"]
+    done = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, timeout=60)
     assert (done.returncode, done.stdout, done.stderr) == (130, "", "interrupted\n")
 
 
@@ -517,6 +528,12 @@ def _abuses(f, tmp):
         (["fit", f["strands"], "-o", "", "--bundles", "2"], "-o needs a file name"),
         (["animate", f["groom"], "-o", f"{out}.usdc", "--frames", "0"], "--frames must be in [1, 100000], got 0"),
         (["animate", f["groom"], "-o", f"{out}.usdc", "--frames", "-9"], "--frames must be in [1, 100000]"),
+        (["animate", f["groom"], "-o", f"{out}.usdc", "--fps", "1e-300"],
+         "error: --fps must be in [0.001, 1000000], got 1e-300"),
+        (["animate", f["groom"], "-o", f"{out}.usdc", "--randomness-gain", "1e308"],
+         "error: --randomness-gain must be in [-1000000, 1000000], got 1e+308"),
+        (["import", TFX, "-o", f"{out}.usdc", "--scale", "1e308"], "--scale 1e+308 takes coordinates past float32"),
+        (["import", TFX, "-o", f"{out}.usdc", "--scale", "1e-308"], "below float32's smallest number"),
         (["expand", f["garbage"], "-o", f"{out}.usdc"], str(f["garbage"])),
         (["expand", f["empty"], "-o", f"{out}.usdc"], str(f["empty"])),
         (["import", f["text"], "-o", f"{out}.usdc"], str(f["text"])),
@@ -655,10 +672,12 @@ def _fuzz(files, tmp_path, capfd, monkeypatch, cases: int, seed: int):
         assert not left, f"{what}: left {left}"
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # numpy's overflow warnings would be lines on stderr
 def test_argument_fuzz(files, tmp_path, capfd, monkeypatch):
     _fuzz(files, tmp_path, capfd, monkeypatch, cases=40, seed=1)
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_argument_fuzz_long(files, tmp_path, capfd, monkeypatch):
     _fuzz(files, tmp_path, capfd, monkeypatch, cases=500, seed=2)
