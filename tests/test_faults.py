@@ -70,6 +70,7 @@ OUTPUTS = [
     (["export", "{groom}", "-o", "{out}", "--target", "blender"], "out.usda"),
     (["animate", "{groom}", "-o", "{out}", "--frames", "3"], "out.usdc"),
     (["fit", "{strands}", "-o", "{out}", "--bundles", "40"], "out.usda"),
+    (["inspect", "{groom}", "--screenshot", "{out}"], "out.png"),
 ]
 
 
