@@ -13,7 +13,6 @@ from __future__ import annotations
 import importlib
 
 from .errors import FhmError, FileFormatError, LimitError, SchemaVersionError, ValidationError
-from .model import Animation, Groom, Head, Strands
 
 __version__ = "0.1.0"
 
@@ -23,7 +22,16 @@ __all__ = ["FhmError", "ValidationError", "LimitError", "FileFormatError", "Sche
            "Animation", "Groom", "Head", "Strands", "__version__", *sorted(_LAZY)]
 
 
+_MODEL = {"Animation", "Groom", "Head", "Strands"}
+"""The data classes, loaded (with numpy) on first use: ``import fhm`` itself imports only the errors,
+so the ``fhm`` command starts, and a Ctrl-C during its start is caught, before numpy loads."""
+
+
 def __getattr__(name: str):
+    if name in _MODEL:
+        from . import model
+
+        return getattr(model, name)
     if name in _LAZY:
         return importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module 'fhm' has no attribute {name!r}")

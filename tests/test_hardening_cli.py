@@ -127,7 +127,7 @@ def test_inspect_bundles_are_checked_against_the_groom(files, tmp_path, capfd):
     shot = tmp_path / "s.png"
     code, _, err = run(["inspect", files["groom"], "--screenshot", shot, "--bundles", "0,3-1000000"], capfd)
     assert code == 2
-    assert one_error_line(err) == "error: --bundles 3-1000000: no such bundle; the groom has 1 bundles (0-0)"
+    assert one_error_line(err) == "error: --bundles 3-1000000: no such bundle; the groom has 1 bundle (0-0)"
     code, _, err = run(["inspect", files["strands"], "--screenshot", shot, "--bundles", "7"], capfd)
     assert code == 2 and one_error_line(err) == "error: --bundles 7: no such bundle; the file's bundle ids are 0-0"
     assert not shot.exists()
@@ -396,12 +396,18 @@ def test_ctrl_c_is_held_while_extension_modules_import():
 
 
 # -- 6. -q silences Dask -------------------------------------------------------------------------------
-def test_quiet_frames_print_nothing_even_with_verbose_dask_logging(files, tmp_path):
+# a worker whose spill threshold is 0.1% of its memory logs "distributed.worker.memory - WARNING - Unmanaged
+# memory use is high" to stderr; verbose logging asks for more
+NOISY_DASK = {"DASK_DISTRIBUTED__WORKER__MEMORY__SPILL": "0.001", "DASK_DISTRIBUTED__WORKER__MEMORY__TARGET": "False",
+              "DASK_LOGGING__DISTRIBUTED": "info"}
+
+
+def test_quiet_frames_print_nothing_even_when_dask_warns(files, tmp_path):
     pattern = tmp_path / "f" / "h.####.png"
-    done = fhm_process("render", files["groom"], "--frames", "0-1", "-o", pattern, "--workers", "1", "--size", "16",
-                       "-q", env={"DASK_LOGGING__DISTRIBUTED": "info"}, timeout=300)
+    done = fhm_process("render", files["groom"], "--frames", "0-3", "-o", pattern, "--workers", "1", "--size", "16",
+                       "-q", env=NOISY_DASK, timeout=300)
     assert (done.returncode, done.stdout, done.stderr) == (0, "", "")
-    assert sorted(p.name for p in pattern.parent.iterdir()) == ["h.0000.png", "h.0001.png"]
+    assert sorted(p.name for p in pattern.parent.iterdir()) == [f"h.000{i}.png" for i in range(4)]
 
 
 def test_quiet_dask_settings_are_undone(files, tmp_path, capfd):

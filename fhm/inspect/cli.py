@@ -68,7 +68,7 @@ def select_bundles(bundles, obj, groom=None):
     ranges = bundles if isinstance(bundles, BundleRanges) else BundleRanges((int(b), int(b)) for b in bundles)
     if isinstance(obj, Strands):
         if groom is not None:
-            n, what = groom.n_bundles, f"the groom has {groom.n_bundles:,} bundles (0-{groom.n_bundles - 1})"
+            n, what = groom.n_bundles, f"the groom has {_count(groom.n_bundles)} (0-{groom.n_bundles - 1})"
         else:
             bid = obj.bundle_id
             n = int(bid.max()) + 1 if len(bid) and bid.max() >= 0 else 0
@@ -77,13 +77,17 @@ def select_bundles(bundles, obj, groom=None):
         g = obj if isinstance(obj, Groom) else getattr(obj, "groom", None)
         if not isinstance(g, Groom):  # not hair fhm knows: the scene says so
             return np.fromiter((i for lo, hi in ranges for i in range(lo, hi + 1)), np.int64)
-        n, what = g.n_bundles, f"the groom has {g.n_bundles:,} bundles (0-{g.n_bundles - 1})"
+        n, what = g.n_bundles, f"the groom has {_count(g.n_bundles)} (0-{g.n_bundles - 1})"
     for lo, hi in ranges:
         if hi >= n:
             raise FhmError(f"--bundles {lo if lo == hi else f'{lo}-{hi}'}: no such bundle; {what}")
     sel = np.concatenate([np.arange(lo, hi + 1, dtype=np.int64) for lo, hi in ranges])
     _, first = np.unique(sel, return_index=True)
     return sel[np.sort(first)]
+
+
+def _count(n: int) -> str:
+    return f"{n:,} bundle{'' if n == 1 else 's'}"
 
 
 def _size(text: str) -> tuple[int, int]:
