@@ -252,22 +252,30 @@ def decompress(data: bytes, limit: int) -> bytes | None:
     return bytes(out)
 
 
+def _lz4_length(src: bytes, i: int, end: int, n: int) -> tuple[int, int]:
+    """An LZ4 length whose 4-bit field is ``n``: 15 continues in bytes of 255 until one is smaller.
+    Returns (length, next index), the index -1 when the block ends inside it."""
+    if n != 15:
+        return n, i
+    while True:
+        if i >= end:
+            return n, -1
+        b = src[i]
+        i += 1
+        n += b
+        if b != 255:
+            return n, i
+
+
 def _lz4(src: bytes, i: int, end: int, limit: int) -> bytes | None:
     """One LZ4 block (``src[i:end]``) of at most ``limit`` bytes, or None when it is malformed."""
     out = bytearray()
     while i < end:
         token = src[i]
         i += 1
-        literals = token >> 4
-        if literals == 15:
-            while True:
-                if i >= end:
-                    return None
-                b = src[i]
-                i += 1
-                literals += b
-                if b != 255:
-                    break
+        literals, i = _lz4_length(src, i, end, token >> 4)
+        if i < 0:
+            return None
         if i + literals > end or len(out) + literals > limit:
             return None
         out += src[i:i + literals]
@@ -280,16 +288,9 @@ def _lz4(src: bytes, i: int, end: int, limit: int) -> bytes | None:
         i += 2
         if offset == 0 or offset > len(out):
             return None
-        length = token & 15
-        if length == 15:
-            while True:
-                if i >= end:
-                    return None
-                b = src[i]
-                i += 1
-                length += b
-                if b != 255:
-                    break
+        length, i = _lz4_length(src, i, end, token & 15)
+        if i < 0:
+            return None
         length += 4
         if len(out) + length > limit:
             return None
