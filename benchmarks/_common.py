@@ -10,7 +10,6 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 
 def machine() -> dict:
@@ -73,11 +72,14 @@ def result(benchmark: str, cases: list[dict], **extra) -> dict:
 
 
 def write_json(doc: dict, path: str | os.PathLike) -> None:
-    """Write ``doc`` as JSON atomically (temp file, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
+    """Write ``doc`` as JSON atomically (temp file, then rename): a full disk or a missing directory is
+    an FhmError naming ``path``, and the old file (if any) is kept."""
+    from fhm._files import atomic_path
+    from fhm.errors import FhmError
+
+    text = json.dumps(doc, indent=2, sort_keys=False) + "\n"
+    with atomic_path(path, FhmError) as tmp:
+        tmp.write_text(text)
 
 
 def fresh_process_seconds(setup: str, stmt: str) -> float:

@@ -20,6 +20,7 @@ from pathlib import Path
 from benchmarks import REGISTRY as BENCH_REGISTRY  # noqa: TID251 (the CLI may: names and options only)
 
 from . import __version__
+from ._signals import held_sigint
 from .errors import FhmError
 
 BENCHMARKS = tuple(BENCH_REGISTRY)
@@ -725,22 +726,8 @@ PREIMPORT_ALL = ("fhm.io.usd",)
 while it imports, prints the traceback and carries on, so pxr is imported with Ctrl-C held."""
 
 
-@contextmanager
-def _held_sigint():
-    """Hold Ctrl-C inside the block and raise KeyboardInterrupt once it is over: extension modules
-    (pxr, vtk) swallow one raised while they import, printing its traceback."""
-    caught = []
-    try:
-        previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    except ValueError:  # not the main thread: signals go elsewhere
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt
+_held_sigint = held_sigint
+"""Ctrl-C held while the parser is built and a command's extension modules import (:func:`fhm._signals.held_sigint`)."""
 
 
 def _interrupted(exc: BaseException) -> bool:
@@ -761,7 +748,8 @@ def _main(argv: list[str] | None) -> int:
             args = parser.parse_args(argv)  # usage errors exit with status 2 (argparse)
             for module in PREIMPORT.get(args.command, PREIMPORT_ALL):
                 importlib.import_module(module)
-        return int(args.func(args) or 0)
+        with _warnings_as_lines(quiet=getattr(args, "quiet", False)):
+            return int(args.func(args) or 0)
     except FhmError as exc:
         _error(str(exc))
     except OSError as exc:  # unreadable or unwritable paths outside fhm.io
@@ -777,6 +765,25 @@ def _main(argv: list[str] | None) -> int:
         _error(f"internal error: {type(exc).__name__}: {exc} (please report: fhm {__version__}; "
                f"{DEBUG_ENV}=1 shows the traceback)")
     return 2
+
+
+@contextmanager
+def _warnings_as_lines(quiet: bool):
+    """Python warnings inside the block as one line ``warning: <message>`` each (none with ``quiet``):
+    :class:`fhm.errors.FhmWarning` and any other. NumPy's RuntimeWarnings (an overflow or NaN in a
+    cast of a corrupt file's values) are not shown: fhm checks the values it reads and says what is wrong."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if not quiet:
+            print("warning: " + re.sub(r"\s*[\r\n]+\s*", " ", str(message).strip()), file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        warnings.filterwarnings("ignore", category=RuntimeWarning, module="numpy")
+        warnings.filterwarnings("ignore", category=RuntimeWarning, message=r"(invalid|overflow|divide by zero) "
+                                                                           r"(value )?encountered")
+        yield
 
 
 def _error(text: str) -> None:

@@ -14,6 +14,7 @@ __all__ = [
     "LimitError",
     "FileFormatError",
     "SchemaVersionError",
+    "FhmWarning",
 ]
 
 
@@ -87,3 +88,8 @@ class FileFormatError(FhmError):
 class SchemaVersionError(FileFormatError):
     """A native fhm file written with a schema version this fhm does not know."""
 
+
+
+class FhmWarning(UserWarning):
+    """Something fhm read or did that works but deserves a look (USD's complaints about a file it
+    read anyway). The CLI prints each as one line ``warning: <message>``; ``-q`` hides them."""

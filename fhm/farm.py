@@ -24,6 +24,7 @@ Clusters: ``scheduler="tcp://host:port"`` uses a running scheduler (``dask-sched
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
@@ -33,6 +34,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from ._files import remove_orphans
+from ._signals import held_sigint
 from .errors import FhmError
 
 FRAME_TOKEN = re.compile(r"#+")
@@ -193,24 +195,49 @@ def _local_cluster(n: int):
 @contextmanager
 def _client(scheduler: str | None, workers: int | None) -> Iterator:
     """A dask Client of the running ``scheduler``, or of a LocalCluster of ``workers`` processes
-    (closed on exit); Dask's logging is quiet meanwhile."""
+    (closed on exit); Dask's logging is quiet meanwhile.
+
+    Ctrl-C is held while the cluster and the client start (a LocalCluster interrupted then cannot be
+    closed, and Dask's exit handler prints its traceback). Interrupted while tasks run, the client and
+    the cluster are closed with Dask's and asyncio's complaints silenced for good (the gathers the
+    interrupt cut short are only garbage-collected later, and asyncio logs each one as a traceback):
+    Ctrl-C ends in fhm's one ``interrupted`` line."""
     from distributed import Client
 
     with _quiet_dask():
-        cluster = None
+        cluster = client = None
         try:
-            if scheduler is None:
-                cluster = _local_cluster(workers or os.cpu_count() or 1)
-            try:
-                client = Client(scheduler or cluster)
-            except OSError as exc:  # no scheduler there (distributed raises OSError on a timeout)
-                raise FhmError(f"cannot reach the dask scheduler {scheduler}: {exc}; start it (dask-scheduler) "
-                               "or check the address") from None
-            with client:
-                yield client
+            with held_sigint():
+                if scheduler is None:
+                    cluster = _local_cluster(workers or os.cpu_count() or 1)
+                try:
+                    client = Client(scheduler or cluster)
+                except OSError as exc:  # no scheduler there (distributed raises OSError on a timeout)
+                    raise FhmError(f"cannot reach the dask scheduler {scheduler}: {exc}; start it (dask-scheduler) "
+                                   "or check the address") from None
+            yield client
+        except KeyboardInterrupt:
+            _silence_for_good()
+            with held_sigint(), contextlib.suppress(Exception):
+                _close(client, cluster)
+            client = cluster = None
+            raise
         finally:
-            if cluster is not None:
-                cluster.close()
+            _close(client, cluster)
+
+
+def _close(client, cluster) -> None:
+    if client is not None:
+        client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def _silence_for_good() -> None:
+    """Dask's and asyncio's loggers at CRITICAL from now on (the run was interrupted)."""
+    for name in (*_DASK_LOGGERS, "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+        logging.getLogger(name).disabled = True
 
 
 def _task_error(exc: BaseException, file: str | None = None, what: str = "the task") -> FhmError | None:

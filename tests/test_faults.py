@@ -161,3 +161,48 @@ def test_size_bombs_fail_before_allocating(tmp_path, bomb):
     _one_error_line(done, src.name)
     assert "memory" not in done.stderr.lower() or "cap" in done.stderr.lower(), done.stderr
     assert not (tmp_path / "out.usda").exists() and not (tmp_path / "r.png").exists()
+
+
+# the JSON documents and the report: small files, so the writer itself runs under a tiny file-size limit
+WRITERS = {
+    "bench --json": "from benchmarks._common import write_json as w; w({'rows': ['x' * 100] * 200}, OUT)",
+    "reproduce REPORT.md": "from fhm.study.reproduce import write_report as w; w(OUT, 'a line of the report\\n' * 2000)",
+    "fit --json": "import fhm._files as f, fhm.errors as e\n"
+                  "with f.atomic_path(OUT, e.FhmError) as t: t.write_text('{\"rows\": 1}' * 3000)",
+}
+
+
+@pytest.mark.parametrize("writer", list(WRITERS))
+def test_a_full_disk_keeps_the_old_json_and_report(tmp_path, writer):
+    out = tmp_path / ("REPORT.md" if "REPORT" in writer else "out.json")
+    out.write_bytes(b"old\n")
+    code = (f"import sys\nfrom pathlib import Path\nOUT = Path({str(out)!r})\nimport fhm.errors\ntry:\n"
+            + "".join(f"    {line}\n" for line in WRITERS[writer].splitlines())
+            + "except fhm.errors.FhmError as exc:\n    print(exc, file=sys.stderr)\n    sys.exit(2)\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          preexec_fn=_limited(fsize=4096))
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert str(out) in done.stderr and "cannot write" in done.stderr, done.stderr
+    assert out.read_bytes() == b"old\n"
+    assert _temp_files(tmp_path) == []
+    # and without the limit each writes the whole file
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert out.stat().st_size > 4096
+
+
+@pytest.mark.parametrize("delay", [1.0, 2.0, 3.0, 4.5])
+def test_sigint_during_a_tiled_render_on_dask_is_one_line(tmp_path, inputs, delay):
+    """Ctrl-C while the LocalCluster starts, while tiles render, or while it closes: ``interrupted``
+    alone (no Dask or asyncio traceback, then or at exit), and the old image kept."""
+    out = tmp_path / "tiled.png"
+    out.write_bytes(b"old")
+    code, err = _kill_during(["render", inputs["groom"], "-o", out, "--tiles", "2", "--size", "256"], tmp_path,
+                             delay, signal.SIGINT)
+    assert "Traceback" not in err and "Task exception" not in err, err
+    if code == 0:  # it finished first
+        assert out.read_bytes()[:4] == b"\x89PNG"
+    else:
+        assert code == 130 and err.strip().splitlines() == ["interrupted"], (code, err)
+        assert out.read_bytes() == b"old"
+    assert _temp_files(tmp_path) == []

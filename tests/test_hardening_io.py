@@ -963,3 +963,53 @@ def test_fuzz_load_slow(files, fmt):
     results = _fuzz(files, fmt, SLOW_SEEDS)
     bad = [r.describe(fmt) for r in results.values() if r.status not in ("ok", "error")]
     assert not bad, f"{len(bad)} of {len(results)} mutations:\n" + "\n".join(bad[:30])
+
+
+# --------------------------------------------------------------------------------------------
+# crate pre-check: the counts of dictionaries, variant selections and list ops
+# --------------------------------------------------------------------------------------------
+def _crate_with_dict_and_list_op(path: Path) -> Path:
+    stage = Usd.Stage.CreateNew(str(path))
+    prim = stage.DefinePrim("/Hair", "BasisCurves")
+    prim.SetCustomData({"a": 1, "b": "two", "c": 3.0})
+    prim.SetMetadata("apiSchemas", Sdf.TokenListOp.CreateExplicit(["MaterialBindingAPI", "SkelBindingAPI"]))
+    stage.GetRootLayer().Save()
+    return path
+
+
+def _value_offsets(path: Path, kind: int) -> list[int]:
+    """The byte offsets of the (non-inlined) values of crate type ``kind`` in ``path``'s FIELDS."""
+    from fhm.io import _crate
+
+    data = path.read_bytes()
+    with open(path, "rb") as f:
+        size = len(data)
+        (toc,) = struct.unpack_from("<Q", data, 16)
+        (n,) = struct.unpack_from("<Q", data, toc)
+        sections = {}
+        for i in range(n):
+            name, start, length = struct.unpack_from("<16sqq", data, toc + 8 + 32 * i)
+            sections[name.rstrip(b"\0")] = (start, length)
+        reps = _crate._field_reps(f, *sections[b"FIELDS"], size)
+    return [r & _crate._PAYLOAD for r in reps if (r >> 48) & 0xFF == kind and not r >> 62 & 1]
+
+
+@pytest.mark.parametrize("kind, skip, what", [(31, 0, "dictionary"), (32, 1, "list op")])
+def test_crate_check_refuses_absurd_dictionary_and_list_op_counts(tmp_path, kind, skip, what):
+    from fhm.io import _crate
+
+    src = _crate_with_dict_and_list_op(tmp_path / "ok.usdc")
+    _crate.check(src)  # the real file passes
+    stage = fhm.io.usd.open_stage(src)
+    assert stage.GetPrimAtPath("/Hair").GetCustomData()["b"] == "two"
+    del stage
+    offsets = _value_offsets(src, kind)
+    assert offsets, f"no {what} value in the crate"
+    data = bytearray(src.read_bytes())
+    at = offsets[0] + skip  # a list op's count follows its header byte
+    assert struct.unpack_from("<Q", data, at)[0] in (2, 3)  # the real count (2 schemas, 3 entries)
+    struct.pack_into("<Q", data, at, 2**40)
+    bad = tmp_path / "bad.usdc"
+    bad.write_bytes(bytes(data))
+    err = _error(fhm.io.usd.open_stage, bad, cls=FileFormatError)
+    assert f"{what} value at byte" in _one_line(err, bad) and "1,099,511,627,776" in str(err)

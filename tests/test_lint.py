@@ -47,7 +47,7 @@ def test_the_containment_rule_bites_where_it_should(path):
 
 LAYERS = (
     ("errors",),
-    ("_files", "_numba", "model"),
+    ("_files", "_numba", "_signals", "model"),
     ("camera", "io"),
     ("generate", "animate"),
     ("render",),

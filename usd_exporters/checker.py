@@ -50,6 +50,7 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom
 
 from fhm.errors import FhmError, FileFormatError, LimitError
+from fhm.io._diagnostics import collected
 from fhm.io.formats import format_for
 from fhm.io.usd import FLOATS, INTS, NUMBERS, VEC3, meters_per_unit, open_stage, read_array, read_value, usd_message
 from fhm.model import limits
@@ -139,8 +140,14 @@ def check(path_or_stage: str | os.PathLike | Usd.Stage, target: str | None = Non
         source = stage.GetRootLayer().identifier
     else:
         format_for(path_or_stage, "pipeline")
-        stage = open_stage(path_or_stage)
         source = str(path_or_stage)
+        with collected(source):  # USD's warnings about a corrupt file: one FhmWarning, or none if it fails
+            stage = open_stage(path_or_stage)
+            return _checked(stage, target, source)
+    return _checked(stage, target, source)
+
+
+def _checked(stage: Usd.Stage, target: str | None, source: str) -> list[Finding]:
     try:
         return _check(stage, target, source)
     except (Tf.ErrorException, UnicodeDecodeError) as exc:  # a USD read outside the checked ones

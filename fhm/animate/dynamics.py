@@ -77,8 +77,17 @@ from . import _kernels, _reference
 from .randomness import randomness_schedule
 from .wind import DEFAULT_GUST, DEFAULT_WIND, WindField, _finite, arc_length
 
-__all__ = ["simulate", "Dynamics", "prepare", "MAX_FRAMES", "MAX_SUBSTEPS", "DEFAULT_SUBSTEPS", "DEFAULT_BEND_STIFFNESS", "GRAVITY", "PENDULUM_MIN_LENGTH",
+__all__ = ["simulate", "Dynamics", "prepare", "MIN_FPS", "MAX_FPS", "MAX_ACCELERATION", "MAX_RANDOMNESS_GAIN", "MAX_FRAMES", "MAX_SUBSTEPS", "DEFAULT_SUBSTEPS", "DEFAULT_BEND_STIFFNESS", "GRAVITY", "PENDULUM_MIN_LENGTH",
            "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "COLLIDE_ITERATIONS"]
+
+MIN_FPS, MAX_FPS = 0.01, 1e5
+"""Frame rates :func:`simulate` accepts (a subnormal fps made the time step overflow)."""
+
+MAX_ACCELERATION = 1e4
+"""Largest ``gravity`` (m/s^2, as :data:`fhm.animate.wind.MAX_WIND` for the wind)."""
+
+MAX_RANDOMNESS_GAIN = 1e6
+"""Largest ``randomness_gain`` (Fig. 9 uses 20)."""
 
 MAX_FRAMES = 100_000
 """Most frames one simulation may produce (and :class:`fhm.model.limits` caps the points)."""
@@ -190,7 +199,7 @@ def prepare(groom: Groom, wind=None, *, fps: float = 24.0, substeps: int = DEFAU
     """Validate the parameters of :func:`simulate` and build its :class:`Dynamics` (at rest, frame 0)."""
     if not isinstance(groom, Groom):
         raise ValidationError(f"must be a fhm.Groom, got {type(groom).__name__}", attribute="groom")
-    fps = _finite("fps", fps, minimum=0.0, strict=True)
+    fps = _finite("fps", fps, minimum=MIN_FPS, maximum=MAX_FPS)
     substeps = _int("substeps", substeps, 1, MAX_SUBSTEPS)
     bend_stiffness = _finite("bend_stiffness", bend_stiffness, minimum=0.0)
     if bend_stiffness > 1.0:
@@ -200,7 +209,8 @@ def prepare(groom: Groom, wind=None, *, fps: float = 24.0, substeps: int = DEFAU
     if ftl_damping > 1.0:
         raise ValidationError(f"must be in [0, 1], got {ftl_damping!r}", attribute="ftl_damping")
     margin = _finite("collision_margin", collision_margin, minimum=0.0)
-    gravity = _finite("gravity", gravity, minimum=0.0)
+    gravity = _finite("gravity", gravity, minimum=0.0, maximum=MAX_ACCELERATION)
+    damping = min(damping, 1e9)  # exp(-damping dt) is 0 long before: no overflow in damping * dt
     if isinstance(wind, WindField):
         field = wind
     else:
@@ -270,7 +280,7 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
     if frames * b * p > limits.MAX_POINTS:
         raise LimitError(f"{frames:,} frames x {b * p:,} guide points exceed the cap of {limits.MAX_POINTS:,} "
                          "(fhm.model.limits.MAX_POINTS)", attribute="frames")
-    gain = _finite("randomness_gain", randomness_gain, minimum=0.0)
+    gain = _finite("randomness_gain", randomness_gain, minimum=0.0, maximum=MAX_RANDOMNESS_GAIN)
     if progress is not None and not callable(progress):
         raise ValidationError(f"must be callable or None, got {type(progress).__name__}", attribute="progress")
     start_frame = _finite("start_frame", start_frame)
@@ -283,6 +293,9 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
         progress(1)
     for f in range(1, frames):
         dyn.step(points[f])
+        if not np.isfinite(points[f]).all():  # a backstop: the caps above keep every parameter in range
+            raise ValidationError(f"the simulation diverged at frame {f} (a guide point is not finite): "
+                                  "lower the wind, gravity or fps", attribute="wind")
         deform[f] = dyn.deformation
         if progress is not None:
             progress(f + 1)

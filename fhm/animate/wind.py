@@ -44,11 +44,15 @@ import numpy as np
 from ..errors import ValidationError
 from ..model import limits
 
-__all__ = ["WindField", "DEFAULT_WIND", "DEFAULT_GUST", "GUST_WEIGHTS", "smoothstep", "arc_length"]
+__all__ = ["WindField", "DEFAULT_WIND", "DEFAULT_GUST", "MAX_WIND", "GUST_WEIGHTS", "smoothstep", "arc_length"]
 
 DEFAULT_WIND = (4.0, 0.0, 0.0)
 """Default wind acceleration (m/s^2): from the left of the paper's screen towards +X. The hair
 below the head visibly streams to the right within 10-20 frames at 24 fps and stays on the head."""
+
+MAX_WIND = 1e4
+"""Largest wind acceleration (m/s^2, about 1000 g): beyond it one substep moves a hair point further
+than the head is wide, and float32 positions lose all meaning long before float64 overflows."""
 
 DEFAULT_GUST = 0.35
 """Default relative gust amplitude."""
@@ -75,7 +79,8 @@ def arc_length(guides) -> np.ndarray:
     return np.concatenate([np.zeros((len(g), 1)), np.cumsum(seg, axis=1)], axis=1)
 
 
-def _finite(name: str, value, *, minimum: float | None = None, strict: bool = False) -> float:
+def _finite(name: str, value, *, minimum: float | None = None, strict: bool = False,
+            maximum: float | None = None) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -84,6 +89,8 @@ def _finite(name: str, value, *, minimum: float | None = None, strict: bool = Fa
         raise ValidationError(f"must be finite, got {value!r}", attribute=name)
     if minimum is not None and (v < minimum or (strict and v == minimum)):
         raise ValidationError(f"must be {'>' if strict else '>='} {minimum:g}, got {value!r}", attribute=name)
+    if maximum is not None and v > maximum:
+        raise ValidationError(f"must be <= {maximum:g}, got {value!r}", attribute=name)
     return v
 
 
@@ -129,6 +136,9 @@ class WindField:
             raise ValidationError(f"must be three numbers (x, y, z), got {self.wind!r}", attribute="wind")
         if not np.isfinite(w).all():
             raise ValidationError(f"must be finite, got {tuple(w.tolist())}", attribute="wind")
+        if float(np.abs(w).max()) > MAX_WIND or float(np.linalg.norm(w / MAX_WIND)) > 1.0:
+            raise ValidationError(f"|wind| must be at most {MAX_WIND:g} m/s^2 (fhm.animate.wind.MAX_WIND, about 1000 g), "
+                                  f"got {tuple(w.tolist())}", attribute="wind")
         set_ = object.__setattr__
         set_(self, "wind", tuple(float(c) for c in w))
         set_(self, "gust", _finite("gust", self.gust, minimum=0.0))
@@ -136,10 +146,10 @@ class WindField:
         if variation > 1.0:
             raise ValidationError(f"must be in [0, 1], got {self.variation!r}", attribute="variation")
         set_(self, "variation", variation)
-        set_(self, "wavelength", _finite("wavelength", self.wavelength, minimum=0.0, strict=True))
+        set_(self, "wavelength", _finite("wavelength", self.wavelength, minimum=1e-6))
         set_(self, "ramp", _finite("ramp", self.ramp, minimum=0.0))
         set_(self, "onset", _finite("onset", self.onset, minimum=0.0))
-        set_(self, "gust_speed", _finite("gust_speed", self.gust_speed, minimum=0.0, strict=True))
+        set_(self, "gust_speed", _finite("gust_speed", self.gust_speed, minimum=1e-6, maximum=1e6))
         seed = self.seed
         if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) \
                 or not 0 <= int(seed) <= limits.MAX_SEED:

@@ -3,6 +3,10 @@
 VTK 9.4+ chooses its OpenGL window at run time and tries X11 first; without a display that
 prints "bad X server connection" before falling back to EGL. When no display is present we
 ask for EGL up front (``VTK_DEFAULT_OPENGL_WINDOW``), unless the user chose a window already.
+
+VTK's warnings (a degenerate view of a hair file with absurd coordinates: "Resetting view-up since
+view plane normal is parallel") are printed by its logger straight to standard error, as coloured
+multi-line blocks; fhm shows only VTK's errors (``FHM_DEBUG=1``: everything VTK says).
 """
 
 from __future__ import annotations
@@ -24,4 +28,8 @@ def pyvista():
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
+    if not os.environ.get("FHM_DEBUG"):
+        from vtkmodules.vtkCommonCore import vtkLogger
+
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
     return pv

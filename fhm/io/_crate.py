@@ -33,6 +33,13 @@ MAX_RATIO = 1024
 _PAYLOAD = (1 << 48) - 1
 _TIME_SAMPLES = 46
 _VECTORS = {40, 41, 48, 49, 50}  # PathVector, TokenVector, DoubleVector, LayerOffsetVector, StringVector
+_DICTIONARY = 31  # count, then per entry a string index (4 bytes) and a value offset (8 bytes)
+_VARIANT_SELECTIONS = 45  # count, then pairs of string indexes
+_LIST_OPS = {32: 4, 33: 4, 34: 4, 35: 0, 36: 4, 37: 8, 38: 4, 39: 8, 55: 0}
+"""List-op value types (token, string, path, reference, int, int64, uint, uint64, payload) and the bytes
+of one item (0: of varying size). A list op is a header byte and then up to six item lists (explicit,
+added, prepended, appended, deleted, ordered), each a uint64 count and its items."""
+_LIST_OP_BITS = (2, 4, 32, 64, 8, 16)
 _MAX_SAMPLE_REPS = 10_000_000
 _FLOATS = {7: 2, 8: 4, 9: 8}  # Half, Float, Double: element bytes
 _MIN_COMPRESSED = 16  # USD stores shorter arrays uncompressed
@@ -154,6 +161,13 @@ def _check_value(f, rep: int, size: int, version: tuple, *, nested: bool) -> Non
         count = _u64(f, payload, size)
         if 4 * count > size:
             raise _Corrupt(f"the list value at byte {payload} claims {count:,} elements; the file has {size:,} bytes")
+    elif kind in (_DICTIONARY, _VARIANT_SELECTIONS):
+        count = _u64(f, payload, size)
+        if (12 if kind == _DICTIONARY else 8) * count > size:
+            what = "dictionary" if kind == _DICTIONARY else "variant selection"
+            raise _Corrupt(f"the {what} value at byte {payload} claims {count:,} entries; the file has {size:,} bytes")
+    elif kind in _LIST_OPS:
+        _check_list_op(f, payload, _LIST_OPS[kind], size)
     elif kind == _TIME_SAMPLES and not nested:
         jump = struct.unpack("<q", _read(f, payload, 8, size))[0]
         times_at = payload + jump
@@ -166,6 +180,21 @@ def _check_value(f, rep: int, size: int, version: tuple, *, nested: bool) -> Non
         reps = struct.unpack(f"<{n}Q", _read(f, values_at + 8, 8 * n, size))
         for value in set(reps):
             _check_value(f, value, size, version, nested=True)
+
+
+def _check_list_op(f, at: int, itemsize: int, size: int) -> None:
+    """Every item count of the list op at byte ``at`` must fit in the file (USD resizes a vector to it)."""
+    (header,) = _read(f, at, 1, size)
+    at += 1
+    for bit in _LIST_OP_BITS:
+        if not header & bit:
+            continue
+        count = _u64(f, at, size)
+        if max(itemsize, 1) * count > size:
+            raise _Corrupt(f"the list op value at byte {at} claims {count:,} items; the file has {size:,} bytes")
+        if not itemsize:
+            return  # items of varying size: the next list cannot be found without decoding them
+        at += 8 + itemsize * count
 
 
 def _check_lookup_table(f, at: int, count: int, itemsize: int, payload: int, size: int) -> None:

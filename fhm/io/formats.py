@@ -137,9 +137,11 @@ class Format:
 # readers and writers (lazy: each imports its module when called)
 # --------------------------------------------------------------------------------------------
 def _read_usd(path, *, convert_units: bool = True):
+    from ._diagnostics import collected
     from .usd import open_stage, read_stage
 
-    return read_stage(open_stage(path), source=str(path), convert_units=convert_units)
+    with collected(str(path)):
+        return read_stage(open_stage(path), source=str(path), convert_units=convert_units)
 
 
 def _write_usd(obj, path: Path) -> Path:

@@ -224,7 +224,11 @@ def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), sched
     ]
     for _name, section in tqdm(SECTIONS, desc="fhm reproduce", unit="section", disable=not progress):
         parts += [section(out, quick), ""]
-    path = out / "REPORT.md"
+    return write_report(out / "REPORT.md", "\n".join(parts))
+
+
+def write_report(path: Path, text: str) -> Path:
+    """Write the report's text atomically: a full disk keeps the old report (FileFormatError naming ``path``)."""
     with atomic_path(path) as tmp:
-        tmp.write_text("\n".join(parts))
+        tmp.write_text(text)
     return path
