@@ -181,6 +181,12 @@ def _cmd_fit(args) -> int:
     return fit_cli.run(args)
 
 
+def _cmd_compare(args) -> int:
+    from .compare import cli as compare_cli
+
+    return compare_cli.run(args)
+
+
 def _cmd_inspect(args) -> int:
     from .inspect import cli as inspect_cli
 
@@ -605,6 +611,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = cmd("fit", "fit bundles to measured hair (strands file, .hair, .tfx)", _cmd_fit)
     add_fit_arguments(sp)
+
+    from .compare.cli import add_arguments as add_compare_arguments
+
+    sp = cmd("compare", "which representation stores real hair best at equal bytes (halves against the floor)",
+             _cmd_compare)
+    add_compare_arguments(sp)
 
     sp = cmd("bench", "run benchmarks (each compared against a peer measured in the same run)", _cmd_bench)
     width = max(map(len, BENCHMARKS))

@@ -52,6 +52,7 @@ LAYERS = (
     ("generate", "animate"),
     ("render",),
     ("fit", "inspect"),
+    ("compare",),
     ("farm",),
     ("study",),
     ("cli",),

@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="points per guide (default: the most common point count of the input)")
     parser.add_argument("--seed", type=int, default=0, help="k-means++ seed, also the groom's branch seed (default 0)")
     parser.add_argument("--json", metavar="OUT.json", help="write the fit report as JSON")
+    parser.add_argument("--shape-rank", type=int, default=0, metavar="R",
+                        help="fit the fractional-shape extension: R >= 2 shape modes per bundle (primvars:fhm:shapeModes; "
+                             "2 follow the root offset), randomness 0; default 0: the paper's four attributes")
     parser.add_argument("--image-size", type=int, default=256, metavar="N",
                         help="render size of the image error (default 256)")
     parser.add_argument("--no-image", action="store_true", help="skip the image error (no rendering)")
@@ -92,6 +95,8 @@ def run(args) -> int:
         raise FhmError(f"--points must be in [2, {MAX_GUIDE_POINTS}], got {args.points}")
     if not args.no_image and not 8 <= args.image_size <= 4096:
         raise FhmError(f"--image-size must be in [8, 4096], got {args.image_size}")
+    if args.shape_rank and not 2 <= args.shape_rank <= 16:
+        raise FhmError(f"--shape-rank must be 0 or in [2, 16], got {args.shape_rank}")
     _check_output(args.output, "-o")
     format_for(args.output, "write", "Groom")  # a bad OUT fails before IN is read
     if args.json is not None:
@@ -105,7 +110,7 @@ def run(args) -> int:
                        f"points, over the cap of {limits.MAX_POINTS:,} (fhm.model.limits.MAX_POINTS): "
                        f"give at most --points {max(limits.MAX_POINTS // obj.n_strands, 2)}", file=args.input)
     t0 = time.perf_counter()
-    f = fit_details(obj, args.bundles, seed=args.seed, points=args.points)
+    f = fit_details(obj, args.bundles, seed=args.seed, points=args.points, shape_rank=args.shape_rank)
     dt = time.perf_counter() - t0
     doc = {"command": "fit", "input": str(args.input), "output": str(args.output), "seed": args.seed, "fit_s": dt}
     try:

@@ -45,6 +45,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..generate import TRUNCATED_STD
 from ..model import Groom, Head, Strands
+from ..model._validate import check_int as _check_int
 from . import _kernels
 
 __all__ = ["fit", "fit_details", "Fit", "resample", "features", "kmeans", "ROOT_WEIGHT", "SHAPE_SAMPLES",
@@ -149,14 +150,6 @@ def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS
     return labels, it
 
 
-def _check_int(name: str, value, minimum: int) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValidationError(f"must be an integer, got {value!r}", attribute=name)
-    if int(value) < minimum:
-        raise ValidationError(f"must be >= {minimum}, got {value}", attribute=name)
-    return int(value)
-
-
 def _segment_sums(labels: np.ndarray, values: np.ndarray, b: int) -> np.ndarray:
     """Per-label sums of (N, ...) ``values``: (b, ...)."""
     flat = values.reshape(len(values), -1)
@@ -208,7 +201,7 @@ def _root_plane_normals(labels: np.ndarray, roots: np.ndarray, m: np.ndarray, fa
 
 
 def fit_details(strands: Strands, bundles: int, *, seed: int = 0, points: int | None = None,
-                head: Head | None = None) -> Fit:
+                head: Head | None = None, shape_rank: int = 0, shape_knots: int | None = None) -> Fit:
     """:func:`fit`, also returning the labels, the resampled input and the guide indices (:class:`Fit`)."""
     if not isinstance(strands, Strands):
         raise ValidationError(f"fit needs fhm.Strands (explicit hair), got {type(strands).__name__}",
@@ -266,15 +259,23 @@ def fit_details(strands: Strands, bundles: int, *, seed: int = 0, points: int | 
     sa = np.bincount(labels, weights=ang2, minlength=b)
     randomness = np.where(mv > 1, np.sqrt(sa / (2.0 * np.maximum(mv - 1, 1))) / TRUNCATED_STD, 0.0)
 
+    shape = None
+    rank = _check_int("shape_rank", shape_rank, 0)
+    if rank:  # fractional-shape: the members' deviations along their length replace the rigid rotation
+        from ..generate.shape import KNOTS, fit_modes
+
+        shape = fit_modes(pts, labels, guide_index, scalp, thickness, rank,
+                          min(KNOTS, p - 1) if shape_knots is None else _check_int("shape_knots", shape_knots, 1))
+        randomness = np.zeros(b)
     width = float(np.median(strands.widths))
     groom = Groom(guides=guides.astype(np.float32), branch_count=(m - 1).astype(np.int32),
                   thickness=thickness.astype(np.float32), randomness=randomness.astype(np.float32),
-                  scalp_direction=scalp.astype(np.float32), seed=seed, hair_width=width, head=head)
+                  scalp_direction=scalp.astype(np.float32), seed=seed, hair_width=width, head=head, shape=shape)
     return Fit(groom=groom, labels=labels, points=pts, guide_index=guide_index, iterations=iterations)
 
 
 def fit(strands: Strands, bundles: int, *, seed: int = 0, points: int | None = None,
-        head: Head | None = None) -> Groom:
+        head: Head | None = None, shape_rank: int = 0, shape_knots: int | None = None) -> Groom:
     """Fit a fractional Groom of at most ``bundles`` bundles to explicit hair (module notes).
 
     Parameters
@@ -290,6 +291,11 @@ def fit(strands: Strands, bundles: int, *, seed: int = 0, points: int | None = N
         P, points per guide; default the most common point count of ``strands``.
     head : Head, optional
         Default ``strands.head``. Gives the scalp direction and is stored on the groom.
+    shape_rank : int
+        R >= 1 fits the ``fractional-shape`` extension: R shape modes per bundle
+        (:func:`fhm.generate.shape.fit_modes`, ``Groom.shape``) of ``shape_knots`` knots (default
+        :data:`fhm.generate.shape.KNOTS`, at most P - 1); randomness is then 0 (the modes hold the
+        members' whole deviation from the guide). 0 (default): the paper's four attributes only.
 
     Returns
     -------
@@ -308,4 +314,5 @@ def fit(strands: Strands, bundles: int, *, seed: int = 0, points: int | None = N
     >>> fhm.fit.fit(strands, bundles=1).total_hairs
     101
     """
-    return fit_details(strands, bundles, seed=seed, points=points, head=head).groom
+    return fit_details(strands, bundles, seed=seed, points=points, head=head, shape_rank=shape_rank,
+                       shape_knots=shape_knots).groom

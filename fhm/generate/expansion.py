@@ -211,6 +211,11 @@ def _run(groom, space, camera, bundles, translate_axis, collide, out, impl):
                            camera.basis, float(camera.focal_px), float(camera.cx), float(camera.cy), out)
     else:
         raise ValidationError(f"must be 'object' or 'screen', got {space!r}", attribute="space")
+    if groom.shape is not None:  # the fractional-shape extension: branch deviations along the length
+        from .shape import deviations
+
+        dev = deviations(groom, sel, off, out[:, 0])
+        np.add(out, dev, out=out, casting="unsafe")
     return out
 
 

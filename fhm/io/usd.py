@@ -133,6 +133,11 @@ def _write_groom(stage: Usd.Stage, groom: Groom) -> None:
         value = getattr(groom, spec.field)
         if value is not None:
             _set_primvar(api, spec, value)
+    if groom.shape is not None:
+        r, q = groom.shape.shape[1:3]
+        pv = api.CreatePrimvar(S.SHAPE_MODES, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform, r * q * 3)
+        pv.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(groom.shape.reshape(-1), np.float32)))
+        api.CreatePrimvar(S.SHAPE_RANK, Sdf.ValueTypeNames.Int, UsdGeom.Tokens.constant).Set(int(r))
 
 
 def _write_frames(stage: Usd.Stage, anim: Animation) -> None:
@@ -769,11 +774,35 @@ def _read_groom(prim: Usd.Prim, source: str, head: Head | None) -> Groom:
         raise FileFormatError(f"a groom has one hair width; width {i} is {widths[i]}, width 0 is {widths[0]}",
                               attribute="widths", index=i, **c.where)
     values = {spec.field: c.primvar(spec, required=spec.required) for spec in S.GROOM_PRIMVARS}
+    values["shape"] = _read_shape(c, len(c.counts))
     try:
         return Groom(c.points.reshape(len(c.counts), int(c.counts[0]), 3), hair_width=float(widths[0]),
                      head=head, **values)
     except ValidationError as exc:
         raise c.located(exc) from None
+
+
+def _read_shape(c: _Curves, b: int) -> np.ndarray | None:
+    """``Groom.shape`` from ``primvars:fhm:shapeModes`` and ``fhm:shapeRank`` (None when not authored)."""
+    pv = c.api.GetPrimvar(S.SHAPE_MODES)
+    if not pv or not pv.HasValue():
+        return None
+    where = dict(attribute=f"primvars:{S.SHAPE_MODES}", **c.where)
+    if pv.GetTypeName() != Sdf.ValueTypeNames.FloatArray or pv.GetInterpolation() != UsdGeom.Tokens.uniform:
+        raise FileFormatError(f"must be a uniform float[], got {_type_label(pv.GetTypeName())} "
+                              f"'{_short(pv.GetInterpolation(), 40)}'", **where)
+    rank_pv = c.api.GetPrimvar(S.SHAPE_RANK)
+    rank = read_value(rank_pv.GetAttr(), c.time, **c.where) if rank_pv and rank_pv.HasValue() else None
+    if isinstance(rank, bool) or not isinstance(rank, int) or rank < 1:
+        raise FileFormatError(f"needs primvars:{S.SHAPE_RANK}, a positive int (the number of modes), got {rank!r}",
+                              **where)
+    element = pv.GetElementSize()
+    if element < 1 or element % (3 * rank):
+        raise FileFormatError(f"elementSize {element} is not a multiple of 3 x {S.SHAPE_RANK} = {3 * rank}", **where)
+    arr = _read_flattened(pv, c.time, FLOATS, **c.where).astype(np.float32)
+    if len(arr) != b * element:
+        raise FileFormatError(f"holds {len(arr)} values, expected {b} bundles x elementSize {element}", **where)
+    return arr.reshape(b, rank, element // (3 * rank), 3)
 
 
 def _read_animation(stage: Usd.Stage, prim: Usd.Prim, source: str, groom: Groom) -> Animation:

@@ -92,3 +92,12 @@ def readonly(arr: np.ndarray) -> np.ndarray:
     """Mark ``arr`` read-only so a validated object cannot be invalidated in place."""
     arr.setflags(write=False)
     return arr
+
+
+def check_int(name: str, value, minimum: int) -> int:
+    """``value`` as an int, or ValidationError naming ``name``: not an integer (bools refused), or below ``minimum``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValidationError(f"must be an integer, got {value!r}", attribute=name)
+    if int(value) < minimum:
+        raise ValidationError(f"must be >= {minimum}, got {value}", attribute=name)
+    return int(value)

@@ -40,6 +40,14 @@ class Groom:
         Optional linear RGB per bundle, in [0, 1].
     head : Head or None
         The head the hair grows from.
+    shape : (B, R, Q, 3) float32 or None
+        Optional *shape modes* (the ``fractional-shape`` extension, :mod:`fhm.generate.shape`): per
+        bundle, R modes of how its branches deviate from the guide along their length, each given at
+        Q knots (arc-length fractions 1/Q, 2/Q, ..., 1 of the guide; zero at the root) as
+        (tangent, normal, binormal) components in metres in the guide's rotation-minimising frame.
+        Branch k of bundle b adds ``sum_r z_r mode_r`` to its points: z_0, z_1 its root offset over
+        ``thickness`` (the modes that fan out or gather in with the root), the others truncated
+        standard normals. R >= 2, 1 <= Q <= P - 1. None (the paper's model): no shape variation.
 
     Notes
     -----
@@ -56,6 +64,7 @@ class Groom:
     hair_width: float = DEFAULT_HAIR_WIDTH
     color: np.ndarray | None = None
     head: Head | None = None
+    shape: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -100,6 +109,13 @@ class Groom:
             check_finite("color", c)
             check_min("color", c, 0.0)
             set_(self, "color", readonly(c))
+        if self.shape is not None:
+            m = as_array("shape", self.shape, np.float32, (b, None, None, 3))
+            if m.shape[1] < 2 or not 1 <= m.shape[2] <= p - 1:
+                raise ValidationError(f"shape modes must be (B, R, Q, 3) with R >= 2 and 1 <= Q <= P - 1 = {p - 1}, "
+                                      f"got {m.shape}", attribute="shape")
+            check_finite("shape", m)
+            set_(self, "shape", readonly(m))
         if self.head is not None and not isinstance(self.head, Head):
             raise ValidationError(f"must be a fhm.model.Head, got {type(self.head).__name__}", attribute="head")
         set_(self, "guides", readonly(g))
@@ -137,10 +153,17 @@ class Groom:
 
         Guide points x 3 + branch count + thickness + randomness + scalp direction (3) per
         bundle: 60 + 1 + 1 + 1 + 3 = 66 for a 20-point bundle. Groom-wide constants (seed,
-        hair width) are not counted, as the paper does not count them.
+        hair width) are not counted, as the paper does not count them. Shape modes, when
+        present, add their R x Q x 3 values per bundle.
         """
         return int(self.guides.size + self.branch_count.size + self.thickness.size
-                   + self.randomness.size + self.scalp_direction.size)
+                   + self.randomness.size + self.scalp_direction.size
+                   + (0 if self.shape is None else self.shape.size))
+
+    @property
+    def shape_rank(self) -> int:
+        """R, the number of shape modes per bundle (0 without them)."""
+        return 0 if self.shape is None else int(self.shape.shape[1])
 
     def with_(self, **changes) -> Groom:
         """A validated copy with some fields replaced (``groom.with_(randomness=r)``)."""
@@ -148,4 +171,5 @@ class Groom:
 
     def __repr__(self) -> str:
         return (f"Groom(bundles={self.n_bundles}, points_per_guide={self.points_per_guide}, "
-                f"hairs={self.total_hairs}, seed={self.seed}, head={'yes' if self.head else 'no'})")
+                f"hairs={self.total_hairs}, seed={self.seed}, head={'yes' if self.head else 'no'}"
+                + (f", shape_modes={self.shape_rank}x{self.shape.shape[2]}" if self.shape is not None else "") + ")")
