@@ -128,16 +128,32 @@ def test_translation_moves_every_distance_by_its_length():
         assert got[f"relative_{key}"] == pytest.approx(0.625 / length, rel=1e-9), key
 
 
-def test_subsampled_matching_is_capped_and_deterministic():
+def test_blocked_matching_above_the_cap_is_an_upper_bound_and_deterministic():
+    """Above match_cap the matching runs within root blocks: every strand matched once, a distance at
+    least the optimal one (it is one feasible matching) and equal to the brute-force oracle of its blocks."""
+    from scipy.optimize import linear_sum_assignment
+
+    from fhm.compare.metrics import _blocks
+
     rng = np.random.default_rng(12)
     h, t = Strands(random_strands(rng, 60, 8)), Strands(random_strands(rng, 60, 8))
+    exact = strand_distances(h, t, match_cap=60)
     a = strand_distances(h, t, match_cap=20, seed=3)
-    b = strand_distances(h, t, match_cap=20, seed=3)
-    c = strand_distances(h, t, match_cap=20, seed=4)
-    assert a["emd_strands"] == 20
-    assert a == b
-    assert c["emd"] != a["emd"]
-    assert {k: a[k] for k in KEYS} == {k: c[k] for k in KEYS}  # the nearest distances use every strand
+    assert a == strand_distances(h, t, match_cap=20, seed=3)
+    assert exact["emd_blocks"] == 1 and a["emd_blocks"] == 4 and a["emd_strands"] == 60
+    assert a["emd"] >= exact["emd"] - 1e-12
+    assert {k: a[k] for k in KEYS} == {k: exact[k] for k in KEYS}  # the nearest distances use every strand
+    hp, tp = h.points.astype(np.float64), t.points.astype(np.float64)
+    total, seen_a, seen_b = 0.0, [], []
+    for ia, ib in _blocks(hp[:, 0], tp[:, 0], np.arange(60), np.arange(60), 20):
+        assert len(ia) == len(ib) <= 20
+        cost = np.abs(hp[ia][:, None] - tp[ib][None]).__pow__(2).sum(-1).__pow__(0.5).mean(-1)
+        r, c = linear_sum_assignment(cost)
+        total += cost[r, c].sum()
+        seen_a += list(ia)
+        seen_b += list(ib)
+    assert sorted(seen_a) == sorted(seen_b) == list(range(60))
+    assert a["emd"] == pytest.approx(total / 60, rel=1e-12)
 
 
 def test_strands_of_different_point_counts_are_resampled():

@@ -214,3 +214,23 @@ def test_cli(truth, tmp_path):
         cli.run(ap.parse_args([str(src), "-o", str(out), "--bundles", "0"]))
     with pytest.raises(FhmError):
         cli.run(ap.parse_args([str(out), "-o", str(out), "--bundles", "3"]))  # a groom, not strands
+
+
+def test_kmeans_assigns_through_a_kd_tree_from_many_clusters_on():
+    """From KDTREE_CLUSTERS clusters on, the assignment goes through scipy's k-d tree: the same nearest
+    centre as the numba kernel (random data: no ties), so the same clustering."""
+    from fhm.fit import _kernels
+    from fhm.fit.fitting import KDTREE_CLUSTERS, _tree_assign
+
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(3000, 15))
+    centers = x[rng.choice(3000, KDTREE_CLUSTERS + 44, replace=False)] + rng.normal(0, 0.01, (KDTREE_CLUSTERS + 44, 15))
+    a_lab, a_d = np.empty(3000, np.int64), np.empty(3000)
+    b_lab, b_d = np.empty(3000, np.int64), np.empty(3000)
+    _kernels.assign(x, centers, a_lab, a_d)
+    _tree_assign(x, centers, b_lab, b_d)
+    np.testing.assert_array_equal(a_lab, b_lab)
+    np.testing.assert_allclose(a_d, b_d, rtol=1e-9)
+    labels, _ = fhm.fit.kmeans(x, KDTREE_CLUSTERS + 44, seed=1)
+    assert labels.min() >= 0 and labels.max() < KDTREE_CLUSTERS + 44
+    np.testing.assert_array_equal(labels, fhm.fit.kmeans(x, KDTREE_CLUSTERS + 44, seed=1)[0])

@@ -261,3 +261,25 @@ def test_shape_modes_bring_real_hair_closer_than_the_paper_bundles():
     d_plain = strand_distances(plain, hair, match_cap=600)
     d_shape = strand_distances(shaped, hair, match_cap=600)
     assert d_shape["relative_emd"] < d_plain["relative_emd"], (d_shape, d_plain)
+
+
+# -- export ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("target", ["generic", "blender", "houdini", "unreal"])
+def test_export_writes_the_modes_as_per_curve_vectors(tmp_path, target):
+    from pxr import Usd, UsdGeom
+
+    import usd_exporters
+    from usd_exporters.targets import get_target, shape_primvar
+
+    g = _groom(branches=5)
+    path = tmp_path / f"{target}.usda"
+    usd_exporters.export(g, path, target=target)
+    assert not [f for f in usd_exporters.check(path) if f.severity == "error"]
+    stage = Usd.Stage.Open(str(path))
+    api = UsdGeom.PrimvarsAPI(stage.GetPrimAtPath("/Groom/Guides"))
+    scale = 1.0 / get_target(target).meters_per_unit
+    for r in range(3):
+        for q in range(4):
+            pv = api.GetPrimvar(shape_primvar(r, q))
+            assert pv.GetInterpolation() == "uniform" and str(pv.GetTypeName()) == "float3[]"
+            np.testing.assert_allclose(np.array(pv.Get()), g.shape[:, r, q] * scale, rtol=1e-6)

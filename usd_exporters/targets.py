@@ -132,6 +132,11 @@ BUNDLE_ATTRIBUTES: tuple[tuple[str, Primvar], ...] = tuple(
 """(Groom field, primvar) of the four bundle attributes and the seed, on the guides prim: the
 native schema's names and types, so the guides prim alone holds the whole fractional groom."""
 
+def shape_primvar(mode: int, knot: int) -> str:
+    """Pipeline name of a fractional-shape mode's knot: ``fhm:shape<mode>k<knot>`` (uniform float3[])."""
+    return f"fhm:shape{int(mode)}k{int(knot)}"
+
+
 GROOM_GUIDE = Primvar("groom_guide", (_T.IntArray,), (_U,), target="unreal")
 GROOM_GROUP_ID = Primvar("groom_group_id", (_T.IntArray,), (_U,), target="unreal")
 GROOM_ID = Primvar("groom_id", (_T.IntArray,), (_U,), target="unreal")

@@ -12,7 +12,8 @@ Layout (every target)::
         def BasisCurves "Guides"      one guide per bundle (copies of Hair's guide curves)
             rel fhm:guidesOf = </Groom/Hair>   (fhm.io.load skips the copies)
             uniform primvars fhm:branchCount, fhm:thickness, fhm:randomness, fhm:scalpDirection,
-            fhm:seed (constant; blender: uniform int[]), fhm:bundleId, displayColor
+            fhm:seed (constant; blender: uniform int[]), fhm:bundleId, displayColor; a fractional-shape
+            groom also float3[] fhm:shape<r>k<q> per mode r and knot q (target units)
             houdini: point3f[] primvars:rest (vertex); generic: purpose = "guide"
         def Mesh "Head"               the head (Houdini's skin), unless head=False
     unreal, on both curves prims: uniform int[] groom_guide, groom_group_id, groom_id,
@@ -294,6 +295,7 @@ def write_stage(obj, target: str = "generic", *, space: str = "object", camera=N
                         spec = T.Primvar(spec.name, (Sdf.ValueTypeNames.IntArray,), (UsdGeom.Tokens.uniform,))
                         values = [np.full(g, v, np.int32) for v in values]
                 _primvar(guides, spec, values, times)
+            _shape_primvars(guides, frames, tgt, times)
         if tgt.rest:
             _primvar(guides, T.REST, [gp[0]], None)
         if tgt.unreal_primvars:
@@ -303,6 +305,21 @@ def write_stage(obj, target: str = "generic", *, space: str = "object", camera=N
     if head and group_head is not None:
         _write_head(stage, group_head, tgt)
     return stage
+
+
+def _shape_primvars(guides: UsdGeom.BasisCurves, frames: list, tgt: T.Target, times) -> None:
+    """The fractional-shape modes (``Groom.shape``), one uniform float3[] per mode and knot
+    (``fhm:shape<r>k<q>``: every DCC reads a per-curve vector; the native file's single elementSize
+    primvar is not one Blender or Houdini imports), lengths in the target's units; components along
+    the guide's tangent and across it, in fhm's frame (:mod:`fhm.generate.shape`)."""
+    shape = frames[0].groom.shape
+    if shape is None:
+        return
+    for r in range(shape.shape[1]):
+        for q in range(shape.shape[2]):
+            spec = T.Primvar(T.shape_primvar(r, q), (Sdf.ValueTypeNames.Float3Array,), (UsdGeom.Tokens.uniform,),
+                             prims=(T.GUIDES,))
+            _primvar(guides, spec, [to_target_lengths(f.groom.shape[:, r, q], tgt) for f in frames], times)
 
 
 def _unreal(curves, *, guide, ids, clump, uv) -> None:

@@ -9,7 +9,9 @@ Strand distances
     targets grouped by k-means with about sqrt(N) groups). ``emd`` is the optimal one-to-one
     matching distance (the earth mover's distance between equal-size sets with unit masses): the
     mean ``d`` over an optimal assignment (``scipy.optimize.linear_sum_assignment``) of the two
-    sets, or of equal-size random subsets of them (:func:`strand_distances` documents the draw).
+    sets (the larger cut to the smaller's size by a random subset); above ``match_cap`` strands the
+    matching is made within equal-size blocks of a recursive median split of the roots, "blocked by
+    region", which bounds the optimal distance from above (:func:`strand_distances`).
     Every distance is also given relative to the mean truth strand length.
 Image metrics
     Both sets are rendered (paper shading, anti-aliased, the truth's head as the occluder of
@@ -86,13 +88,17 @@ def _mean_length(strands: Strands) -> float:
     return float(seg.sum() / strands.n_strands)
 
 
+GROUP_ITERATIONS = 5
+"""Lloyd iterations of the search's grouping: tighter groups only prune better (the search is exact anyway)."""
+
+
 def _groups(targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Labels (N,) in [0, C) and a central member (C, P, 3) of about sqrt(N) k-means groups of ``targets``."""
     from ..fit import features, kmeans
 
     n = len(targets)
     k = max(1, min(n, int(round(np.sqrt(n)))))
-    raw, _ = kmeans(features(targets), k, seed=0)
+    raw, _ = kmeans(features(targets), k, seed=0, iterations=GROUP_ITERATIONS)
     _, labels = np.unique(raw, return_inverse=True)  # empty clusters dropped, labels contiguous
     labels = labels.astype(np.int64).ravel()
     c = int(labels.max()) + 1
@@ -129,19 +135,41 @@ def _cost(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _emd(a: np.ndarray, b: np.ndarray, match_cap: int, seed: int) -> tuple[float, int]:
-    """Optimal one-to-one matching distance of (equal-size random subsets of) ``a`` and ``b``."""
+def _blocks(ra: np.ndarray, rb: np.ndarray, ia: np.ndarray, ib: np.ndarray, cap: int):
+    """Equal-size index blocks of at most ``cap``: a recursive median split of both sets' roots along the
+    axis where the union spreads most (each side keeps half of each set)."""
+    if len(ia) <= cap:
+        yield ia, ib
+        return
+    both = np.concatenate([ra[ia], rb[ib]])
+    axis = int(np.argmax(both.max(axis=0) - both.min(axis=0)))
+    sa = ia[np.argsort(ra[ia, axis], kind="stable")]
+    sb = ib[np.argsort(rb[ib, axis], kind="stable")]
+    half = len(ia) // 2
+    yield from _blocks(ra, rb, sa[:half], sb[:half], cap)
+    yield from _blocks(ra, rb, sa[half:], sb[half:], cap)
+
+
+def _emd(a: np.ndarray, b: np.ndarray, match_cap: int, seed: int) -> tuple[float, int, int]:
+    """Optimal one-to-one matching distance of ``a`` and ``b`` (the larger first cut to the smaller's size
+    by a seeded random subset); above ``match_cap`` strands, matched within root blocks (module notes).
+    Returns (distance, strands matched, blocks)."""
     from scipy.optimize import linear_sum_assignment
 
-    m = min(len(a), len(b), match_cap)
+    m = min(len(a), len(b))
     rng = np.random.default_rng(seed)
     picked = []
     for x in (a, b):
         idx = np.sort(rng.choice(len(x), m, replace=False)) if len(x) > m else np.arange(len(x))
         picked.append(x[idx])
-    cost = _cost(*picked)
-    rows, cols = linear_sum_assignment(cost)
-    return float(cost[rows, cols].mean()), m
+    a, b = picked
+    total, blocks = 0.0, 0
+    for ia, ib in _blocks(a[:, 0], b[:, 0], np.arange(m), np.arange(m), match_cap):
+        cost = _cost(a[ia], b[ib])
+        rows, cols = linear_sum_assignment(cost)
+        total += float(cost[rows, cols].sum())
+        blocks += 1
+    return total / m, m, blocks
 
 
 def strand_distances(hair: Strands, truth: Strands, *, points: int | None = None, match_cap: int = 2000,
@@ -158,12 +186,15 @@ def strand_distances(hair: Strands, truth: Strands, *, points: int | None = None
         Points both sets are resampled to (>= 2); default the most common point count of ``truth``
         (``fhm.fit.default_points``).
     match_cap : int
-        Most strands matched by ``emd`` (>= 1): the assignment costs O(n^3) time and n^2 memory.
+        Most strands one assignment matches (>= 1; it costs O(n^3) time and n^2 memory). Larger sets
+        are matched within blocks: a recursive median split of both sets' roots, along the axis
+        where they spread most, into equal halves of each set until a block holds at most
+        ``match_cap`` of each; the blocks' optimal matchings together are one matching of the
+        whole sets, so ``emd`` is then an upper bound of the optimal one (exact below the cap).
     seed : int
-        Seed of the subsets matched by ``emd``: when the sets differ in size or exceed
-        ``match_cap``, m = min(len(hair), len(truth), match_cap) strands of each set larger than m
-        are drawn without replacement by ``numpy.random.default_rng(seed).choice`` (hair first,
-        then truth); a set of exactly m strands is used whole.
+        Seed of the subset matched by ``emd`` when the sets differ in size: m = min(len(hair),
+        len(truth)) strands of the larger set are drawn without replacement by
+        ``numpy.random.default_rng(seed).choice`` (hair first, then truth); a set of m is used whole.
 
     Returns
     -------
@@ -172,8 +203,8 @@ def strand_distances(hair: Strands, truth: Strands, *, points: int | None = None
         ``forward_mean``, ``forward_p95`` (truth strand -> nearest hair strand);
         ``backward_mean``, ``backward_p95`` (hair strand -> nearest truth strand);
         ``mean`` = (forward_mean + backward_mean) / 2, ``p95`` = max(forward_p95, backward_p95);
-        ``emd`` (mean distance of an optimal one-to-one matching) and ``emd_strands`` (how many
-        strands of each set were matched); ``relative_mean``, ``relative_p95``, ``relative_emd``
+        ``emd`` (mean distance of an optimal one-to-one matching), ``emd_strands`` (how many
+        strands of each set were matched) and ``emd_blocks`` (1 below ``match_cap``); ``relative_mean``, ``relative_p95``, ``relative_emd``
         (divided by ``mean_strand_length``; NaN when it is 0); ``points``. Distances in metres.
     """
     from ..fit import default_points
@@ -193,7 +224,7 @@ def strand_distances(hair: Strands, truth: Strands, *, points: int | None = None
            "backward_mean": float(bwd.mean()), "backward_p95": float(np.percentile(bwd, 95))}
     out["mean"] = 0.5 * (out["forward_mean"] + out["backward_mean"])
     out["p95"] = max(out["forward_p95"], out["backward_p95"])
-    out["emd"], out["emd_strands"] = _emd(h, t, match_cap, seed)
+    out["emd"], out["emd_strands"], out["emd_blocks"] = _emd(h, t, match_cap, seed)
     scale = 1.0 / length if length > 0 else float("nan")
     for key in ("mean", "p95", "emd"):
         out[f"relative_{key}"] = out[key] * scale

@@ -11,8 +11,8 @@ For each input groom and each of ``splits`` random splits (seeded):
    and compare them with the held-out B.
 
 Metrics (:mod:`fhm.compare.metrics`), relative to B's mean strand length: the symmetric
-nearest-strand distance (mean, p95) and the optimal one-to-one matching distance (EMD, on at most
-:data:`MATCH_CAP` strands a side); plus SSIM and masked FLIP of the paper-shading render from the
+nearest-strand distance (mean, p95) and the optimal one-to-one matching distance (EMD; above :data:`MATCH_CAP` strands a
+side, matched within blocks of a median split of the roots: an upper bound of the optimum); plus SSIM and masked FLIP of the paper-shading render from the
 front and side views (``image_size`` 0 skips them). Each row is the mean over the splits, with the
 min and max in ``spread``; ``*_ratio`` fields divide by the floor of the same split first.
 """
@@ -20,19 +20,21 @@ min and max in ``spread``; ``*_ratio`` fields divide by the floor of the same sp
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import ValidationError
 from ..model import Strands
 
-__all__ = ["DEFAULT_BUDGETS", "MATCH_CAP", "METRICS", "split", "subsample", "compare", "table"]
+__all__ = ["DEFAULT_BUDGETS", "MATCH_CAP", "METRICS", "split", "subsample", "compare", "table", "plot"]
 
 DEFAULT_BUDGETS = (5.0, 20.0, 50.0, 200.0)
 """Budget ratios (float32 .usdc bytes / stored bytes) of ``fhm compare`` by default."""
 
-MATCH_CAP = 1000
-"""Strands a side in the matching distance (a seeded subsample above it)."""
+MATCH_CAP = 400
+"""Strands a side of one optimal assignment in the matching distance: larger sets are matched within
+root blocks of at most this many (:func:`fhm.compare.metrics.strand_distances`; exact below it)."""
 
 METRICS = ("relative_mean", "relative_p95", "relative_emd", "ssim", "flip")
 
@@ -168,3 +170,47 @@ def table(doc: dict) -> str:
                      f"{_fmt(r['relative_p95'])} ({r['p95_ratio']:.2f}) | {_fmt(r['relative_emd'])} "
                      f"({r['emd_ratio']:.2f}) | {_fmt(r['ssim'])} | {_fmt(r['flip'])} |")
     return "\n".join(lines)
+
+
+COLORS = {"strands": "black", "quantized": "tab:orange", "interpolated": "tab:green", "fractional": "tab:blue",
+          "fractional-shape": "tab:red"}
+
+
+def plot(docs: list[dict], path, *, target_ratio: float = 35.0) -> None:
+    """The rate-distortion frontier of each input: distance over its floor (nearest-strand mean on top,
+    matching distance below) against the bytes ratio, one line per representation; saved to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(docs)
+    fig, axes = plt.subplots(2, n, figsize=(3.2 * n + 0.6, 6.0), squeeze=False, constrained_layout=True)
+    for j, doc in enumerate(docs):
+        for i, (key, label) in enumerate((("mean_ratio", "nearest-strand mean / floor"),
+                                          ("emd_ratio", "matching distance (EMD) / floor"))):
+            ax = axes[i, j]
+            for rep, color in COLORS.items():
+                rows = sorted((r for r in doc["rows"] if r["representation"] == rep), key=lambda r: r["bytes_ratio"])
+                if not rows:
+                    continue
+                x = [r["bytes_ratio"] for r in rows]
+                y = [r[key] for r in rows]
+                ax.plot(x, y, "o-" if len(rows) > 1 else "s", color=color, label=rep, ms=4)
+            ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+            ax.axhline(1.15, color="grey", lw=0.6, ls=":")
+            ax.axvline(target_ratio, color="grey", lw=0.6, ls=":")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.grid(True, which="both", alpha=0.25)
+            if i == 0:
+                ax.set_title(f"{Path(doc['input']).stem} ({doc['strands']:,})", fontsize="medium")
+            if i == 1:
+                ax.set_xlabel("bytes ratio (float32 .usdc / stored)")
+            if j == 0:
+                ax.set_ylabel(label)
+    axes[0, 0].legend(fontsize="x-small", loc="upper left")
+    fig.suptitle("Which representation reproduces held-out real hair best at equal bytes (1 = the floor: half "
+                 f"against half; dotted: 1.15x and {target_ratio:g}x)", fontsize="medium")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

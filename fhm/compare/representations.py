@@ -94,6 +94,39 @@ def strands(hair: Strands) -> dict:
             "bytes": file_bytes(hair), "hair": hair}
 
 
+def _stand_in(hair: Strands, k: int, points: int) -> np.ndarray:
+    """(k, points, 3) float32: k of the strands, spread over the input, resampled (real-looking values for sizing)."""
+    from ..fit import resample
+
+    idx = np.unique(np.linspace(0, hair.n_strands - 1, k).round().astype(np.int64))
+    idx = np.resize(idx, k)  # k > distinct strands only when k > N, which callers avoid
+    sub = Strands(hair.points[idx]) if _uniform(hair) else _pick(hair, idx)
+    return resample(sub, points).astype(np.float32)
+
+
+def _uniform(hair: Strands) -> bool:
+    return bool((hair.counts == hair.counts[0]).all())
+
+
+def _pick(hair: Strands, idx: np.ndarray) -> Strands:
+    off = hair.offsets
+    return Strands(np.concatenate([hair.flat_points[off[i]:off[i + 1]] for i in idx]), hair.counts[idx])
+
+
+def _fitted_within(make: Callable[[int], dict], size_of: Callable[[int], int], target: float, n: int) -> dict:
+    """``make(k)`` for the largest k whose size fits ``target``: k is found on ``size_of`` (the bytes of a
+    stand-in of k bundles or guides, cheap: no fitting), then the real encoding is made once, and again
+    with fewer when the real bytes (other integer values) come out over the target."""
+    sized = largest_fitting(lambda k: {"bytes": size_of(k), "k": k}, target, n)
+    k = sized["k"]
+    doc = make(k)
+    per = max(size_of(max(k, 2)) - size_of(1), 1) / max(max(k, 2) - 1, 1)
+    while doc["bytes"] > target and k > 1:
+        k = max(1, k - max(1, int(np.ceil((doc["bytes"] - target) / per))))
+        doc = make(k)
+    return {**doc, "over_budget": doc["bytes"] > target}
+
+
 def _groom_doc(name: str, hair: Strands, k: int, shape_rank: int, seed: int) -> dict:
     from ..fit import fit
     from ..generate import expand
@@ -104,13 +137,34 @@ def _groom_doc(name: str, hair: Strands, k: int, shape_rank: int, seed: int) -> 
             "hair": expand(groom, space="object")}
 
 
+def _groom_size(hair: Strands, k: int, shape_rank: int) -> int:
+    """Bytes of a stand-in groom of k bundles like the one :func:`fhm.fit.fit` makes of ``hair``."""
+    from ..fit import default_points
+    from ..generate.shape import default_knots
+
+    p = default_points(hair)
+    guides = _stand_in(hair, k, p)
+    count = np.full(k, max(hair.n_strands // k - 1, 0), np.int32)
+    count[: hair.n_strands - k * (count[0] + 1)] += 1
+    rng = np.random.default_rng(0)
+    shape = (rng.normal(0, 0.01, (k, shape_rank, default_knots(p), 3)).astype(np.float32) if shape_rank
+             else None)
+    seg = guides[:, 1] - guides[:, 0]
+    norm = np.linalg.norm(seg, axis=1, keepdims=True)
+    scalp = np.where(norm > 0, seg / np.where(norm > 0, norm, 1.0), [[0.0, 1.0, 0.0]])
+    groom = Groom(guides, count, rng.uniform(0, 0.01, k), np.zeros(k) if shape_rank else rng.uniform(0, 0.1, k),
+                  scalp, hair_width=float(np.median(hair.widths)), shape=shape)
+    return file_bytes(groom)
+
+
 def _fractional(hair: Strands, target: float, seed: int) -> dict:
-    return largest_fitting(lambda k: _groom_doc("fractional", hair, k, 0, seed), target, hair.n_strands)
+    return _fitted_within(lambda k: _groom_doc("fractional", hair, k, 0, seed),
+                          lambda k: _groom_size(hair, k, 0), target, hair.n_strands)
 
 
 def _fractional_shape(hair: Strands, target: float, seed: int) -> dict:
-    return largest_fitting(lambda k: _groom_doc("fractional-shape", hair, k, SHAPE_RANK, seed), target,
-                           hair.n_strands)
+    return _fitted_within(lambda k: _groom_doc("fractional-shape", hair, k, SHAPE_RANK, seed),
+                          lambda k: _groom_size(hair, k, SHAPE_RANK), target, hair.n_strands)
 
 
 def _quantized(hair: Strands, target: float, seed: int) -> dict:
@@ -120,9 +174,15 @@ def _quantized(hair: Strands, target: float, seed: int) -> dict:
 
 
 def _interpolated(hair: Strands, target: float, seed: int) -> dict:
-    from .interpolated import for_budget as i
+    from ..fit import default_points
+    from .interpolated import interpolated, storage_bytes
 
-    return i(hair, int(target), seed=seed)
+    p = default_points(hair)
+
+    def size_of(k: int) -> int:
+        return storage_bytes({"guides": _stand_in(hair, k, p), "widths": np.full(k, np.median(hair.widths))})
+
+    return _fitted_within(lambda k: interpolated(hair, k, seed=seed), size_of, target, hair.n_strands)
 
 
 REPRESENTATIONS: dict[str, Callable[[Strands, float, int], dict]] = {

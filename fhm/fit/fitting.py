@@ -60,6 +60,10 @@ SHAPE_SAMPLES = 4
 ITERATIONS = 30
 """Maximum Lloyd iterations."""
 
+KDTREE_CLUSTERS = 256
+"""From this many clusters on, :func:`kmeans` assigns each strand through a k-d tree of the centres
+(scipy's cKDTree, exact: O(N log K) instead of the kernel's O(N K) per iteration)."""
+
 PLANE_RATIO = 0.25
 """A bundle's roots span a plane when their least variance is below this fraction of the middle one."""
 
@@ -119,6 +123,16 @@ def features(points: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([ROOT_WEIGHT * root, shape.reshape(len(points), -1)], axis=1))
 
 
+def _tree_assign(x: np.ndarray, centers: np.ndarray, labels: np.ndarray, dist2: np.ndarray) -> None:
+    """:func:`fhm.fit._kernels.assign` through a k-d tree of the centres (the same nearest centre but
+    where two are equally near to the last bit)."""
+    from scipy.spatial import cKDTree
+
+    d, i = cKDTree(centers).query(x, k=1)
+    labels[:] = i
+    dist2[:] = d * d
+
+
 def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS) -> tuple[np.ndarray, int]:
     """Lloyd's k-means with k-means++ seeding: (labels (N,) int64 in [0, k), iterations run).
 
@@ -132,7 +146,8 @@ def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS
     _kernels.kmeanspp(x, rng.random(k), centers)
     labels = np.empty(n, np.int64)
     dist2 = np.empty(n, np.float64)
-    _kernels.assign(x, centers, labels, dist2)
+    assign = _kernels.assign if k < KDTREE_CLUSTERS else _tree_assign
+    assign(x, centers, labels, dist2)
     it = 0
     for it in range(1, iterations + 1):  # noqa: B007 - the count is returned
         counts = np.bincount(labels, minlength=k).astype(np.float64)
@@ -142,7 +157,7 @@ def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS
         full = counts > 0
         centers[full] = sums[full] / counts[full, None]
         new = np.empty_like(labels)
-        _kernels.assign(x, centers, new, dist2)
+        assign(x, centers, new, dist2)
         changed = not np.array_equal(new, labels)
         labels = new
         if not changed:
@@ -262,10 +277,10 @@ def fit_details(strands: Strands, bundles: int, *, seed: int = 0, points: int | 
     shape = None
     rank = _check_int("shape_rank", shape_rank, 0)
     if rank:  # fractional-shape: the members' deviations along their length replace the rigid rotation
-        from ..generate.shape import KNOTS, fit_modes
+        from ..generate.shape import default_knots, fit_modes
 
         shape = fit_modes(pts, labels, guide_index, scalp, thickness, rank,
-                          min(KNOTS, p - 1) if shape_knots is None else _check_int("shape_knots", shape_knots, 1))
+                          default_knots(p) if shape_knots is None else _check_int("shape_knots", shape_knots, 1))
         randomness = np.zeros(b)
     width = float(np.median(strands.widths))
     groom = Groom(guides=guides.astype(np.float32), branch_count=(m - 1).astype(np.int32),
@@ -294,7 +309,7 @@ def fit(strands: Strands, bundles: int, *, seed: int = 0, points: int | None = N
     shape_rank : int
         R >= 1 fits the ``fractional-shape`` extension: R shape modes per bundle
         (:func:`fhm.generate.shape.fit_modes`, ``Groom.shape``) of ``shape_knots`` knots (default
-        :data:`fhm.generate.shape.KNOTS`, at most P - 1); randomness is then 0 (the modes hold the
+        :func:`fhm.generate.shape.default_knots`: 4 for 13 or more points, 1 for 4, at most P - 1); randomness is then 0 (the modes hold the
         members' whole deviation from the guide). 0 (default): the paper's four attributes only.
 
     Returns

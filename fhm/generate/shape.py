@@ -36,10 +36,20 @@ import numpy as np
 from ..errors import ValidationError
 from ..model import Groom
 
-__all__ = ["KNOTS", "COUPLED", "frames", "root_coordinates", "knot_weights", "mode_curves", "coefficients", "deviations", "fit_modes"]
+__all__ = ["KNOTS", "COUPLED", "default_knots", "frames", "root_coordinates", "knot_weights", "mode_curves", "coefficients", "deviations", "fit_modes"]
 
 KNOTS = 4
 """Default knots per mode (arc-length fractions 1/4, 1/2, 3/4, 1)."""
+
+def default_knots(points: int) -> int:
+    """Knots per mode for guides of ``points`` points: one per three segments, 1 to :data:`KNOTS`
+    (a 4-point guide gets 1: more would cost more values than the guide itself).
+
+    >>> [default_knots(p) for p in (2, 4, 10, 16, 32)]
+    [1, 1, 3, 4, 4]
+    """
+    return max(1, min(KNOTS, (points - 1) // 3))
+
 
 COUPLED = 2
 """The first two modes are *coupled* to the root offset: their coefficients are the branch's root
