@@ -59,10 +59,13 @@ def _cmd_groom(args) -> int:
     if args.preset == "paper":
         if args.variant is not None:
             raise FhmError("--variant applies to --preset fig1 only")
-        groom = fhm.generate.paper(seed=args.seed, randomness_scale=args.randomness_scale)
+        sizes = {k: v for k, v in (("bundles", args.bundles), ("hairs", args.hairs)) if v is not None}
+        groom = fhm.generate.paper(seed=args.seed, randomness_scale=args.randomness_scale, **sizes)
     else:
         if args.randomness_scale != 1.0:
             raise FhmError("--randomness-scale applies to --preset paper only")
+        if args.bundles is not None or args.hairs is not None:
+            raise FhmError("--bundles and --hairs apply to --preset paper only")
         groom = fhm.generate.fig1(args.variant or "f", seed=args.seed)
     fhm.io.save(groom, args.output)
     _say(args, f"wrote {args.output}: {_n(groom.n_bundles, 'bundle')}, {_n(groom.total_hairs, 'hair')}, "
@@ -530,6 +533,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="random seed of the groom and its branches (default 0)")
     sp.add_argument("--randomness-scale", type=float, default=1.0,
                     help="scale the bundles' randomness (paper preset; Fig. 6 uses a large value)")
+    sp.add_argument("--bundles", type=int, metavar="B", help="paper preset: this many bundles (default 1722)")
+    sp.add_argument("--hairs", type=int, metavar="N", help="paper preset: this many hairs in all (default 76,619)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usda, .usdc or .usd")
 
     sp = cmd("expand", "expand a groom into the per-strand baseline (every hair explicit)", _cmd_expand)

@@ -91,3 +91,28 @@ def test_fitting_section_reports_the_paper_ratio_on_real_hair(report):
     for g in doc["grooms"]:
         assert sum(c["paper_ratio"] for c in g["cases"]) == 1
     assert "At the paper's ratio" in text and read_image(out / "fit_rate_distortion.png").ndim == 3
+
+
+@pytest.mark.slow
+def test_comparison_section_reports_the_study_with_its_command(report):
+    """The comparison study's section: its JSON is `fhm compare --json`'s document, the baseline row of
+    every input is the floor, every winner named in the prose is read from the rows, and the printed
+    command names every input of the JSON."""
+    out, text = report
+    assert "## The comparison study" in text and "![rate-distortion against the floor](compare.png)" in text
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["command"] == "compare" and doc["splits"] == 1
+    assert (out / "compare.png").stat().st_size > 10_000
+    for entry in doc["inputs"]:
+        base = next(r for r in entry["rows"] if r["representation"] == "strands")
+        assert base["emd_ratio"] == pytest.approx(1.0) and base["mean_ratio"] == pytest.approx(1.0)
+        assert entry["input"] in text
+    command = next(line for line in text.splitlines() if line.startswith("`fhm groom --preset paper --bundles"))
+    assert "fhm compare " + " ".join(e["input"] for e in doc["inputs"]) in command
+    # the winner counts add up to the pairs the prose names
+    m = re.search(r"Over the (\d+) \(groom, budget\) pairs", text)
+    counts = re.findall(r"`(?:quantized|interpolated|fractional|fractional-shape)` (never|once|twice|\d+ times)",
+                        text.split("Over the", 1)[1].split(".", 1)[0] + ".")
+    words = {"never": 0, "once": 1, "twice": 2}
+    total = sum(words[c] if c in words else int(c.split()[0]) for c in counts)
+    assert m and total == int(m.group(1))

@@ -5,7 +5,7 @@
 (:func:`fhm.compare.protocol.compare`) on each input and prints one table per input; ``--json``
 writes::
 
-    {"command": "compare", "budgets": [...], "splits": N, "seed": S, "image_size": N,
+    {"command": "compare", "budgets": [...], "splits": N, "seed": S, "image_size": N, "representations": null,
      "inputs": [{"input", "strands", "splits",
                  "floor": {"relative_mean", "relative_p95", "relative_emd", "ssim", "flip", "spread"},
                  "rows": [{"representation", "budget_ratio", "values", "bytes", "bytes_ratio",
@@ -49,11 +49,8 @@ def run(args) -> int:
     """Run ``fhm compare``; raises :class:`fhm.errors.FhmError` on bad input (checked before any work)."""
     import math
 
-    from .. import io
-    from .._files import atomic_path
     from ..fit.cli import _check_output
-    from ..model import Strands
-    from .protocol import DEFAULT_BUDGETS, compare, table
+    from .protocol import DEFAULT_BUDGETS, table
 
     budgets = args.budget or list(DEFAULT_BUDGETS)
     for b in budgets:
@@ -67,36 +64,62 @@ def run(args) -> int:
         raise FhmError(f"--seed must be >= 0, got {args.seed}")
     if args.json is not None:
         _check_output(args.json, "--json")
-    hairs = []
     for path in args.inputs:
-        obj = io.load(path)
-        if not isinstance(obj, Strands):
-            raise FhmError(f"holds a {type(obj).__name__}, not explicit hair; compare needs strands "
-                           "(fhm expand or fhm import makes them)", file=path)
-        if obj.n_strands < 4:
-            raise FhmError(f"has {obj.n_strands} strands; the study splits the hair in halves and needs at least 4",
-                           file=path)
-        hairs.append((path, obj))
+        load_hair(path)  # every input is checked before the study starts
     quiet = getattr(args, "quiet", False)
 
     def progress(text: str) -> None:
         if not quiet:
             sys.stderr.write(text + "\n")
 
+    options = dict(budgets=budgets, splits=args.splits, representations=args.representation,
+                   image_size=args.image_size, seed=args.seed)
     docs = []
-    for path, hair in hairs:
-        doc = compare(hair, name=str(path), budgets=budgets, splits=args.splits,
-                      representations=args.representation, image_size=args.image_size, seed=args.seed,
-                      progress=progress)
-        docs.append(doc)
+    for path in args.inputs:
+        docs.append(compare_one(path, options, progress))
         if not quiet:
-            sys.stdout.write(table(doc) + "\n\n")
+            sys.stdout.write(table(docs[-1]) + "\n\n")
     if args.json:
-        out = {"command": "compare", "budgets": budgets, "splits": args.splits, "seed": args.seed,
-               "image_size": args.image_size, "inputs": docs}
-        text = json.dumps(out, indent=2) + "\n"
-        with atomic_path(args.json, FhmError) as tmp:
-            tmp.write_text(text)
+        write_study(document(docs, options), args.json)
         if not quiet:
             sys.stdout.write(f"wrote {args.json}\n")
     return 0
+
+
+def load_hair(path: str):
+    """The Strands of ``path``, or an FhmError naming it (a groom, or fewer than 4 strands)."""
+    from .. import io
+    from ..model import Strands
+
+    obj = io.load(path)
+    if not isinstance(obj, Strands):
+        raise FhmError(f"holds a {type(obj).__name__}, not explicit hair; compare needs strands "
+                       "(fhm expand or fhm import makes them)", file=path)
+    if obj.n_strands < 4:
+        raise FhmError(f"has {obj.n_strands} strands; the study splits the hair in halves and needs at least 4",
+                       file=path)
+    return obj
+
+
+def compare_one(path: str, options: dict, progress=None) -> dict:
+    """The protocol on one input file (``options``: the keyword arguments of :func:`fhm.compare.compare`);
+    its ``input`` is ``path`` as given. A task of its own when the report runs the study on a cluster."""
+    from .protocol import compare
+
+    return compare(load_hair(path), name=str(path), progress=progress, **options)
+
+
+def document(docs: list[dict], options: dict) -> dict:
+    """The ``--json`` document of a study (module notes)."""
+    return {"command": "compare", "budgets": list(options["budgets"]), "splits": options["splits"],
+            "seed": options["seed"], "image_size": options["image_size"],
+            "representations": options.get("representations"), "inputs": docs}
+
+
+def write_study(doc: dict, path) -> None:
+    """Write a study document as JSON, atomically (an FhmError naming ``path`` on failure)."""
+    from .._files import atomic_path
+
+    text = json.dumps(doc, indent=2) + "\n"
+    with atomic_path(path, FhmError) as tmp:
+        tmp.write_text(text)

@@ -32,6 +32,9 @@ __all__ = ["DEFAULT_BUDGETS", "MATCH_CAP", "METRICS", "split", "subsample", "com
 DEFAULT_BUDGETS = (5.0, 20.0, 50.0, 200.0)
 """Budget ratios (float32 .usdc bytes / stored bytes) of ``fhm compare`` by default."""
 
+DEFAULT_IMAGE_SIZE = 128
+"""Render size of the image metrics (``fhm compare --image-size``)."""
+
 MATCH_CAP = 400
 """Strands a side of one optimal assignment in the matching distance: larger sets are matched within
 root blocks of at most this many (:func:`fhm.compare.metrics.strand_distances`; exact below it)."""
@@ -82,7 +85,7 @@ def _measure(hair: Strands, truth: Strands, image_size: int, seed: int) -> dict:
 
 
 def compare(hair: Strands, *, name: str = "hair", budgets=DEFAULT_BUDGETS, splits: int = 2,
-            representations=None, image_size: int = 128, seed: int = 0,
+            representations=None, image_size: int = DEFAULT_IMAGE_SIZE, seed: int = 0,
             progress: Callable[[str], object] | None = None) -> dict:
     """The protocol (module notes) on one groom: ``{"input", "strands", "splits", "floor", "rows"}``.
 
@@ -183,6 +186,7 @@ def plot(docs: list[dict], path, *, target_ratio: float = 35.0) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     n = len(docs)
     fig, axes = plt.subplots(2, n, figsize=(3.2 * n + 0.6, 6.0), squeeze=False, constrained_layout=True)
@@ -191,7 +195,11 @@ def plot(docs: list[dict], path, *, target_ratio: float = 35.0) -> None:
                                           ("emd_ratio", "matching distance (EMD) / floor"))):
             ax = axes[i, j]
             for rep, color in COLORS.items():
-                rows = sorted((r for r in doc["rows"] if r["representation"] == rep), key=lambda r: r["bytes_ratio"])
+                rows, seen = [], set()
+                for r in sorted((r for r in doc["rows"] if r["representation"] == rep), key=lambda r: r["bytes_ratio"]):
+                    if r["bytes"] not in seen:  # an over-budget row repeats the smallest form at every budget
+                        seen.add(r["bytes"])
+                        rows.append(r)
                 if not rows:
                     continue
                 x = [r["bytes_ratio"] for r in rows]
@@ -202,6 +210,9 @@ def plot(docs: list[dict], path, *, target_ratio: float = 35.0) -> None:
             ax.axvline(target_ratio, color="grey", lw=0.6, ls=":")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
             ax.grid(True, which="both", alpha=0.25)
             if i == 0:
                 ax.set_title(f"{Path(doc['input']).stem} ({doc['strands']:,})", fontsize="medium")

@@ -18,6 +18,7 @@ PAPER.md does, bytes of the stored form) and the hair it gives back.
     The same bundles with :data:`SHAPE_RANK` shape modes per bundle (``Groom.shape``,
     :mod:`fhm.generate.shape`): the fractional model extended, still no per-branch storage.
 
+Bytes never include a head mesh (the hair's, not the scene's, is what is compared).
 Budgets: each representation's one size parameter (strands kept, guides, bundles) is the largest
 whose real stored size fits the budget (:func:`largest_fitting`).
 """
@@ -40,9 +41,13 @@ SHAPE_RANK = 3
 
 
 def file_bytes(obj: Groom | Strands) -> int:
-    """Bytes of ``obj`` written as an fhm .usdc file."""
+    """Bytes of ``obj`` written as an fhm .usdc file, without its head: the head mesh is the scene's, shared
+    by every representation of the hair (fits still use it for the scalp direction), and it would
+    outweigh a small groom."""
     from .. import io
 
+    if obj.head is not None:
+        obj = obj.with_(head=None)
     with tempfile.TemporaryDirectory(prefix="fhm-compare-") as tmp:
         path = os.path.join(tmp, "stored.usdc")
         io.save(obj, path)

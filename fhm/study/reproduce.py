@@ -190,8 +190,172 @@ def _fitting(out: Path, quick: bool) -> str:
     ])
 
 
+COMPARE_GROOMS = ("ponytail_tail", "ponytail_back", "ponytail_front_top", "ponytail_side", "TestHair1", "bear")
+"""The real grooms of the comparison study (tests/data/tressfx/NAME.tfx)."""
+
+SYNTHETIC = ("paper6000", 300, 6000)
+"""fhm's own hair in the study (the truth known: it is a fractional groom): name, bundles, hairs of
+``fhm groom --preset paper``, expanded in object space."""
+
+QUICK_COMPARE = {"grooms": COMPARE_GROOMS[:2], "synthetic": ("paper1200", 60, 1200), "budgets": [5.0, 50.0],
+                 "splits": 1, "image_size": 48}
+"""``fhm reproduce --quick``: two small grooms, a small synthetic one, two budgets, one split."""
+
+
+def _compare_task(path: str, options: dict) -> dict:
+    """The comparison protocol on one hair file (a task of its own on a cluster)."""
+    from ..compare.cli import compare_one
+
+    return compare_one(path, options)
+
+
+def _times(n: int) -> str:
+    return {0: "never", 1: "once", 2: "twice"}.get(n, f"{n} times")
+
+
+def _winner(rows: list[dict], key: str) -> dict:
+    return min(rows, key=lambda r: r[key])
+
+
+def _comparison(out: Path, quick: bool) -> str:
+    import os
+    import time
+
+    from .. import farm, io
+    from ..compare import protocol
+    from ..compare.cli import document, write_study
+    from ..generate import expand, paper
+
+    data = Path(__file__).resolve().parents[2] / "tests" / "data" / "tressfx"
+    names = QUICK_COMPARE["grooms"] if quick else COMPARE_GROOMS
+    found = [n for n in names if (data / f"{n}.tfx").exists()]
+    if not found:
+        return "## The comparison study\n\nSkipped: the TressFX grooms of tests/data are not present."
+    here = Path.cwd()
+
+    def shown(p: Path) -> str:  # the path as the printed command names it (relative to where fhm runs)
+        return os.path.relpath(p, here) if p.is_absolute() else str(p)
+
+    syn_name, syn_bundles, syn_hairs = QUICK_COMPARE["synthetic"] if quick else SYNTHETIC
+    groom_path, syn = out / f"{syn_name}-groom.usdc", out / f"{syn_name}.usdc"
+    io.save(paper(bundles=syn_bundles, hairs=syn_hairs), groom_path)
+    io.save(expand(io.load(groom_path), space="object"), syn)
+    paths = [shown(data / f"{n}.tfx") for n in found] + [shown(syn)]
+    splits, image_size = (QUICK_COMPARE["splits"], QUICK_COMPARE["image_size"]) if quick else \
+        (2, protocol.DEFAULT_IMAGE_SIZE)
+    budgets = QUICK_COMPARE["budgets"] if quick else list(protocol.DEFAULT_BUDGETS)
+    options = dict(budgets=budgets, splits=splits, representations=None, image_size=image_size, seed=0)
+    t0 = time.perf_counter()
+    docs = farm.map_tasks(_compare_task, [(p, options) for p in paths], scheduler=SCHEDULER[0],
+                          workers=None if SCHEDULER[0] else min(len(paths), os.cpu_count() or 1))
+    wall = time.perf_counter() - t0
+    json_path = out / "compare.json"
+    write_study(document(docs, options), json_path)
+    protocol.plot(docs, out / "compare.png")
+    command = (f"fhm groom --preset paper --bundles {syn_bundles} --hairs {syn_hairs} -o {shown(groom_path)} && "
+               f"fhm expand {shown(groom_path)} -o {shown(syn)} && fhm compare {' '.join(paths)} "
+               f"{''.join(f'--budget {b:g} ' for b in budgets) if quick else ''}--splits {splits} "
+               f"--image-size {image_size} --json {shown(json_path)}")
+    return "\n".join(_comparison_text(docs, splits, image_size, wall, command, syn_bundles, syn_hairs))
+
+
+def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float, command: str, syn_bundles: int,
+                     syn_hairs: int) -> list[str]:
+    """The section's prose, every number and every comparison read from ``docs``."""
+    from ..compare.representations import SHAPE_RANK
+
+    reps = ("quantized", "interpolated", "fractional", "fractional-shape")
+    lines = [
+        "## The comparison study: which representation stores real hair best, byte for byte", "",
+        "Each groom is split at random into halves A and B; every representation stores A in at most "
+        "1/R of A's float32 .usdc bytes, gives its hair back, and |B| of those strands are compared with the "
+        "held-out B. The **floor** is A itself against B: two independent halves of the same groom are that "
+        "far apart, so no reconstruction of A can be expected closer. Distances are relative to the mean "
+        "strand length: the symmetric nearest-strand distance (mean, p95) and the optimal one-to-one matching "
+        "distance (EMD; above 400 strands a side it is matched within blocks of a median split of the roots, "
+        "an upper bound of the optimum); SSIM and FLIP (masked to hair pixels) compare paper-shading renders "
+        f"at {image_size} x {image_size} from the front and the side. Every number is the mean over {splits} "
+        "split(s); compare.json holds the min and max of each. Data: [compare.json](compare.json).", "",
+        "Representations: `strands` (fhm's float32 .usdc: the floor by construction), `quantized` (10 bits per "
+        "axis, per-curve offset and scale, delta- and zstd-coded; high ratios keep a random subset of the "
+        "strands), `interpolated` (K guides, children blended from the 3 nearest guides, as DCCs do), "
+        "`fractional` (the paper's bundles, `fhm.fit.fit`) and `fractional-shape` (fhm's extension: the same "
+        f"bundles with {SHAPE_RANK} shape modes each, two of them following the root offset, "
+        "`Groom.shape`).", "",
+        "![rate-distortion against the floor](compare.png)", "",
+    ]
+    # who wins where (by EMD and by the nearest-strand mean), and how the two fractional models compare
+    wins = {r: 0 for r in reps}
+    shape_vs = [0, 0]
+    paper_fits = 0
+    target_rows, met = [], []
+    loses = []
+    cells = 0
+    for d in docs:
+        for ratio in sorted({r["budget_ratio"] for r in d["rows"] if r["representation"] != "strands"}):
+            rows = [r for r in d["rows"] if r["budget_ratio"] == ratio and r["representation"] in reps
+                    and not r["over_budget"]]
+            if not rows:
+                continue
+            cells += 1
+            best = _winner(rows, "emd_ratio")
+            wins[best["representation"]] += 1
+            by = {r["representation"]: r for r in rows}
+            if "fractional" in by and "fractional-shape" in by:
+                shape_vs[0 if by["fractional-shape"]["emd_ratio"] < by["fractional"]["emd_ratio"] else 1] += 1
+            paper_fits += "fractional" in by
+            if "fractional" in by and best["representation"] != "fractional":
+                loses.append(f"{Path(d['input']).stem} at {ratio:g}x ({best['representation']} "
+                             f"{best['emd_ratio']:.2f} against {by['fractional']['emd_ratio']:.2f})")
+            fs = by.get("fractional-shape")
+            if fs is not None and fs["bytes_ratio"] >= 35 and Path(d["input"]).suffix == ".tfx":
+                target_rows.append(fs)
+                if fs["mean_ratio"] <= 1.15 and fs["emd_ratio"] <= 1.15:
+                    met.append(f"{Path(d['input']).stem} at {ratio:g}x")
+    order = sorted(reps, key=lambda r: -wins[r])
+    lines += [
+        "**What the study found** (read from the rows below). Over the "
+        f"{cells} (groom, budget) pairs where at least one representation fits the budget, the lowest "
+        "matching distance belongs to " + ", ".join(f"`{r}` {_times(wins[r])}" for r in order) + ". "
+        f"`fractional-shape` is below `fractional` in {shape_vs[0]} of the {sum(shape_vs)} pairs where both fit"
+        + (", so the extension helps more often than not" if shape_vs[0] > shape_vs[1] else
+           ", so the extension does not help more often than not") + ". "
+        f"The paper's model is not the best in {len(loses)} of the {paper_fits} pairs where it fits"
+        + (": " + "; ".join(loses[:8]) + ("; ..." if len(loses) > 8 else "") if loses else "") + ".", "",
+        "The target of the study (at 35x or more fewer bytes than float32 .usdc, `fractional-shape` within "
+        "1.15x of the floor on both the nearest-strand mean and the matching distance, on every real groom) "
+        + (("is met in " + (f"{len(met)} of {len(target_rows)} such rows ({'; '.join(met)})" if met else
+                             f"none of the {len(target_rows)} such rows")
+            + (": not reached." if len(met) < len(target_rows) else "."))
+           if target_rows else "cannot be judged here: no real groom's `fractional-shape` row reaches 35x within its "
+                               "budget."), "",
+        "Caveats the numbers carry: nearest-strand distances reward a reconstruction that collapses onto "
+        "the dense middle of the hair, so a ratio below 1 is possible and is not better than the floor; "
+        "small grooms cannot reach high ratios at all (a groom .usdc with one bundle is about 1.6 KB), which "
+        "the tables mark as over budget; `quantized` at high ratios gives back fewer strands than |B| and is "
+        "then drawn with replacement.", "",
+        f"The study took {wall:.0f} s of wall time for {len(docs)} inputs on this machine (one task per groom).",
+        "",
+    ]
+    for d in docs:
+        lines += [f"### {Path(d['input']).stem}", "", protocol_table(d), ""]
+    lines += [
+        f"The last input, `{Path(docs[-1]['input']).name}`, is fhm's own hair: the paper preset at "
+        f"{syn_bundles} bundles and {syn_hairs:,} hairs, expanded in object space (a fractional groom itself).",
+        "", "Command (from the repository's root; it writes the synthetic input, then the study):", "",
+        f"`{command}`",
+    ]
+    return lines
+
+
+def protocol_table(doc: dict) -> str:
+    from ..compare.protocol import table
+
+    return table(doc)
+
+
 SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings), ("scale", _scale),
-            ("fitting", _fitting))
+            ("fitting", _fitting), ("comparison", _comparison))
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), scheduler: str | None = None) -> Path:
