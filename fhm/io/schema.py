@@ -96,7 +96,7 @@ STRANDS_PRIMVARS: tuple[PrimvarSpec, ...] = (
 """Primvars of the ``Strands`` prim of a per-strand baseline file (optional on foreign files)."""
 
 SHAPE_MODES = "fhm:shapeModes"
-"""``Groom.shape`` (the fractional-shape extension): uniform float[] of elementSize R x Q x 3, each
+"""``Groom.shape`` (the fractional-shape extension): uniform half[] of elementSize R x Q x 3, each
 bundle's modes in (mode, knot, component) order; optional. Its rank R is :data:`SHAPE_RANK`."""
 SHAPE_RANK = "fhm:shapeRank"
 """Constant int primvar: R, the number of shape modes per bundle (written with :data:`SHAPE_MODES`)."""

@@ -135,8 +135,8 @@ def _write_groom(stage: Usd.Stage, groom: Groom) -> None:
             _set_primvar(api, spec, value)
     if groom.shape is not None:
         r, q = groom.shape.shape[1:3]
-        pv = api.CreatePrimvar(S.SHAPE_MODES, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform, r * q * 3)
-        pv.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(groom.shape.reshape(-1), np.float32)))
+        pv = api.CreatePrimvar(S.SHAPE_MODES, Sdf.ValueTypeNames.HalfArray, UsdGeom.Tokens.uniform, r * q * 3)
+        pv.Set(Vt.HalfArray.FromNumpy(np.ascontiguousarray(groom.shape.reshape(-1), np.float16)))
         api.CreatePrimvar(S.SHAPE_RANK, Sdf.ValueTypeNames.Int, UsdGeom.Tokens.constant).Set(int(r))
 
 
@@ -788,8 +788,9 @@ def _read_shape(c: _Curves, b: int) -> np.ndarray | None:
     if not pv or not pv.HasValue():
         return None
     where = dict(attribute=f"primvars:{S.SHAPE_MODES}", **c.where)
-    if pv.GetTypeName() != Sdf.ValueTypeNames.FloatArray or pv.GetInterpolation() != UsdGeom.Tokens.uniform:
-        raise FileFormatError(f"must be a uniform float[], got {_type_label(pv.GetTypeName())} "
+    if pv.GetTypeName() not in (Sdf.ValueTypeNames.HalfArray, Sdf.ValueTypeNames.FloatArray) \
+            or pv.GetInterpolation() != UsdGeom.Tokens.uniform:
+        raise FileFormatError(f"must be a uniform half[] (or float[]), got {_type_label(pv.GetTypeName())} "
                               f"'{_short(pv.GetInterpolation(), 40)}'", **where)
     rank_pv = c.api.GetPrimvar(S.SHAPE_RANK)
     rank = read_value(rank_pv.GetAttr(), c.time, **c.where) if rank_pv and rank_pv.HasValue() else None

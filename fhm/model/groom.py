@@ -11,6 +11,9 @@ from . import limits
 from ._validate import as_array, check_finite, check_min, check_unit_rows, readonly
 from .head import Head
 
+SHAPE_MAX = 60000.0
+"""Largest shape-mode component (stage units): shape modes are stored as half floats (``half[]``)."""
+
 DEFAULT_HAIR_WIDTH = 80e-6
 """Default hair diameter in metres (human scalp hair is roughly 50-100 micrometres)."""
 
@@ -115,6 +118,10 @@ class Groom:
                 raise ValidationError(f"shape modes must be (B, R, Q, 3) with R >= 2 and 1 <= Q <= P - 1 = {p - 1}, "
                                       f"got {m.shape}", attribute="shape")
             check_finite("shape", m)
+            if np.abs(m).max(initial=0.0) > SHAPE_MAX:
+                raise ValidationError(f"shape modes must be at most {SHAPE_MAX:g} in size (stored as half floats), "
+                                      f"got {float(np.abs(m).max()):g}", attribute="shape")
+            m = m.astype(np.float16).astype(np.float32)  # what the file stores (half[]): round trips exact
             set_(self, "shape", readonly(m))
         if self.head is not None and not isinstance(self.head, Head):
             raise ValidationError(f"must be a fhm.model.Head, got {type(self.head).__name__}", attribute="head")
