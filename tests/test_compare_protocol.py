@@ -149,3 +149,15 @@ def test_fhm_compare_refuses_a_groom(tmp_path, capfd):
     path = fhm.io.save(fhm.generate.fig1("f"), tmp_path / "g.usda")
     assert main(["compare", str(path)]) == 2
     assert "not explicit hair" in capfd.readouterr().err
+
+
+def test_on_a_synthetic_groom_exact_storage_scores_one_and_the_true_model_is_near_the_floor():
+    """fhm's own hair, where the truth is known (a fractional groom expanded): the baseline scores the floor
+    exactly, and the fractional model at a generous budget (5x: about the true bundle count) comes close."""
+    hair = fhm.generate.expand(fhm.generate.paper(bundles=40, hairs=1600), space="object")
+    doc = P.compare(hair, budgets=(5.0,), splits=1, image_size=0, representations=["fractional"])
+    base = next(r for r in doc["rows"] if r["representation"] == "strands")
+    assert base["mean_ratio"] == 1.0 and base["emd_ratio"] == 1.0 and base["p95_ratio"] == 1.0
+    frac = next(r for r in doc["rows"] if r["representation"] == "fractional")
+    assert not frac["over_budget"] and frac["bytes_ratio"] >= 5.0
+    assert frac["mean_ratio"] < 1.3 and frac["emd_ratio"] < 1.3, frac

@@ -189,11 +189,18 @@ def plot(docs: list[dict], path, *, target_ratio: float = 35.0) -> None:
     import matplotlib.ticker
 
     n = len(docs)
-    fig, axes = plt.subplots(2, n, figsize=(3.2 * n + 0.6, 6.0), squeeze=False, constrained_layout=True)
-    for j, doc in enumerate(docs):
+    cols = min(n, 4)
+    blocks = -(-n // cols)
+    fig, axes = plt.subplots(2 * blocks, cols, figsize=(3.4 * cols + 0.6, 2.9 * 2 * blocks), squeeze=False,
+                             constrained_layout=True)
+    for k in range(n, blocks * cols):  # the empty places of the last block
+        axes[2 * (k // cols), k % cols].set_visible(False)
+        axes[2 * (k // cols) + 1, k % cols].set_visible(False)
+    for k, doc in enumerate(docs):
+        j, block = k % cols, k // cols
         for i, (key, label) in enumerate((("mean_ratio", "nearest-strand mean / floor"),
-                                          ("emd_ratio", "matching distance (EMD) / floor"))):
-            ax = axes[i, j]
+                                          ("emd_ratio", "matching distance / floor"))):
+            ax = axes[2 * block + i, j]
             for rep, color in COLORS.items():
                 rows, seen = [], set()
                 for r in sorted((r for r in doc["rows"] if r["representation"] == rep), key=lambda r: r["bytes_ratio"]):
@@ -210,16 +217,17 @@ def plot(docs: list[dict], path, *, target_ratio: float = 35.0) -> None:
             ax.axvline(target_ratio, color="grey", lw=0.6, ls=":")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
             ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-            ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
             ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
             ax.grid(True, which="both", alpha=0.25)
             if i == 0:
                 ax.set_title(f"{Path(doc['input']).stem} ({doc['strands']:,})", fontsize="medium")
             if i == 1:
-                ax.set_xlabel("bytes ratio (float32 .usdc / stored)")
+                ax.set_xlabel("bytes ratio (float32 .usdc / stored)", fontsize="small")
             if j == 0:
-                ax.set_ylabel(label)
+                ax.set_ylabel(label, fontsize="small")
     axes[0, 0].legend(fontsize="x-small", loc="upper left")
     fig.suptitle("Which representation reproduces held-out real hair best at equal bytes (1 = the floor: half "
                  f"against half; dotted: 1.15x and {target_ratio:g}x)", fontsize="medium")

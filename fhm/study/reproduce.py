@@ -209,6 +209,20 @@ def _compare_task(path: str, options: dict) -> dict:
     return compare_one(path, options)
 
 
+def _winner_table(docs: list[dict], reps: tuple) -> list[str]:
+    ratios = sorted({r["budget_ratio"] for d in docs for r in d["rows"] if r["representation"] != "strands"})
+    lines = ["| groom | " + " | ".join(f"{b:g}x" for b in ratios) + " |", "|---|" + "---|" * len(ratios)]
+    for d in docs:
+        cells = []
+        for b in ratios:
+            rows = [r for r in d["rows"] if r["budget_ratio"] == b and r["representation"] in reps
+                    and not r["over_budget"]]
+            best = _winner(rows, "emd_ratio") if rows else None
+            cells.append("-" if best is None else f"{best['representation']} ({best['emd_ratio']:.2f})")
+        lines.append(f"| {Path(d['input']).stem} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _times(n: int) -> str:
     return {0: "never", 1: "once", 2: "twice"}.get(n, f"{n} times")
 
@@ -262,6 +276,8 @@ def _comparison(out: Path, quick: bool) -> str:
 def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float, command: str, syn_bundles: int,
                      syn_hairs: int) -> list[str]:
     """The section's prose, every number and every comparison read from ``docs``."""
+    import os
+
     from ..compare.representations import SHAPE_RANK
 
     reps = ("quantized", "interpolated", "fractional", "fractional-shape")
@@ -306,7 +322,7 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
             paper_fits += "fractional" in by
             if "fractional" in by and best["representation"] != "fractional":
                 loses.append(f"{Path(d['input']).stem} at {ratio:g}x ({best['representation']} "
-                             f"{best['emd_ratio']:.2f} against {by['fractional']['emd_ratio']:.2f})")
+                             f"{best['emd_ratio']:.3f} against {by['fractional']['emd_ratio']:.3f})")
             fs = by.get("fractional-shape")
             if fs is not None and fs["bytes_ratio"] >= 35 and Path(d["input"]).suffix == ".tfx":
                 target_rows.append(fs)
@@ -321,7 +337,7 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
         + (", so the extension helps more often than not" if shape_vs[0] > shape_vs[1] else
            ", so the extension does not help more often than not") + ". "
         f"The paper's model is not the best in {len(loses)} of the {paper_fits} pairs where it fits"
-        + (": " + "; ".join(loses[:8]) + ("; ..." if len(loses) > 8 else "") if loses else "") + ".", "",
+        + (": " + "; ".join(loses) if loses else "") + ".", "",
         "The target of the study (at 35x or more fewer bytes than float32 .usdc, `fractional-shape` within "
         "1.15x of the floor on both the nearest-strand mean and the matching distance, on every real groom) "
         + (("is met in " + (f"{len(met)} of {len(target_rows)} such rows ({'; '.join(met)})" if met else
@@ -334,8 +350,10 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
         "small grooms cannot reach high ratios at all (a groom .usdc with one bundle is about 1.6 KB), which "
         "the tables mark as over budget; `quantized` at high ratios gives back fewer strands than |B| and is "
         "then drawn with replacement.", "",
-        f"The study took {wall:.0f} s of wall time for {len(docs)} inputs on this machine (one task per groom).",
-        "",
+        f"The study took {wall:.0f} s of wall time for {len(docs)} inputs on this machine (one task per groom, "
+        f"{os.cpu_count()} cores): " + ("within" if wall <= 180 else "over") + " the study's target of 3 minutes.",
+        "", "The lowest matching distance (EMD / floor) at each budget; `-` where nothing fits:", "",
+        *_winner_table(docs, reps), "",
     ]
     for d in docs:
         lines += [f"### {Path(d['input']).stem}", "", protocol_table(d), ""]
