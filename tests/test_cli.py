@@ -11,7 +11,7 @@ from fhm.cli import BENCHMARKS, build_parser, main
 
 from grooms import random_groom
 
-COMMANDS = ("groom", "expand", "render", "animate", "inspect", "export", "import", "fit", "bench", "reproduce")
+COMMANDS = ("groom", "expand", "render", "animate", "inspect", "export", "import", "fit", "compare", "bench", "reproduce")
 
 
 def test_all_design_subcommands_are_registered():
