@@ -108,6 +108,9 @@ def _cmd_import(args) -> int:
         options["z_up"] = True
     if args.scale is not None and fmt.accepts("scale"):  # no units in the format: scaled as it is read
         options["scale"] = args.scale
+    if args.samples_per_segment is not None:
+        fmt.check_option("samples_per_segment", flag="--samples-per-segment", file=args.input)
+        options["samples_per_segment"] = args.samples_per_segment
     obj = fmt.read(args.input, **options)
     if args.scale is not None and "scale" not in options:
         if not isinstance(obj, Strands):
@@ -611,6 +614,9 @@ def build_parser() -> argparse.ArgumentParser:
                          f"the others are converted to metres on reading ({known})")
     z_up = "/".join(s for f in formats.formats_with("z_up") for s in f.suffixes)
     sp.add_argument("--z-up", action="store_true", help=f"the {z_up} file is Z-up: turn it to fhm's Y-up")
+    sp.add_argument("--samples-per-segment", type=int, metavar="S",
+                    help="polyline points per segment of cubic USD curves (bezier, bspline, catmullRom; default 8, "
+                         "1-64): they are evaluated by USD's rules, widths and primvars with them")
 
     from .fit.cli import add_arguments as add_fit_arguments
 

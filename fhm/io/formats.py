@@ -47,6 +47,7 @@ MODES = ("read", "write", "stage", "pipeline")
 OPTIONS = {
     "scale": "multiply coordinates and widths by this on reading (for a format that records no units)",
     "z_up": "turn Z-up coordinates into fhm's Y-up on reading (for a format that records no up axis)",
+    "samples_per_segment": "polyline points per segment of a cubic curve (bezier, bspline, catmullRom) on reading",
 }
 """Reader options beyond ``convert_units`` (which every reader takes), by name (:attr:`Format.options`)."""
 
@@ -115,8 +116,10 @@ class Format:
             return
         takers = formats_with(option)
         where = ", ".join(f.listing() for f in takers) if takers else "no"
-        raise FileFormatError(f"{flag or option} applies to {where} files only; the units and axes of {self.label} "
-                              f"files are known ({self.units})", file=None if file is None else str(file))
+        why = (f"; the units and axes of {self.label} files are known ({self.units})" if option in ("scale", "z_up")
+               else f"; {self.label} files hold no cubic curves")
+        raise FileFormatError(f"{flag or option} applies to {where} files only{why}",
+                              file=None if file is None else str(file))
 
     def read(self, path: str | os.PathLike, *, convert_units: bool = True, **options):
         """Read ``path`` with this format's reader (see :func:`fhm.io.load`); ``options`` from :data:`OPTIONS`."""
@@ -136,12 +139,13 @@ class Format:
 # --------------------------------------------------------------------------------------------
 # readers and writers (lazy: each imports its module when called)
 # --------------------------------------------------------------------------------------------
-def _read_usd(path, *, convert_units: bool = True):
+def _read_usd(path, *, convert_units: bool = True, samples_per_segment: int | None = None):
     from ._diagnostics import collected
     from .usd import open_stage, read_stage
 
     with collected(str(path)):
-        return read_stage(open_stage(path), source=str(path), convert_units=convert_units)
+        return read_stage(open_stage(path), source=str(path), convert_units=convert_units,
+                          samples_per_segment=samples_per_segment)
 
 
 def _write_usd(obj, path: Path) -> Path:
@@ -172,7 +176,8 @@ def _read_tfx(path, *, convert_units: bool = True):
 
 USD = Format("usd", "USD", (".usda", ".usdc", ".usd"),
              "Universal Scene Description: fhm's native files (.usda text, .usdc/.usd crate) and any BasisCurves",
-             "metersPerUnit and upAxis of the stage", _read_usd, _write_usd, KINDS, stage=True)
+             "metersPerUnit and upAxis of the stage", _read_usd, _write_usd, KINDS, options=("samples_per_segment",),
+             stage=True)
 CYHAIR = Format("cyhair", "cyHair", (".hair",), "Cem Yuksel's binary hair format",
                 "none recorded: read as they are", _read_cyhair, _write_cyhair, ("Strands",), ("scale", "z_up"))
 TFX = Format("tfx", "TressFX 3/4", (".tfx",), "AMD TressFX guide hair, versions 3 and 4 (read only)",

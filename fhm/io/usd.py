@@ -21,6 +21,7 @@ from ..errors import FhmError, FileFormatError, LimitError, SchemaVersionError, 
 from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands, limits
 from ..model._validate import first_index
 from . import _crate, formats
+from . import curves as _curves
 from . import schema as S
 from ._binary import check_regular
 
@@ -321,7 +322,8 @@ def _check_layer_paths(layer: Sdf.Layer, name: str) -> None:
                               file=name)
 
 
-def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Strands:
+def load(path: str | os.PathLike, *, convert_units: bool = True,
+         samples_per_segment: int | None = None) -> Groom | Strands:
     """Read a Groom or Strands from a USD file (or, by suffix, a .hair or .tfx hair file).
 
     The format comes from the suffix (:data:`fhm.io.formats.FORMATS`); an unknown one is a
@@ -333,8 +335,11 @@ def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Stra
     imported as Strands: every linear BasisCurves prim on the stage, world transforms applied,
     and - when ``convert_units`` - converted to fhm's metres and Y-up. A prim whose
     ``fhm:guidesOf`` relationship targets another BasisCurves prim of the stage holds copies of
-    that prim's guides (usd_exporters' pipeline files) and is skipped, so each hair is read once. Cubic or periodic
-    curves are refused with a FileFormatError (resample them to linear first).
+    that prim's guides (usd_exporters' pipeline files) and is skipped, so each hair is read once. Cubic curves
+    (bezier, bspline, catmullRom) and periodic or pinned ones are evaluated to polylines by USD's rules
+    (:mod:`fhm.io.curves`: ``samples_per_segment`` points per cubic segment, default
+    :data:`fhm.io.curves.DEFAULT_SAMPLES`), their widths and primvars interpolated with them; a native
+    groom's guides must be linear polylines.
     ``.hair`` (cyHair, :func:`fhm.io.cyhair.read_hair`: no units in the format, read as they are)
     and ``.tfx`` (TressFX 3/4, :func:`fhm.io.tfx.read_tfx`: centimetres, converted to metres when
     ``convert_units``) give Strands.
@@ -346,7 +351,8 @@ def load(path: str | os.PathLike, *, convert_units: bool = True) -> Groom | Stra
         found; USD's own error text, when quoted, is cut to :data:`MESSAGE_CAP` characters.
     """
     _check_readable(Path(path))
-    return formats.format_for(path, "read").read(path, convert_units=convert_units)
+    options = {} if samples_per_segment is None else {"samples_per_segment": samples_per_segment}
+    return formats.format_for(path, "read").read(path, convert_units=convert_units, **options)
 
 
 def meters_per_unit(stage: Usd.Stage, source: str) -> float:
@@ -361,7 +367,8 @@ def meters_per_unit(stage: Usd.Stage, source: str) -> float:
     return float(mpu)
 
 
-def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bool = True) -> Groom | Strands:
+def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bool = True,
+               samples_per_segment: int | None = None) -> Groom | Strands:
     """Read a Groom or Strands from an open stage (see :func:`load`). ``source`` names it in errors.
 
     Every value is read with its type checked first; a value USD fails to read (a corrupt crate
@@ -369,16 +376,16 @@ def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bo
     """
     source = source or stage.GetRootLayer().identifier
     try:
-        return _read_stage(stage, source, convert_units)
+        return _read_stage(stage, source, convert_units, samples_per_segment)
     except (Tf.ErrorException, UnicodeDecodeError) as exc:  # a USD read outside the checked ones below
         raise FileFormatError(f"USD cannot read the file: {usd_message(exc, source)}", file=source) from None
 
 
-def _read_stage(stage: Usd.Stage, source: str, convert_units: bool) -> Groom | Strands:
+def _read_stage(stage: Usd.Stage, source: str, convert_units: bool, samples: int | None = None) -> Groom | Strands:
     version = _schema_version(stage, source)
     mpu = meters_per_unit(stage, source)
     if version is None:
-        return _read_foreign(stage, source, convert_units, mpu)
+        return _read_foreign(stage, source, convert_units, mpu, samples)
     root = stage.GetDefaultPrim() or stage.GetPrimAtPath(f"/{S.ROOT}")
     if not root or not root.IsValid():
         raise FileFormatError(f"native fhm file without a default prim or /{S.ROOT}", file=source)
@@ -396,7 +403,7 @@ def _read_stage(stage: Usd.Stage, source: str, convert_units: bool) -> Groom | S
             return _read_animation(stage, guides, source, groom)
         return groom
     if strands:
-        return _read_native_strands(strands, source, head)
+        return _read_native_strands(strands, source, head, samples)
     raise FileFormatError(f"native fhm file has neither {root.GetPath()}/{S.GUIDES} nor "
                           f"{root.GetPath()}/{S.STRANDS}", file=source)
 
@@ -601,24 +608,25 @@ _HEAD_ATTRIBUTE = {"vertices": "points", "faces": "faceVertexIndices", "ellipsoi
 class _Curves:
     """The validated topology and points of one BasisCurves prim."""
 
-    def __init__(self, prim: Usd.Prim, source: str) -> None:
+    def __init__(self, prim: Usd.Prim, source: str, *, samples_per_segment: int | None = None,
+                 polylines_only: bool = False) -> None:
         self.prim = prim
         self.source = source
         self.where = dict(file=source, prim=str(prim.GetPath()))
         curves = UsdGeom.BasisCurves(prim)
         self.curves = curves
         kind = self._token(curves.GetTypeAttr(), UsdGeom.Tokens.cubic)
-        if kind != UsdGeom.Tokens.linear:
-            basis = self._token(curves.GetBasisAttr(), UsdGeom.Tokens.bezier)
-            raise FileFormatError(
-                f"{_short(kind, 40)} curves ({_short(basis, 40)}) are not supported: fhm reads linear polylines; "
-                "resample the curves to type = \"linear\" first (e.g. in Houdini: Resample SOP; Blender: curve to "
-                "polyline)", attribute="type", **self.where)
-        # `basis` is ignored for linear curves, as USD specifies.
+        basis = self._token(curves.GetBasisAttr(), UsdGeom.Tokens.bezier)
         wrap = self._token(curves.GetWrapAttr(), UsdGeom.Tokens.nonperiodic)
-        if wrap != UsdGeom.Tokens.nonperiodic:
-            raise FileFormatError(f"wrap = \"{_short(wrap, 40)}\" curves are not hair: fhm reads open (nonperiodic) "
-                                  "polylines", attribute="wrap", **self.where)
+        polyline = kind == UsdGeom.Tokens.linear and wrap in (UsdGeom.Tokens.nonperiodic, UsdGeom.Tokens.pinned)
+        if not polyline and polylines_only:
+            what = f"{_short(kind, 40)} curves ({_short(basis, 40)})" if kind != UsdGeom.Tokens.linear else \
+                f"wrap = \"{_short(wrap, 40)}\" curves"
+            raise FileFormatError(f"{what}: a groom's guides are open linear polylines (fhm's schema)",
+                                  attribute="type" if kind != UsdGeom.Tokens.linear else "wrap", **self.where)
+        # `basis` is ignored for linear curves, as USD specifies; linear pinned is linear nonperiodic.
+        self.topology = None if polyline else dict(type=kind, basis=basis, wrap=wrap)
+        self.samples = _curves.DEFAULT_SAMPLES if samples_per_segment is None else samples_per_segment
         counts_attr = curves.GetCurveVertexCountsAttr()
         if not _has_value(counts_attr):
             raise FileFormatError("required attribute is missing or has no value", attribute="curveVertexCounts",
@@ -637,10 +645,17 @@ class _Curves:
             i = int(np.flatnonzero(counts < 0)[0])
             raise FileFormatError(f"negative vertex count {counts[i]}", attribute="curveVertexCounts", index=i,
                                   **self.where)
-        if (counts < 2).any():
+        if self.topology is None and (counts < 2).any():
             i = int(np.flatnonzero(counts < 2)[0])
             raise FileFormatError(f"linear curves need at least 2 vertices, curve {i} has {counts[i]}",
                                   attribute="curveVertexCounts", index=i, **self.where)
+        self.evaluation = None
+        if self.topology is not None:  # cubic, periodic: USD's rules (fhm.io.curves), sizes checked before reading
+            try:
+                self.evaluation = _curves.Evaluation(counts, samples_per_segment=self.samples, **self.topology)
+            except ValidationError as exc:
+                raise FileFormatError(exc.message, attribute=exc.attribute or "curveVertexCounts", index=exc.index,
+                                      **self.where) from None
         self.n_vertices = int(counts.sum())
         if self.n_vertices > limits.MAX_POINTS:
             raise LimitError(f"curveVertexCounts sum to {self.n_vertices:,} points, over the cap of "
@@ -659,6 +674,16 @@ class _Curves:
             c = int(np.searchsorted(np.cumsum(counts), i, side="right"))
             raise FileFormatError(f"point {i} (curve {c}) is {points[i].tolist()}: NaN or inf",
                                   attribute="points", index=i, **self.where)
+        self.control_counts = counts
+        if self.evaluation is not None:
+            try:
+                poly, counts, _ = _curves.evaluate(points.astype(np.float64), self.control_counts,
+                                                   samples_per_segment=self.samples, **self.topology)
+            except ValidationError as exc:
+                raise FileFormatError(exc.message, attribute=exc.attribute or "points", index=exc.index,
+                                      **self.where) from None
+            with np.errstate(over="ignore", invalid="ignore"):
+                points = poly.astype(np.float32)
         self.counts = counts.astype(np.int32)
         self.points = points
         self.api = UsdGeom.PrimvarsAPI(prim)
@@ -677,7 +702,11 @@ class _Curves:
         return read_array(attr, self.time, kind, attribute=attribute, **self.where)
 
     def _expected_size(self, interpolation: str) -> int | None:
-        # linear nonperiodic curves (checked above): varying and faceVarying data are per vertex
+        if self.evaluation is not None:  # sizes of the control topology (USD's table for the curve type)
+            if interpolation not in _curves.INTERPOLATIONS:
+                return None
+            return self.evaluation.expected_size(interpolation)
+        # linear nonperiodic curves: varying and faceVarying data are per vertex
         return {
             UsdGeom.Tokens.constant: 1,
             UsdGeom.Tokens.uniform: len(self.counts),
@@ -721,7 +750,9 @@ class _Curves:
             return None
         w = self.array(attr, FLOATS).astype(np.float32)
         interp = self.curves.GetWidthsInterpolation()
-        if interp == UsdGeom.Tokens.constant:
+        if self.evaluation is not None:  # onto the polyline points, by the curve's basis (vertex) or linearly
+            w = self.evaluation.interpolate(w, interp, attribute="widths").astype(np.float32)
+        elif interp == UsdGeom.Tokens.constant:
             w = np.full(len(self.points), w[0], np.float32)
         elif interp == UsdGeom.Tokens.uniform:
             w = np.repeat(w, self.counts)
@@ -761,7 +792,7 @@ class _Curves:
 
 
 def _read_groom(prim: Usd.Prim, source: str, head: Head | None) -> Groom:
-    c = _Curves(prim, source)
+    c = _Curves(prim, source, polylines_only=True)
     if (c.counts != c.counts[0]).any():
         i = int(np.flatnonzero(c.counts != c.counts[0])[0])
         raise FileFormatError(f"all guides of a groom share one point count: curve 0 has {c.counts[0]}, "
@@ -857,8 +888,8 @@ def _read_animation(stage: Usd.Stage, prim: Usd.Prim, source: str, groom: Groom)
                         index=exc.index, **where) from None
 
 
-def _read_native_strands(prim: Usd.Prim, source: str, head: Head | None) -> Strands:
-    c = _Curves(prim, source)
+def _read_native_strands(prim: Usd.Prim, source: str, head: Head | None, samples: int | None = None) -> Strands:
+    c = _Curves(prim, source, samples_per_segment=samples)
     values = {spec.field: c.primvar(spec, required=True) for spec in S.STRANDS_PRIMVARS}
     try:
         return Strands(c.points, c.counts, widths=c.widths(), head=head, **values)
@@ -876,7 +907,7 @@ def _is_guide_copy(prim: Usd.Prim, curve_paths: set) -> bool:
     return bool(rel) and any(t != prim.GetPath() and t in curve_paths for t in rel.GetTargets())
 
 
-def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float) -> Strands:
+def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float, samples: int | None = None) -> Strands:
     prims = [p for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)]
     if not prims:
         raise FileFormatError("no BasisCurves prims: nothing that fhm can read as hair", file=source)
@@ -887,7 +918,7 @@ def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float
     pts, cnts, bids, guides, widths, wheres = [], [], [], [], [], []
     total_hairs = total_points = 0
     for prim in prims:
-        c = _Curves(prim, source)
+        c = _Curves(prim, source, samples_per_segment=samples)
         total_hairs += len(c.counts)
         total_points += len(c.points)
         if total_hairs > limits.MAX_HAIRS or total_points > limits.MAX_POINTS:
