@@ -43,13 +43,8 @@ METRICS = ("relative_mean", "relative_p95", "relative_emd", "ssim", "flip")
 
 
 def _subset(hair: Strands, idx: np.ndarray) -> Strands:
-    off = hair.offsets
-    counts = hair.counts[idx]
-    pts = np.concatenate([hair.flat_points[off[i]:off[i + 1]] for i in idx]) if len(idx) else hair.flat_points[:0]
-    widths = hair.widths
-    w = (np.concatenate([widths[off[i]:off[i + 1]] for i in idx]) if isinstance(widths, np.ndarray)
-         and widths.ndim == 1 and len(widths) == len(hair.flat_points) else widths)
-    return Strands(pts, counts, widths=w, head=hair.head)
+    """The hairs ``idx`` as bare measured hair: provenance (bundle ids, guide flags) is not the hair's to store."""
+    return hair.subset(idx).with_(bundle_id=None, is_guide=None)
 
 
 def split(hair: Strands, seed: int) -> tuple[Strands, Strands]:

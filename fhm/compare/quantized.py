@@ -138,11 +138,8 @@ def _gather(hair: Strands, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Points (float64, flat) and counts of the strands ``idx``."""
     if len(idx) == hair.n_strands:
         return hair.flat_points.astype(np.float64), hair.counts.astype(np.int64)
-    counts = hair.counts[idx].astype(np.int64)
-    starts = np.zeros(len(idx), np.int64)
-    np.cumsum(counts[:-1], out=starts[1:])
-    src = np.arange(int(counts.sum()), dtype=np.int64) + np.repeat(hair.offsets[idx] - starts, counts)
-    return hair.flat_points[src].astype(np.float64), counts
+    sub = hair.subset(idx)
+    return sub.flat_points.astype(np.float64), sub.counts.astype(np.int64)
 
 
 def _frame(pts: np.ndarray, starts: np.ndarray, bits: int) -> tuple[np.ndarray, np.ndarray]:

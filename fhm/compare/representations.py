@@ -105,17 +105,7 @@ def _stand_in(hair: Strands, k: int, points: int) -> np.ndarray:
 
     idx = np.unique(np.linspace(0, hair.n_strands - 1, k).round().astype(np.int64))
     idx = np.resize(idx, k)  # k > distinct strands only when k > N, which callers avoid
-    sub = Strands(hair.points[idx]) if _uniform(hair) else _pick(hair, idx)
-    return resample(sub, points).astype(np.float32)
-
-
-def _uniform(hair: Strands) -> bool:
-    return bool((hair.counts == hair.counts[0]).all())
-
-
-def _pick(hair: Strands, idx: np.ndarray) -> Strands:
-    off = hair.offsets
-    return Strands(np.concatenate([hair.flat_points[off[i]:off[i + 1]] for i in idx]), hair.counts[idx])
+    return resample(hair.subset(idx), points).astype(np.float32)
 
 
 def _fitted_within(make: Callable[[int], dict], size_of: Callable[[int], int], target: float, n: int) -> dict:

@@ -134,6 +134,21 @@ class Strands:
         """(counts[i], 3) points of hair ``i``."""
         return self.flat_points[self.offsets[i]:self.offsets[i + 1]]
 
+    def subset(self, idx) -> Strands:
+        """The hairs ``idx`` (in that order; repeats allowed), with their widths, bundle ids, guide flags and head.
+
+        >>> s = Strands([[[0, 0, 0], [0, 1, 0]], [[1, 0, 0], [1, 1, 0]]])
+        >>> s.subset([1, 1, 0]).flat_points[:, 0].tolist()
+        [1.0, 1.0, 1.0, 1.0, 0.0, 0.0]
+        """
+        idx = np.asarray(idx, np.int64)
+        counts = self.counts[idx].astype(np.int64)
+        starts = np.zeros(len(idx), np.int64)
+        np.cumsum(counts[:-1], out=starts[1:])
+        src = np.arange(int(counts.sum()), dtype=np.int64) + np.repeat(self.offsets[idx] - starts, counts)
+        return Strands(self.flat_points[src], counts, bundle_id=self.bundle_id[idx], is_guide=self.is_guide[idx],
+                       widths=self.widths[src], head=self.head)
+
     @property
     def storage_values(self) -> int:
         """Values the per-strand baseline stores, counted as the paper does (§2.4): points x 3."""

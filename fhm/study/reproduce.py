@@ -278,6 +278,7 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
     """The section's prose, every number and every comparison read from ``docs``."""
     import os
 
+    from ..compare.protocol import table
     from ..compare.representations import SHAPE_RANK
 
     reps = ("quantized", "interpolated", "fractional", "fractional-shape")
@@ -356,7 +357,7 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
         *_winner_table(docs, reps), "",
     ]
     for d in docs:
-        lines += [f"### {Path(d['input']).stem}", "", protocol_table(d), ""]
+        lines += [f"### {Path(d['input']).stem}", "", table(d), ""]
     lines += [
         f"The last input, `{Path(docs[-1]['input']).name}`, is fhm's own hair: the paper preset at "
         f"{syn_bundles} bundles and {syn_hairs:,} hairs, expanded in object space (a fractional groom itself).",
@@ -364,12 +365,6 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
         f"`{command}`",
     ]
     return lines
-
-
-def protocol_table(doc: dict) -> str:
-    from ..compare.protocol import table
-
-    return table(doc)
 
 
 SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings), ("scale", _scale),
