@@ -111,6 +111,11 @@ def _cmd_import(args) -> int:
     if args.samples_per_segment is not None:
         fmt.check_option("samples_per_segment", flag="--samples-per-segment", file=args.input)
         options["samples_per_segment"] = args.samples_per_segment
+    for flag, option, value in (("--units", "units", args.units), ("--strict", "strict", args.strict),
+                                ("--allow-missing", "allow_missing", args.allow_missing)):
+        if value:
+            fmt.check_option(option, flag=flag, file=args.input)
+            options[option] = value
     obj = fmt.read(args.input, **options)
     if args.scale is not None and "scale" not in options:
         if not isinstance(obj, Strands):
@@ -121,7 +126,7 @@ def _cmd_import(args) -> int:
         if largest * args.scale > float(np.finfo(np.float32).max):
             raise FhmError(f"--scale {args.scale:g} takes coordinates past float32's range (the largest, "
                            f"{largest:g}, becomes {largest * args.scale:g}): give a smaller --scale", file=args.input)
-        thinnest = float(obj.widths.min(initial=1.0))
+        thinnest = float(obj.widths[obj.widths > 0].min(initial=1.0))  # zero-width tips stay zero
         if thinnest * args.scale < float(np.finfo(np.float32).tiny):
             raise FhmError(f"--scale {args.scale:g} makes hairs {thinnest * args.scale:g} wide, below float32's "
                            "smallest number: give a larger --scale", file=args.input)
@@ -607,16 +612,26 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("input", metavar="IN", help=f"hair file: {formats.describe('read')}; USD with BasisCurves")
     sp.add_argument("-o", "--output", required=True, metavar="OUT",
                     help=f"output strands file: {formats.describe('write', 'Strands')}")
-    unitless = "/".join(s for f in formats.formats_with("scale") for s in f.suffixes)
-    known = "; ".join(f"{'/'.join(f.suffixes)}: {f.units}" for f in formats.supported("read") if not f.accepts("scale"))
+    unitless = "/".join(s for f in formats.formats_with("units") for s in f.suffixes)
+    defaults = "; ".join(f"{'/'.join(f.suffixes)}: {f.units}" for f in formats.formats_with("units"))
+    known = "; ".join(f"{'/'.join(f.suffixes)}: {f.units}" for f in formats.supported("read") if not f.accepts("units"))
+    sp.add_argument("--units", choices=tuple(formats.UNITS), metavar="{" + ",".join(formats.UNITS) + "}",
+                    help=f"the length unit of a {unitless} file, which records none ({defaults}); converted to "
+                         f"metres, widths kept in real units; the others carry their units ({known})")
     sp.add_argument("--scale", type=_positive_float, metavar="S",
-                    help=f"multiply coordinates and widths by S (e.g. 0.01 for a centimetre {unitless} file); "
-                         f"the others are converted to metres on reading ({known})")
+                    help="then multiply coordinates by S (and the widths a file holds; .tfx holds none, so its hairs "
+                         "keep the default width)")
     z_up = "/".join(s for f in formats.formats_with("z_up") for s in f.suffixes)
     sp.add_argument("--z-up", action="store_true", help=f"the {z_up} file is Z-up: turn it to fhm's Y-up")
     sp.add_argument("--samples-per-segment", type=int, metavar="S",
                     help="polyline points per segment of cubic USD curves (bezier, bspline, catmullRom; default 8, "
                          "1-64): they are evaluated by USD's rules, widths and primvars with them")
+    sp.add_argument("--strict", action="store_true",
+                    help="refuse the whole USD file when one curves prim cannot be read (default: skip that prim "
+                         "with a warning naming it and why, and import the rest)")
+    sp.add_argument("--allow-missing", action="store_true",
+                    help="import a USD file whose sublayers, references or payloads cannot be found, with a warning "
+                         "for each (default: an error naming the missing file)")
 
     from .fit.cli import add_arguments as add_fit_arguments
 

@@ -87,7 +87,7 @@ def test_layout_types_and_interpolations(fig1f, target):
                     "displayColor": (_N.Color3fArray, "uniform")}
     gdecl = {name: _pv(stage, T.GUIDES, name).GetDeclarationInfo()[1:3]
              for name in ("fhm:branchCount", "fhm:thickness", "fhm:randomness", "fhm:scalpDirection", "fhm:seed")}
-    seed = (_N.IntArray, "uniform") if target == "blender" else (_N.Int, "constant")
+    seed = (_N.IntArray, "uniform") if target in ("blender", "houdini") else (_N.Int, "constant")
     assert gdecl == {"fhm:branchCount": (_N.IntArray, "uniform"), "fhm:thickness": (_N.FloatArray, "uniform"),
                      "fhm:randomness": (_N.FloatArray, "uniform"), "fhm:scalpDirection": (_N.Normal3fArray, "uniform"),
                      "fhm:seed": seed}

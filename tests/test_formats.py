@@ -233,12 +233,13 @@ def test_fhm_import_z_up_only_where_the_registry_allows_it(tmp_path, capsys):
     _assert_same_strands(read_hair(hair, scale=2.0, z_up=True), fhm.io.load(out))
 
 
-def test_fhm_import_scale_of_a_tfx_scales_points_and_widths(tmp_path):
+def test_fhm_import_scale_of_a_tfx_scales_points_not_the_default_width(tmp_path):
     out = tmp_path / "o.usdc"
     assert main(["-q", "import", str(TFX), "--scale", "3", "-o", str(out)]) == 0
     s, scaled = fhm.io.load(TFX), fhm.io.load(out)
     np.testing.assert_allclose(scaled.flat_points, s.flat_points * 3, rtol=1e-6)
-    np.testing.assert_allclose(scaled.widths, s.widths * 3, rtol=1e-6)
+    np.testing.assert_array_equal(scaled.widths, s.widths)  # .tfx holds no widths: the real default stays
+    assert (s.widths == fhm.model.DEFAULT_HAIR_WIDTH).all()
 
 
 def test_fhm_import_help_lists_the_registry(capsys):

@@ -33,7 +33,7 @@ from pxr import Sdf, Tf, Usd, Vt
 import fhm
 import fhm.io
 from fhm.cli import main
-from fhm.errors import FhmError, FileFormatError, LimitError, ValidationError
+from fhm.errors import FhmError, FhmWarning, FileFormatError, LimitError, ValidationError
 from fhm.io.cyhair import read_hair
 from fhm.io.formats import describe, suffixes
 from fhm.io.tfx import read_tfx
@@ -704,17 +704,17 @@ def test_remove_orphans_also_takes_usd_temp_files(tmp_path):
 # --------------------------------------------------------------------------------------------
 # 5. model errors raised while reading a file name the file (and prim, attribute)
 # --------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("scale", [0.0, math.nan, 1e39])
-def test_cyhair_model_errors_name_the_file(files, scale):
+@pytest.mark.parametrize("scale, attribute", [(0.0, "scale"), (-1.0, "scale"), (math.nan, "scale"), (1e39, "widths")])
+def test_cyhair_model_errors_name_the_file(files, scale, attribute):
     err = _error(read_hair, files["strands.hair"], scale=scale, cls=ValidationError)
-    assert err.file == str(files["strands.hair"]) and err.attribute in ("widths", "points")
+    assert err.file == str(files["strands.hair"]) and err.attribute == attribute
     _one_line(err, files["strands.hair"])
 
 
-@pytest.mark.parametrize("scale", [math.nan, 1e39])
-def test_tfx_model_errors_name_the_file(files, scale):
+@pytest.mark.parametrize("scale, attribute", [(0.0, "scale"), (math.nan, "scale"), (1e39, "points")])
+def test_tfx_model_errors_name_the_file(files, scale, attribute):
     err = _error(read_tfx, files["ponytail.tfx"], scale=scale, cls=ValidationError)
-    assert err.file == str(files["ponytail.tfx"]) and err.attribute == "points"
+    assert err.file == str(files["ponytail.tfx"]) and err.attribute == attribute
     _one_line(err, files["ponytail.tfx"])
 
 
@@ -727,9 +727,13 @@ def test_foreign_usd_model_errors_name_the_prim(files, tmp_path):
     layer.GetAttributeAtPath("/Groom/More.primvars:fhm:bundleId").default = Vt.IntArray.FromNumpy(ids)
     path = tmp_path / "two.usda"
     assert layer.Export(str(path))
-    err = _error(fhm.io.load, path, cls=ValidationError)
+    err = _error(fhm.io.load, path, strict=True, cls=ValidationError)  # --strict: the whole file refused
     assert (err.file, err.prim, err.attribute, err.index) == (str(path), "/Groom/More", "primvars:fhm:bundleId", 7)
     _one_line(err, path)
+    with pytest.warns(FhmWarning) as caught:  # by default: the bad prim skipped, one warning line
+        got = fhm.io.load(path)
+    assert [str(w.message) for w in caught] == [f"{err}: skipped this prim, read the rest (--strict refuses the file)"]
+    assert got.n_strands == len(ids)  # /Groom/Strands alone
 
 
 def test_native_model_errors_name_file_prim_and_attribute(files, tmp_path):

@@ -13,7 +13,8 @@
   :class:`Finding` records (:mod:`usd_exporters.checker`).
 
 ``fhm.io.load`` reads an exported file back as the same hairs (the guides prim is marked as a
-copy with ``rel fhm:guidesOf`` and skipped).
+copy with ``rel fhm:guidesOf`` and skipped); :func:`load_groom` reads its bundles back as a Groom
+(:mod:`usd_exporters.reader`: the target's units and up axis undone).
 
 The names below are imported lazily (they need ``pxr``), so ``usd_exporters.cli`` - which
 ``fhm --help`` imports - stays cheap.
@@ -27,6 +28,7 @@ _EXPORTS = {
     "export": "writer", "write_stage": "writer",
     "check": "checker", "errors": "checker", "Finding": "checker",
     "TARGETS": "targets", "Target": "targets", "get_target": "targets",
+    "load_groom": "reader",
 }
 
 __all__ = sorted(_EXPORTS)

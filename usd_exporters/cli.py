@@ -15,8 +15,10 @@ TARGET_NAMES = ("generic", "blender", "houdini", "unreal")
 """The ``--target`` choices (the keys of :data:`usd_exporters.targets.TARGETS`; spelled here so
 that building the parser does not import pxr)."""
 
-_TARGET_HELP = ("generic: usdview/renderers, metres, Y up; blender: metres, Z up; houdini: metres, Y up, rest "
-                "on the guides, head as skin; unreal: centimetres, GroomAPI, groom_* primvars (default generic)")
+_TARGET_HELP = ("generic: usdview/renderers, metres, Y up, guides prim purpose = \"guide\" (Blender skips it: use "
+                "blender there); blender: metres, Z up; houdini: metres, Y up, rest on the guides, head as skin; "
+                "unreal: centimetres, GroomAPI, groom_* primvars (default generic; with --check and no -o, the "
+                "target the file records)")
 
 
 def add_arguments(parser) -> None:
@@ -24,7 +26,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("input", metavar="IN", help="groom or strands file (.usda/.usdc/.usd, .hair, .tfx); "
                         "with --check and no -o: the pipeline file to lint")
     parser.add_argument("-o", "--output", metavar="OUT", help="output .usda, .usdc or .usd")
-    parser.add_argument("--target", choices=TARGET_NAMES, default="generic", help=_TARGET_HELP)
+    parser.add_argument("--target", choices=TARGET_NAMES, default=None, help=_TARGET_HELP)
     parser.add_argument("--check", action="store_true",
                         help="lint the written file (or IN, without -o) against the target's rules; "
                              "exit 1 when there are errors")
@@ -48,22 +50,39 @@ def run(args) -> int:
     if args.output is None:
         if not args.check:
             raise FhmError("-o OUT is required (or give --check to lint IN itself)")
-        findings = check(args.input, args.target)
+        target = args.target or recorded_target(args.input)
+        findings = check(args.input, args.target)  # None: the recorded target, as the Python check reads it
     else:
         import fhm.io
 
+        target = args.target or "generic"
         obj = fhm.io.load(args.input)
-        export(obj, args.output, args.target, space=args.space, head=not args.no_head)
+        export(obj, args.output, target, space=args.space, head=not args.no_head)
         if not quiet:
-            sys.stdout.write(f"wrote {args.output} for {args.target}: {_summary(obj)}\n")
+            sys.stdout.write(f"wrote {args.output} for {target}: {_summary(obj)}\n")
         if not args.check:
             return 0
-        findings = check(args.output, args.target)
+        findings = check(args.output, target)
     _print_findings(findings, quiet)
     bad = errors(findings)
     if not quiet:
-        sys.stdout.write(f"check ({args.target}): {len(bad)} errors, {len(findings) - len(bad)} warnings\n")
+        sys.stdout.write(f"check ({target}): {len(bad)} errors, {len(findings) - len(bad)} warnings\n")
     return 1 if bad else 0
+
+
+def recorded_target(path) -> str:
+    """The target a pipeline file records (``fhm:exportTarget``), as :func:`usd_exporters.check` reads it
+    when given none; "generic" for a file that records none."""
+    from fhm.io._diagnostics import collected
+    from fhm.io.formats import format_for
+    from fhm.io.usd import open_stage
+
+    from . import targets as T
+
+    format_for(path, "pipeline")
+    with collected(str(path)):
+        data = open_stage(path).GetRootLayer().customLayerData
+    return str(data.get(T.TARGET_KEY, "generic")) if isinstance(data, dict) else "generic"
 
 
 def _summary(obj) -> str:

@@ -39,6 +39,10 @@ HEAD = "Head"
 GUIDES_OF = S.GUIDES_OF
 """Relationship on the guides prim naming the hair prim its curves are copies of (fhm.io skips it)."""
 
+ELLIPSOID_RADII = S.ELLIPSOID_RADII
+ELLIPSOID_CENTER = S.ELLIPSOID_CENTER
+"""float3 attributes of an analytic head's Mesh (as in fhm's native file), in the target's frame."""
+
 GROOM_API = "GroomAPI"
 """Unreal's applied API schema that makes a prim (and the curves below it) a groom asset."""
 
@@ -62,7 +66,8 @@ class Target:
     unreal_primvars : author the ``groom_*`` primvars and apply ``GroomAPI`` on the root
     rest : author ``primvars:rest`` (vertex point3f) on the guides
     constants_as_arrays : author constant primvars (the seed) as uniform arrays (Blender skips
-        non-array primvars)
+        non-array primvars; Houdini turns a constant into a detail attribute that its groom tools
+        do not carry, so it gets the per-curve array too)
     guides_purpose : ``purpose`` of the guides prim (``"guide"`` hides them in usdview; the
         DCCs need them visible, so they keep ``"default"``)
     skin : the head mesh is part of the target's groom (Houdini's skin); informational
@@ -81,11 +86,13 @@ class Target:
 
 TARGETS: dict[str, Target] = {
     "generic": Target("generic", 1.0, "Y", guides_purpose="guide",
-                      summary="plain UsdGeom (usdview, Omniverse, renderers): metres, Y up"),
+                      summary="plain UsdGeom (usdview, Omniverse, renderers): metres, Y up; the guides prim is "
+                              "purpose = \"guide\" (hidden by default, and not imported by Blender: use the "
+                              "blender target for the bundle attributes there)"),
     "blender": Target("blender", 1.0, "Z", constants_as_arrays=True,
-                      summary="Blender 4.x USD import: metres, Z up, vertex widths, curve-domain attributes"),
-    "houdini": Target("houdini", 1.0, "Y", rest=True, skin=True,
-                      summary="Houdini/Solaris: metres, Y up, rest on the guides, head as skin"),
+                      summary="Blender 4.x/5.x USD import: metres, Z up, vertex widths, curve-domain attributes"),
+    "houdini": Target("houdini", 1.0, "Y", rest=True, skin=True, constants_as_arrays=True,
+                      summary="Houdini/Solaris: metres, Y up, rest on the guides, head as skin, seed per curve"),
     "unreal": Target("unreal", 0.01, "Y", unreal_primvars=True,
                      summary="Unreal USD groom import: centimetres, Y up, GroomAPI, groom_* primvars"),
 }

@@ -12,10 +12,12 @@ Layout (every target)::
         def BasisCurves "Guides"      one guide per bundle (copies of Hair's guide curves)
             rel fhm:guidesOf = </Groom/Hair>   (fhm.io.load skips the copies)
             uniform primvars fhm:branchCount, fhm:thickness, fhm:randomness, fhm:scalpDirection,
-            fhm:seed (constant; blender: uniform int[]), fhm:bundleId, displayColor; a fractional-shape
-            groom also float3[] fhm:shape<r>k<q> per mode r and knot q (target units)
+            fhm:seed (constant; blender, houdini: uniform int[]), fhm:bundleId, displayColor; in the
+            target's frame: thickness in its units, scalpDirection turned to its up axis; a fractional-
+            shape groom also float3[] fhm:shape<r>k<q> per mode r and knot q (target units)
             houdini: point3f[] primvars:rest (vertex); generic: purpose = "guide"
-        def Mesh "Head"               the head (Houdini's skin), unless head=False
+        def Mesh "Head"               the head (Houdini's skin), unless head=False; an analytic head also
+                                      float3 fhm:ellipsoidRadii, fhm:ellipsoidCenter (target frame)
     unreal, on both curves prims: uniform int[] groom_guide, groom_group_id, groom_id,
     groom_clumpid and texCoord2f[] groom_root_uv.
 """
@@ -123,6 +125,47 @@ def to_target_points(points: np.ndarray, target: T.Target) -> np.ndarray:
     return np.ascontiguousarray(p, np.float32)
 
 
+def to_target_directions(directions: np.ndarray, target: T.Target) -> np.ndarray:
+    """(B, 3) unit vectors in fhm's frame (Y up) -> the target's up axis (the rotation of
+    :func:`to_target_points`, without the units: a direction has none), float32."""
+    d = np.asarray(directions, np.float32).reshape(-1, 3)
+    if target.up_axis == "Z":
+        d = np.stack([d[:, 0], -d[:, 2], d[:, 1]], axis=1)
+    return np.ascontiguousarray(d, np.float32)
+
+
+def from_target_points(points: np.ndarray, target: T.Target, meters_per_unit: float | None = None) -> np.ndarray:
+    """The inverse of :func:`to_target_points`: the target's units and up axis -> metres, Y up."""
+    mpu = target.meters_per_unit if meters_per_unit is None else meters_per_unit
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    if target.up_axis == "Z":
+        p = np.stack([p[:, 0], p[:, 2], -p[:, 1]], axis=1)
+    return (p * mpu).astype(np.float32)
+
+
+def from_target_directions(directions: np.ndarray, target: T.Target) -> np.ndarray:
+    """The inverse of :func:`to_target_directions`."""
+    d = np.asarray(directions, np.float32).reshape(-1, 3)
+    if target.up_axis == "Z":
+        d = np.stack([d[:, 0], d[:, 2], -d[:, 1]], axis=1)
+    return np.ascontiguousarray(d, np.float32)
+
+
+BUNDLE_CONVERSIONS = {"thickness": "length", "scalp_direction": "direction"}
+"""How a bundle attribute changes with the target's frame: a length takes its units (thickness is a
+root spread in stage units), a direction its up axis; the others (counts, angles, the seed) neither."""
+
+
+def to_target_attribute(field: str, values, target: T.Target):
+    """A Groom bundle attribute ``field`` in the target's frame (:data:`BUNDLE_CONVERSIONS`)."""
+    kind = BUNDLE_CONVERSIONS.get(field)
+    if kind == "length":
+        return to_target_lengths(values, target)
+    if kind == "direction":
+        return to_target_directions(values, target)
+    return values
+
+
 def to_target_lengths(values: np.ndarray, target: T.Target) -> np.ndarray:
     """Lengths (widths) in metres -> the target's units, float32 (same rounding as the points)."""
     v = np.asarray(values, np.float32)
@@ -223,6 +266,14 @@ def _write_head(stage: Usd.Stage, head: Head, target: T.Target) -> None:
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.ascontiguousarray(head.faces.reshape(-1), np.int32)))
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(extent(verts, np.zeros(len(verts), np.float32))))
+    if head.is_ellipsoid:  # the analytic head, in the target's frame: object-space expansion keeps roots on it
+        prim = mesh.GetPrim()
+        radii = to_target_lengths(head.ellipsoid_radii, target)
+        if target.up_axis == "Z":
+            radii = radii[[0, 2, 1]]  # Y-up (x, y, z) semi-axes lie along Z-up (x, z, y)
+        center = to_target_points(np.asarray(head.ellipsoid_center, np.float32)[None], target)[0]
+        prim.CreateAttribute(T.ELLIPSOID_RADII, Sdf.ValueTypeNames.Float3).Set(tuple(map(float, radii)))
+        prim.CreateAttribute(T.ELLIPSOID_CENTER, Sdf.ValueTypeNames.Float3).Set(tuple(map(float, center)))
 
 
 def write_stage(obj, target: str = "generic", *, space: str = "object", camera=None, head: bool = True,
@@ -289,7 +340,7 @@ def write_stage(obj, target: str = "generic", *, space: str = "object", camera=N
         _primvar(guides, T.DISPLAY_COLOR, [colors[f0.guides]], None)
         if f0.groom is not None:
             for field, spec in T.BUNDLE_ATTRIBUTES:
-                values = [getattr(f.groom, field) for f in frames]
+                values = [to_target_attribute(field, getattr(f.groom, field), tgt) for f in frames]
                 if field == "seed":
                     if tgt.constants_as_arrays:
                         spec = T.Primvar(spec.name, (Sdf.ValueTypeNames.IntArray,), (UsdGeom.Tokens.uniform,))

@@ -3,11 +3,12 @@ atomic writes with clear errors."""
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 
 from .._files import atomic_path
-from ..errors import FileFormatError
+from ..errors import FileFormatError, ValidationError
 
 _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
           (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
@@ -58,3 +59,14 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def check_scale(scale, name: str) -> float:
+    """``scale`` as a float, or ValidationError (naming the file) unless it is positive and finite."""
+    try:
+        value = float(scale)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValidationError(f"scale {scale!r} must be a positive, finite factor", attribute="scale", file=name)
+    return value

@@ -29,12 +29,22 @@ _READ_CAP = 1 << 16
 _SOURCE = re.compile(r"^(?:Warning|Error|Coding Error|Runtime Error|Fatal Error): in \S+ at line \d+ of \S+ -- ")
 
 
+_REPORTED: list[str] = []
+
+
+def reported(message: str) -> None:
+    """Say that fhm has reported ``message`` itself (a warning of its own): the collected USD lines
+    holding it are dropped, so that one problem gives one line."""
+    if message:
+        _REPORTED.append(message)
+
+
 def _problems(text: str) -> list[str]:
     """The messages of USD's diagnostic lines in ``text`` (the ``in <function> at line N`` part dropped)."""
     out = []
     for line in text.splitlines():
         line = line.strip()
-        if not line:
+        if not line or any(r in line for r in _REPORTED):
             continue
         message = _SOURCE.sub("", line)
         out.append(message)
@@ -58,12 +68,18 @@ def collected(file: str):
         saved = sink = None
         try:
             if outer:
+                _REPORTED.clear()
                 with contextlib.suppress(Exception):
                     sys.stderr.flush()
                 sink = tempfile.TemporaryFile()
                 saved = os.dup(2)
                 os.dup2(sink.fileno(), 2)
-            yield
+            if outer:  # fhm's own warnings wait until fd 2 is back, so they are not taken for USD's
+                with warnings.catch_warnings(record=True) as raised:
+                    warnings.simplefilter("always")
+                    yield
+            else:
+                yield
         except BaseException:
             if outer and saved is not None:
                 os.dup2(saved, 2)
@@ -75,6 +91,8 @@ def collected(file: str):
                 os.dup2(saved, 2)
                 os.close(saved)
                 saved = None
+                for w in raised:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
                 sink.seek(0)
                 problems = _problems(sink.read(_READ_CAP).decode("utf-8", "replace"))
                 if problems:

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import FileFormatError, LimitError, ValidationError
 from ..model import DEFAULT_HAIR_WIDTH, Strands, limits
-from ._binary import atomic_write_bytes, read_file
+from ._binary import atomic_write_bytes, check_scale, read_file
 
 HEADER_SIZE = 128
 SIGNATURE = b"HAIR"
@@ -61,6 +61,7 @@ def read_hair(path: str | os.PathLike, *, scale: float = 1.0, z_up: bool = False
     file's size before anything of that size is allocated.
     """
     name = str(path)
+    scale = check_scale(scale, name)
     data = read_file(path)
     if len(data) < HEADER_SIZE:
         raise FileFormatError(f"truncated: the cyHair header needs {HEADER_SIZE} bytes, the file has {len(data)}",

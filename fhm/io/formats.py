@@ -35,8 +35,9 @@ from pathlib import Path
 
 from ..errors import FileFormatError, ValidationError
 
-__all__ = ["Format", "FORMATS", "USD", "CYHAIR", "TFX", "KINDS", "MODES", "OPTIONS", "format_for", "supported",
-           "suffixes", "describe", "formats_with", "kind_of", "lookup"]
+__all__ = ["Format", "FORMATS", "USD", "CYHAIR", "TFX", "KINDS", "MODES", "OPTIONS", "UNITS", "PLAUSIBLE_LENGTH",
+           "format_for", "supported", "suffixes", "describe", "formats_with", "kind_of", "lookup", "unit_scale",
+           "check_plausible"]
 
 KINDS = ("Groom", "Strands", "Animation")
 """What fhm objects a format can hold (:attr:`Format.writes`)."""
@@ -48,8 +49,17 @@ OPTIONS = {
     "scale": "multiply coordinates and widths by this on reading (for a format that records no units)",
     "z_up": "turn Z-up coordinates into fhm's Y-up on reading (for a format that records no up axis)",
     "samples_per_segment": "polyline points per segment of a cubic curve (bezier, bspline, catmullRom) on reading",
+    "units": "the length unit of a format that records none: 'm', 'cm' or 'mm' (UNITS); widths stay in real units",
+    "strict": "refuse the whole file when one curves prim cannot be read (default: skip it with a warning)",
+    "allow_missing": "read a stage whose sublayers, references or payloads are missing, with a warning (default: an error)",
 }
 """Reader options beyond ``convert_units`` (which every reader takes), by name (:attr:`Format.options`)."""
+
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+"""Metres per unit of the ``units`` option (``fhm import --units``)."""
+
+PLAUSIBLE_LENGTH = (0.01, 2.0)
+"""Mean hair length (metres) outside which a unit-less file's result draws a warning naming ``--units``."""
 
 
 @dataclass(frozen=True)
@@ -116,8 +126,11 @@ class Format:
             return
         takers = formats_with(option)
         where = ", ".join(f.listing() for f in takers) if takers else "no"
-        why = (f"; the units and axes of {self.label} files are known ({self.units})" if option in ("scale", "z_up")
-               else f"; {self.label} files hold no cubic curves")
+        why = {"scale": f"; the units and axes of {self.label} files are known ({self.units})",
+               "z_up": f"; the units and axes of {self.label} files are known ({self.units})",
+               "units": f"; {self.label} files record their units ({self.units})",
+               "samples_per_segment": f"; {self.label} files hold no cubic curves"}.get(
+                   option, f"; it is about USD stages, and {self.label} files are not USD")
         raise FileFormatError(f"{flag or option} applies to {where} files only{why}",
                               file=None if file is None else str(file))
 
@@ -139,13 +152,46 @@ class Format:
 # --------------------------------------------------------------------------------------------
 # readers and writers (lazy: each imports its module when called)
 # --------------------------------------------------------------------------------------------
-def _read_usd(path, *, convert_units: bool = True, samples_per_segment: int | None = None):
+def _read_usd(path, *, convert_units: bool = True, samples_per_segment: int | None = None, strict: bool = False,
+              allow_missing: bool = False):
     from ._diagnostics import collected
     from .usd import open_stage, read_stage
 
     with collected(str(path)):
         return read_stage(open_stage(path), source=str(path), convert_units=convert_units,
-                          samples_per_segment=samples_per_segment)
+                          samples_per_segment=samples_per_segment, strict=strict, allow_missing=allow_missing)
+
+
+def unit_scale(units: str | None, default: str, *, file=None) -> float:
+    """Metres per unit of ``units`` (None: ``default``); FileFormatError for a unit not in :data:`UNITS`."""
+    units = default if units is None else units
+    if units not in UNITS:
+        raise FileFormatError(f"unknown units {units!r}: give one of {', '.join(UNITS)}",
+                              file=None if file is None else str(file))
+    return UNITS[units]
+
+
+def check_plausible(strands, path, units: str, *, flag: str = "--units") -> None:
+    """Warn (FhmWarning) when the mean hair length of ``strands`` read from a unit-less file in
+    ``units`` is outside :data:`PLAUSIBLE_LENGTH`, naming the unit that would make it plausible."""
+    import warnings
+
+    import numpy as np
+
+    from ..errors import FhmWarning
+
+    seg = np.linalg.norm(np.diff(strands.flat_points.astype(np.float64), axis=0), axis=1)
+    seg[strands.offsets[1:-1] - 1] = 0.0  # the jumps from one hair's tip to the next hair's root
+    mean = float(seg.sum() / strands.n_strands)
+    low, high = PLAUSIBLE_LENGTH
+    if low <= mean <= high:
+        return
+    here = UNITS[units]
+    fits = [u for u, m in UNITS.items() if low <= mean / here * m <= high and u != units]
+    hint = (f"give {flag} {fits[0]} if the file is in {dict(m='metres', cm='centimetres', mm='millimetres')[fits[0]]}"
+            if fits else "give --scale to rescale it")
+    warnings.warn(FhmWarning(f"{path}: read in {units}, the mean hair length is {mean:.3g} m, implausible for hair "
+                             f"(expected {low:g}-{high:g} m): {hint}"), stacklevel=3)
 
 
 def _write_usd(obj, path: Path) -> Path:
@@ -156,10 +202,15 @@ def _write_usd(obj, path: Path) -> Path:
     return path
 
 
-def _read_cyhair(path, *, convert_units: bool = True, scale: float | None = None, z_up: bool = False):
+def _read_cyhair(path, *, convert_units: bool = True, scale: float | None = None, z_up: bool = False,
+                 units: str | None = None):
     from .cyhair import read_hair
 
-    return read_hair(path, scale=1.0 if scale is None else scale, z_up=z_up)  # no units: convert_units is moot
+    unit = unit_scale(units, "m", file=path) if convert_units else 1.0
+    strands = read_hair(path, scale=unit * (1.0 if scale is None else scale), z_up=z_up)
+    if convert_units and scale is None:
+        check_plausible(strands, path, units or "m")
+    return strands
 
 
 def _write_cyhair(obj, path: Path) -> Path:
@@ -168,20 +219,27 @@ def _write_cyhair(obj, path: Path) -> Path:
     return write_hair(obj, path)
 
 
-def _read_tfx(path, *, convert_units: bool = True):
+def _read_tfx(path, *, convert_units: bool = True, units: str | None = None, scale: float | None = None):
     from .tfx import read_tfx
 
-    return read_tfx(path, scale=0.01 if convert_units else 1.0)
+    unit = unit_scale(units, "cm", file=path) if convert_units else 1.0
+    strands = read_tfx(path, scale=unit * (1.0 if scale is None else scale))  # no widths in the file: default kept
+    if convert_units and scale is None:
+        check_plausible(strands, path, units or "cm")
+    return strands
 
 
 USD = Format("usd", "USD", (".usda", ".usdc", ".usd"),
              "Universal Scene Description: fhm's native files (.usda text, .usdc/.usd crate) and any BasisCurves",
-             "metersPerUnit and upAxis of the stage", _read_usd, _write_usd, KINDS, options=("samples_per_segment",),
+             "metersPerUnit and upAxis of the stage", _read_usd, _write_usd, KINDS,
+             options=("samples_per_segment", "strict", "allow_missing"),
              stage=True)
 CYHAIR = Format("cyhair", "cyHair", (".hair",), "Cem Yuksel's binary hair format",
-                "none recorded: read as they are", _read_cyhair, _write_cyhair, ("Strands",), ("scale", "z_up"))
+                "none recorded: read as metres unless --units says otherwise", _read_cyhair, _write_cyhair, ("Strands",),
+                ("scale", "z_up", "units"))
 TFX = Format("tfx", "TressFX 3/4", (".tfx",), "AMD TressFX guide hair, versions 3 and 4 (read only)",
-             "centimetres, Y up", _read_tfx)
+             "none recorded: read as centimetres (TressFX's convention) unless --units says otherwise, Y up",
+             _read_tfx, options=("units", "scale"))
 
 FORMATS: tuple[Format, ...] = (USD, CYHAIR, TFX)
 """Every format fhm knows, in the order messages list them."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import FileFormatError, LimitError, ValidationError
 from ..model import Strands, limits
-from ._binary import read_file
+from ._binary import check_scale, read_file
 
 V3_HEADER = 296
 V4_HEADER = 160
@@ -37,6 +37,7 @@ def read_tfx(path: str | os.PathLike, *, scale: float = 0.01) -> Strands:
     array is allocated).
     """
     name = str(path)
+    scale = check_scale(scale, name)
     data = read_file(path)
     if len(data) < 12:
         raise FileFormatError(f"truncated: {len(data)} bytes, not even a TressFX header", file=name)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,10 +18,10 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, Vt
 
 from .._files import atomic_path
-from ..errors import FhmError, FileFormatError, LimitError, SchemaVersionError, ValidationError
+from ..errors import FhmError, FhmWarning, FileFormatError, LimitError, SchemaVersionError, ValidationError
 from ..model import DEFAULT_HAIR_WIDTH, Animation, Groom, Head, Strands, limits
 from ..model._validate import first_index
-from . import _crate, formats
+from . import _crate, _diagnostics, formats
 from . import curves as _curves
 from . import schema as S
 from ._binary import check_regular
@@ -322,8 +323,8 @@ def _check_layer_paths(layer: Sdf.Layer, name: str) -> None:
                               file=name)
 
 
-def load(path: str | os.PathLike, *, convert_units: bool = True,
-         samples_per_segment: int | None = None) -> Groom | Strands:
+def load(path: str | os.PathLike, *, convert_units: bool = True, samples_per_segment: int | None = None,
+         strict: bool = False, allow_missing: bool = False, units: str | None = None) -> Groom | Strands:
     """Read a Groom or Strands from a USD file (or, by suffix, a .hair or .tfx hair file).
 
     The format comes from the suffix (:data:`fhm.io.formats.FORMATS`); an unknown one is a
@@ -339,10 +340,17 @@ def load(path: str | os.PathLike, *, convert_units: bool = True,
     (bezier, bspline, catmullRom) and periodic or pinned ones are evaluated to polylines by USD's rules
     (:mod:`fhm.io.curves`: ``samples_per_segment`` points per cubic segment, default
     :data:`fhm.io.curves.DEFAULT_SAMPLES`), their widths and primvars interpolated with them; a native
-    groom's guides must be linear polylines.
+    groom's guides must be linear polylines. Curves inside instanceable prims are read through their
+    instance proxies, once per instance. A foreign prim that cannot be read is skipped with one
+    :class:`~fhm.errors.FhmWarning` naming it and why, and the rest is read (``strict``: the first such
+    prim refuses the whole file). A sublayer, reference or payload that USD cannot open is an error
+    naming it (``allow_missing``: a warning, and the rest of the stage is read).
     ``.hair`` (cyHair, :func:`fhm.io.cyhair.read_hair`: no units in the format, read as they are)
-    and ``.tfx`` (TressFX 3/4, :func:`fhm.io.tfx.read_tfx`: centimetres, converted to metres when
-    ``convert_units``) give Strands.
+    and ``.tfx`` (TressFX 3/4, :func:`fhm.io.tfx.read_tfx`) give Strands. Neither format records its
+    units: ``units`` ("m", "cm" or "mm", :data:`fhm.io.formats.UNITS`) says what they are (default:
+    metres for .hair, centimetres for .tfx, TressFX's convention), converted to metres when
+    ``convert_units``; widths are kept in real units. A result whose mean hair length is outside
+    :data:`fhm.io.formats.PLAUSIBLE_LENGTH` draws a warning naming the ``--units`` that fits.
 
     Raises
     ------
@@ -352,6 +360,12 @@ def load(path: str | os.PathLike, *, convert_units: bool = True,
     """
     _check_readable(Path(path))
     options = {} if samples_per_segment is None else {"samples_per_segment": samples_per_segment}
+    if strict:
+        options["strict"] = True
+    if allow_missing:
+        options["allow_missing"] = True
+    if units is not None:
+        options["units"] = units
     return formats.format_for(path, "read").read(path, convert_units=convert_units, **options)
 
 
@@ -368,7 +382,8 @@ def meters_per_unit(stage: Usd.Stage, source: str) -> float:
 
 
 def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bool = True,
-               samples_per_segment: int | None = None) -> Groom | Strands:
+               samples_per_segment: int | None = None, strict: bool = False,
+               allow_missing: bool = False) -> Groom | Strands:
     """Read a Groom or Strands from an open stage (see :func:`load`). ``source`` names it in errors.
 
     Every value is read with its type checked first; a value USD fails to read (a corrupt crate
@@ -376,16 +391,36 @@ def read_stage(stage: Usd.Stage, *, source: str | None = None, convert_units: bo
     """
     source = source or stage.GetRootLayer().identifier
     try:
-        return _read_stage(stage, source, convert_units, samples_per_segment)
+        check_composition(stage, source, allow_missing=allow_missing)
+        return _read_stage(stage, source, convert_units, samples_per_segment, strict)
     except (Tf.ErrorException, UnicodeDecodeError) as exc:  # a USD read outside the checked ones below
         raise FileFormatError(f"USD cannot read the file: {usd_message(exc, source)}", file=source) from None
 
 
-def _read_stage(stage: Usd.Stage, source: str, convert_units: bool, samples: int | None = None) -> Groom | Strands:
+def check_composition(stage: Usd.Stage, source: str, *, allow_missing: bool = False) -> None:
+    """Raise FileFormatError on the stage's first composition error (a sublayer, reference or payload
+    USD could not open, a cycle); with ``allow_missing``, warn (one FhmWarning per error) instead."""
+    try:
+        errors = list(stage.GetCompositionErrors())
+    except Tf.ErrorException as exc:
+        raise FileFormatError(f"USD cannot compose the stage: {usd_message(exc, source)}", file=source) from None
+    for err in errors:
+        text = str(err).strip()
+        _diagnostics.reported(text)
+        message = _without_path(_short(text), source).removesuffix("; skipping.").rstrip(".") or type(err).__name__
+        if not allow_missing:
+            more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+            raise FileFormatError(f"{message}{more}: fix the path, or give --allow-missing (Python: "
+                                  "allow_missing=True) to read the rest without it", file=source)
+        warnings.warn(FhmWarning(f"{source}: {message}; read without it (--allow-missing)"), stacklevel=3)
+
+
+def _read_stage(stage: Usd.Stage, source: str, convert_units: bool, samples: int | None = None,
+                strict: bool = False) -> Groom | Strands:
     version = _schema_version(stage, source)
     mpu = meters_per_unit(stage, source)
     if version is None:
-        return _read_foreign(stage, source, convert_units, mpu, samples)
+        return _read_foreign(stage, source, convert_units, mpu, samples, strict)
     root = stage.GetDefaultPrim() or stage.GetPrimAtPath(f"/{S.ROOT}")
     if not root or not root.IsValid():
         raise FileFormatError(f"native fhm file without a default prim or /{S.ROOT}", file=source)
@@ -632,7 +667,10 @@ class _Curves:
             raise FileFormatError("required attribute is missing or has no value", attribute="curveVertexCounts",
                                   **self.where)
         points_attr = curves.GetPointsAttr()
-        self.time = _time(points_attr) if _has_value(points_attr) else Usd.TimeCode.Default()
+        # one time for the whole topology: the default values, or the first time sample when points or
+        # curveVertexCounts hold only time samples (a static value reads the same at any time)
+        timed = [_time(a) for a in (points_attr, counts_attr) if _has_value(a)]
+        self.time = next((t for t in timed if not t.IsDefault()), Usd.TimeCode.Default())
         counts = self.array(counts_attr, INTS)
         if counts.size == 0:
             raise FileFormatError("no curves (curveVertexCounts is empty)", attribute="curveVertexCounts",
@@ -734,9 +772,12 @@ class _Curves:
     def _check_primvar_sizes(self) -> None:
         """Every authored array primvar (and widths) must match its interpolation's size."""
         widths = self.curves.GetWidthsAttr()
+        self.widths_interpolation = self.curves.GetWidthsInterpolation()
         if _has_value(widths):
             w = self.array(widths, FLOATS)
-            self._check_size("widths", self.curves.GetWidthsInterpolation(), len(w))
+            if len(w) == 1:  # one width for the whole prim, whatever the interpolation says (as Storm and Blender read it)
+                self.widths_interpolation = UsdGeom.Tokens.constant
+            self._check_size("widths", self.widths_interpolation, len(w))
         for pv in self.api.GetPrimvarsWithValues():
             if not pv.GetTypeName().isArray:
                 continue
@@ -749,18 +790,18 @@ class _Curves:
         if not _has_value(attr):
             return None
         w = self.array(attr, FLOATS).astype(np.float32)
-        interp = self.curves.GetWidthsInterpolation()
+        interp = self.widths_interpolation
         if self.evaluation is not None:  # onto the polyline points, by the curve's basis (vertex) or linearly
             w = self.evaluation.interpolate(w, interp, attribute="widths").astype(np.float32)
         elif interp == UsdGeom.Tokens.constant:
             w = np.full(len(self.points), w[0], np.float32)
         elif interp == UsdGeom.Tokens.uniform:
             w = np.repeat(w, self.counts)
-        bad = ~np.isfinite(w) | (w <= 0)
+        bad = ~np.isfinite(w) | (w < 0)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise ValidationError(f"width {w[i]} must be a positive finite diameter", attribute="widths", index=i,
-                                  **self.where)
+            raise ValidationError(f"width {w[i]} must be a finite diameter, zero (a tip) or more", attribute="widths",
+                                  index=i, **self.where)
         return w
 
     def primvar(self, spec: S.PrimvarSpec, *, required: bool) -> np.ndarray | int | None:
@@ -907,49 +948,109 @@ def _is_guide_copy(prim: Usd.Prim, curve_paths: set) -> bool:
     return bool(rel) and any(t != prim.GetPath() and t in curve_paths for t in rel.GetTargets())
 
 
-def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float, samples: int | None = None) -> Strands:
-    prims = [p for p in stage.Traverse() if p.IsA(UsdGeom.BasisCurves)]
+SKIP_WARNINGS = 20
+"""Skipped prims named one warning line each, up to this many; one more line counts the rest."""
+
+
+@dataclass
+class _ForeignPrim:
+    """One foreign curves prim, read and checked: world-space Y-up metre points and its attributes."""
+
+    points: np.ndarray
+    counts: np.ndarray
+    widths: np.ndarray | None
+    bundle_id: np.ndarray
+    is_guide: np.ndarray
+    where: dict
+
+
+def _read_foreign_prim(prim: Usd.Prim, source: str, scale: float, rotate: bool, samples: int | None) -> _ForeignPrim:
+    c = _Curves(prim, source, samples_per_segment=samples)
+    p = c.points.astype(np.float64)
+    try:
+        xform = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(c.time), np.float64)
+    except Tf.ErrorException as exc:
+        raise FileFormatError(f"USD cannot compute the prim's transform: {usd_message(exc, source)}",
+                              attribute="xformOpOrder", **c.where) from None
+    if xform.shape != (4, 4) or not np.isfinite(xform).all():
+        raise FileFormatError("the prim's world transform is not finite (NaN or inf): fix its xformOps or "
+                              "those of its ancestors", attribute="xformOpOrder", **c.where)
+    if not np.allclose(xform, np.eye(4)):
+        p = p @ xform[:3, :3] + xform[3, :3]
+    if rotate:
+        p = p @ _Z_UP_TO_Y_UP
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is reported by the model
+        points = (p * scale).astype(np.float32)
+    w = c.widths()
+    with np.errstate(over="ignore", invalid="ignore"):
+        w = None if w is None else (w * np.float32(scale)).astype(np.float32)
+    n = len(c.counts)
+    bid = c.primvar(S.STRANDS_PRIMVARS[0], required=False)
+    guide = c.primvar(S.STRANDS_PRIMVARS[1], required=False)
+    out = _ForeignPrim(points, c.counts, w, np.full(n, -1, np.int32) if bid is None else bid,
+                       np.zeros(n, bool) if guide is None else guide, c.where)
+    try:  # the model's checks, on this prim alone: a bad prim is skipped whole, not found after concatenation
+        Strands(out.points, out.counts, bundle_id=out.bundle_id, is_guide=out.is_guide,
+                widths=DEFAULT_HAIR_WIDTH if w is None else w)
+    except ValidationError as exc:
+        raise c.located(exc) from None
+    return out
+
+
+def _curve_prims(stage: Usd.Stage, source: str) -> list[Usd.Prim]:
+    """Every BasisCurves prim of the stage, instance proxies included (once per instance)."""
+    try:
+        return [p for p in stage.Traverse(Usd.TraverseInstanceProxies()) if p.IsA(UsdGeom.BasisCurves)]
+    except Tf.ErrorException as exc:
+        raise FileFormatError(f"USD cannot traverse the stage: {usd_message(exc, source)}", file=source) from None
+
+
+def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float, samples: int | None = None,
+                  strict: bool = False) -> Strands:
+    prims = _curve_prims(stage, source)
     if not prims:
         raise FileFormatError("no BasisCurves prims: nothing that fhm can read as hair", file=source)
     paths = {p.GetPath() for p in prims}
     prims = [p for p in prims if not _is_guide_copy(p, paths)]
     scale = mpu if convert_units else 1.0
     rotate = convert_units and UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
-    pts, cnts, bids, guides, widths, wheres = [], [], [], [], [], []
+    read: list[_ForeignPrim] = []
+    skipped: list[FhmError] = []
     total_hairs = total_points = 0
     for prim in prims:
-        c = _Curves(prim, source, samples_per_segment=samples)
-        total_hairs += len(c.counts)
-        total_points += len(c.points)
+        try:
+            r = _read_foreign_prim(prim, source, scale, rotate, samples)
+        except LimitError:
+            raise  # a prim over fhm's caps: the file is too big to read, not a prim to skip
+        except FhmError as exc:
+            if strict:
+                raise
+            skipped.append(exc)
+            if len(skipped) <= SKIP_WARNINGS:
+                warnings.warn(FhmWarning(f"{exc}: skipped this prim, read the rest (--strict refuses the file)"),
+                              stacklevel=4)
+            continue
+        total_hairs += len(r.counts)
+        total_points += len(r.points)
         if total_hairs > limits.MAX_HAIRS or total_points > limits.MAX_POINTS:
             raise LimitError(f"the curves up to this prim hold {total_hairs:,} hairs and {total_points:,} points, "
                              f"over fhm's caps ({limits.MAX_HAIRS:,} hairs, {limits.MAX_POINTS:,} points)",
-                             **c.where)
-        p = c.points.astype(np.float64)
-        try:
-            xform = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(c.time), np.float64)
-        except Tf.ErrorException as exc:
-            raise FileFormatError(f"USD cannot compute the prim's transform: {usd_message(exc, source)}",
-                                  attribute="xformOpOrder", **c.where) from None
-        if xform.shape != (4, 4) or not np.isfinite(xform).all():
-            raise FileFormatError("the prim's world transform is not finite (NaN or inf): fix its xformOps or "
-                                  "those of its ancestors", attribute="xformOpOrder", **c.where)
-        if not np.allclose(xform, np.eye(4)):
-            p = p @ xform[:3, :3] + xform[3, :3]
-        if rotate:
-            p = p @ _Z_UP_TO_Y_UP
-        with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is reported by the model
-            pts.append((p * scale).astype(np.float32))
-        cnts.append(c.counts)
-        w = c.widths()
-        with np.errstate(over="ignore", invalid="ignore"):
-            widths.append(None if w is None else (w * np.float32(scale)).astype(np.float32))
-        n = len(c.counts)
-        bid = c.primvar(S.STRANDS_PRIMVARS[0], required=False)
-        guide = c.primvar(S.STRANDS_PRIMVARS[1], required=False)
-        bids.append(np.full(n, -1, np.int32) if bid is None else bid)
-        guides.append(np.zeros(n, bool) if guide is None else guide)
-        wheres.append(c.where)
+                             **r.where)
+        read.append(r)
+    if len(skipped) > SKIP_WARNINGS:
+        warnings.warn(FhmWarning(f"{source}: {len(skipped) - SKIP_WARNINGS:,} more prims skipped "
+                                 f"({len(skipped):,} of {len(prims):,} in all)"), stacklevel=3)
+    if not read:
+        first = skipped[0]
+        raise type(first)(f"{first.message} (and every other curves prim of the file could not be read either: "
+                          f"{len(skipped)} of {len(skipped)} skipped)" if len(skipped) > 1 else first.message,
+                          file=first.file, prim=first.prim, attribute=first.attribute, index=first.index)
+    pts = [r.points for r in read]
+    cnts = [r.counts for r in read]
+    widths = [r.widths for r in read]
+    bids = [r.bundle_id for r in read]
+    guides = [r.is_guide for r in read]
+    wheres = [r.where for r in read]
     if all(w is None for w in widths):
         width = None
     else:  # prims without widths get the default diameter

@@ -30,7 +30,7 @@ class Strands:
     is_guide : (N,) bool, optional
         True for the hairs that are their bundle's guide. Default: all False.
     widths : float, (N,) or (M,) float32, optional
-        Hair diameter, per groom, per hair or per point, > 0. Stored per point.
+        Hair diameter, per groom, per hair or per point, >= 0 (0 at a tip is common). Stored per point.
     head : Head, optional
 
     Attributes
@@ -94,7 +94,7 @@ class Strands:
             w = np.repeat(as_array("widths", w, np.float32, (n,)), cnt)
         w = as_array("widths", w, np.float32, (m,))
         check_finite("widths", w)
-        check_min("widths", w, 0.0, strict=True)
+        check_min("widths", w, 0.0)  # zero at a tip is common in real grooms
         if head is not None and not isinstance(head, Head):
             raise ValidationError(f"must be a fhm.model.Head, got {type(head).__name__}", attribute="head")
         set_(self, "flat_points", readonly(pts))
