@@ -8,7 +8,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 
 import fhm.io
 from fhm.cli import main
-from fhm.errors import FileFormatError
+from fhm.errors import FhmWarning, FileFormatError
 from fhm.io import curves as C
 
 CASES = [  # (type, basis, wrap, control points per curve)
@@ -96,10 +96,14 @@ def test_a_wrong_varying_size_names_the_size_usd_expects(tmp_path):
 
 
 def test_bad_cubic_counts_are_one_line_errors(tmp_path):
-    path = _write(tmp_path / "b.usda", "cubic", "bezier", "nonperiodic", (5,), _points((5,)))
-    with pytest.raises(FileFormatError) as err:
+    path = _write(tmp_path / "b.usda", "cubic", "bezier", "periodic", (4,), _points((4,)))
+    with pytest.raises(FileFormatError) as err:  # periodic: not repaired (the one prim skipped, none left)
         fhm.io.load(path)
-    assert "curveVertexCounts" in str(err.value) and "4 + 3k" in str(err.value)
+    assert "curveVertexCounts" in str(err.value) and "positive multiple of 3" in str(err.value)
+    path = _write(tmp_path / "n.usda", "cubic", "bezier", "nonperiodic", (5,), _points((5,)))
+    with pytest.warns(FhmWarning, match="1 curve ends in vertices no whole nonperiodic cubic bezier segment uses"):
+        hair = fhm.io.load(path)  # nonperiodic: the fifth vertex unused, as USD's segment count has it
+    assert hair.counts.tolist() == [C.DEFAULT_SAMPLES + 1]
 
 
 def test_a_native_groom_with_cubic_guides_is_refused(tmp_path):

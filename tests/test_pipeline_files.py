@@ -355,3 +355,72 @@ def test_check_without_target_reads_the_files_own_target(shaped, tmp_path, capfd
     assert code == 0 and lines[-1] == "check (unreal): 0 errors, 0 warnings"  # the CLI agrees
     code, lines, _ = _run(capfd, "export", str(u), "--check", "--target", "generic")
     assert code == 1 and lines[-1].startswith("check (generic): 1 errors")
+
+
+# --------------------------------------------------------------------------------------------
+# item 1 and 2 on OpenUSD's own curve test files: none is refused as a whole
+# --------------------------------------------------------------------------------------------
+OPENUSD = DATA / "openusd"
+OPENUSD_FILES = {  # file: (hairs, points, warning lines) that fhm reads from it by default
+    "BasisCurves1.usda": (16, 576, 0),
+    "BasisCurves2.usda": (451, 9219, 0),
+    "basicCurves.usda": (6, 77, 1),  # </World/BezierClosedBad>: a periodic bezier of 4 vertices, skipped
+    "basisCurves.usda": (10, 130, 0),
+    "bunnyCurves.usda": (6, 118, 1),  # bezier curves of 8, 13, 10, 9 vertices: trailing vertices left out
+    "curveWithVertexColor.usda": (1, 4, 0),
+    "curvesWithPointSizeScale.usda": (3, 51, 0),
+    "curvesWithScreenSpaceWidths.usda": (12, 204, 0),
+    "moreCurves.usda": (57, 801, 0),  # 19 prims, 38 of them read again through instance proxies
+    "pinnedCurves.usda": (3, 59, 1),  # a pinned bspline of 1 vertex: skipped
+    "testUsdGeomBasisCurves.usda": (2, 18, 1),  # bezier curves of 5 vertices
+}
+
+
+def test_the_openusd_files_are_all_here():
+    assert sorted(p.name for p in OPENUSD.glob("*.usda")) == sorted(OPENUSD_FILES)
+
+
+@pytest.mark.parametrize("name", sorted(OPENUSD_FILES))
+def test_openusd_curve_files_import(name, tmp_path, capfd):
+    hairs, points, warned = OPENUSD_FILES[name]
+    out = tmp_path / "o.usdc"
+    code, lines, err = _run(capfd, "import", str(OPENUSD / name), "-o", str(out))
+    assert code == 0 and lines == [f"wrote {out}: {hairs:,} hairs, {points:,} points"]
+    assert len(err) == warned and all(e.startswith(f"warning: {OPENUSD / name}: <") for e in err)
+    hair = fhm.io.load(out)
+    assert np.isfinite(hair.flat_points).all() and (hair.widths >= 0).all()
+
+
+def test_counts_that_do_not_fit_the_basis_are_read_as_usd_reads_them():
+    from fhm.io import curves as C
+
+    src = OPENUSD / "testUsdGeomBasisCurves.usda"
+    with pytest.warns(FhmWarning, match="2 curves end in vertices"):
+        hair = fhm.io.load(src)
+    stage = Usd.Stage.Open(str(src))
+    c = UsdGeom.BasisCurves(stage.GetPrimAtPath("/BezierCubic"))
+    assert list(c.ComputeSegmentCounts(Usd.TimeCode.Default())) == [1, 1]  # USD's own count: 1 segment each
+    pts = np.array(c.GetPointsAttr().Get(), np.float64)
+    want, counts, _ = C.evaluate(np.concatenate([pts[0:4], pts[5:9]]), [4, 4], type="cubic", basis="bezier")
+    np.testing.assert_array_equal(hair.counts, counts)
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 0.01  # not authored: USD's fallback, centimetres
+    np.testing.assert_allclose(hair.flat_points, want * 0.01, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(hair.widths, 14.700007 * 0.01, rtol=1e-6)  # the one constant width
+    pinned = OPENUSD / "pinnedCurves.usda"
+    with pytest.warns(FhmWarning, match=r"1 curve is too short .* \(curve 3: 1 vertex\): skipped"):
+        hair = fhm.io.load(pinned)
+    assert hair.n_strands == 3
+    roots, tips = hair.offsets[:-1], hair.offsets[1:] - 1  # pinned: the ends' widths are the authored ones
+    cm = 0.01  # no metersPerUnit authored: centimetres
+    np.testing.assert_allclose(hair.widths[roots], np.array([0.05, 0.05, 0.05]) * cm, rtol=1e-6)
+    np.testing.assert_allclose(hair.widths[tips], np.array([0.05, 0.05, 0.07]) * cm, rtol=1e-6)
+    np.testing.assert_allclose(hair.flat_points[tips[-1]], np.array([2, -6, 0]) * cm, atol=1e-8)
+
+
+def test_a_prim_whose_curves_all_lack_a_segment_is_skipped_naming_why(tmp_path):
+    short = _curve("Short").replace('uniform token type = "linear"',
+                                    'uniform token type = "cubic"\n    uniform token basis = "bezier"')
+    src = _usda(tmp_path / "short.usda", short + _curve("Fine", 1.0))
+    with pytest.warns(FhmWarning, match=r"</Short>: attribute 'curveVertexCounts': no curve of the prim has a whole"):
+        hair = fhm.io.load(src)
+    assert hair.n_strands == 1

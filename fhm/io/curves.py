@@ -57,6 +57,8 @@ __all__ = [
     "MAX_SAMPLES",
     "segment_counts",
     "varying_size",
+    "Repair",
+    "repair",
     "evaluate",
     "Evaluation",
 ]
@@ -221,6 +223,76 @@ def varying_size(counts, type: str, basis: str = "bezier", wrap: str = "nonperio
     return int(_varying_counts(segments, wrap).sum())
 
 
+class Repair:
+    """How :func:`repair` reads curves whose counts do not fit their basis, as USD does.
+
+    ``counts`` (N,) as authored; ``usable`` (N,) the vertices each curve's segments use; ``keep``
+    (N,) the curves with at least one segment; ``vertex_index`` the authored vertices the kept curves
+    use, in order; ``trimmed`` and ``dropped`` the indices of the curves that lose trailing vertices and
+    of the curves left out.
+    """
+
+    def __init__(self, counts: np.ndarray, usable: np.ndarray, keep: np.ndarray) -> None:
+        self.counts, self.usable, self.keep = counts, usable, keep
+        self.trimmed = np.flatnonzero(keep & (usable != counts))
+        self.dropped = np.flatnonzero(~keep)
+        starts = np.zeros(len(counts) + 1, np.int64)
+        np.cumsum(counts, out=starts[1:])
+        use = np.where(keep, usable, 0)
+        first = np.repeat(starts[:-1], use)
+        local = np.arange(int(use.sum()), dtype=np.int64) - np.repeat(np.cumsum(use) - use, use)
+        self.vertex_index = first + local
+
+    @property
+    def needed(self) -> bool:
+        """Whether any curve is trimmed or dropped (False: the counts fit, nothing to repair)."""
+        return bool(len(self.trimmed) or len(self.dropped))
+
+    def select(self, values: np.ndarray, interpolation: str, varying: np.ndarray | None = None) -> np.ndarray:
+        """The part of a primvar's ``values`` that the kept curves use. ``varying`` (N,): values per
+        curve of a varying primvar (the authored curves'), needed for that interpolation."""
+        if interpolation == "constant":
+            return values
+        if interpolation == "uniform":
+            return values[self.keep]
+        if interpolation == "vertex":
+            return values[self.vertex_index]
+        starts = np.zeros(len(varying) + 1, np.int64)
+        np.cumsum(varying, out=starts[1:])
+        n = np.where(self.keep, varying, 0)
+        first = np.repeat(starts[:-1], n)
+        local = np.arange(int(n.sum()), dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
+        return values[first + local]
+
+
+def repair(counts, type: str, basis: str = "bezier", wrap: str = "nonperiodic") -> Repair:
+    """Read counts that do not fit the basis as USD reads them (``ComputeSegmentCounts``).
+
+    USD computes a nonperiodic curve's segments with integer division, ``(n - 4) // vstep + 1``
+    (linear ``n - 1``, pinned ``n - 1``), so the vertices past the last whole segment are unused and a
+    curve too short for one segment has none; Storm draws the rest of the prim. fhm does the same:
+    trailing vertices are left out and curves without a segment are dropped (OpenUSD's own test
+    files hold both: ``testUsdGeomBasisCurves`` bezier curves of 5 vertices, ``pinnedCurves`` a pinned
+    curve of 1). Periodic curves are not repaired: a count that does not fit their vstep stays an
+    error (:func:`segment_counts`).
+
+    >>> r = repair([5, 7, 3], "cubic", "bezier")
+    >>> r.usable.tolist(), r.keep.tolist(), r.vertex_index.tolist()
+    ([4, 7, 3], [True, True, False], [0, 1, 2, 3, 5, 6, 7, 8, 9, 10, 11])
+    >>> repair([5, 3, 2, 1], "cubic", "bspline", "pinned").dropped.tolist()
+    [3]
+    """
+    type, basis, wrap = _check_tokens(type, basis, wrap)
+    counts = _check_counts(counts)
+    usable = counts.copy()
+    keep = np.ones(len(counts), bool)
+    if wrap != "periodic":
+        minimum, step, base, _ = _rule(type, basis, wrap)
+        keep = counts >= minimum
+        usable = np.where(keep, base + (counts - base) // step * step if step > 1 else counts, counts)
+    return Repair(counts, usable, keep)
+
+
 def _check_samples(samples_per_segment) -> int:
     s = samples_per_segment
     if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)):
@@ -280,6 +352,11 @@ class Evaluation:
         self._cache: dict[str, np.ndarray] = {}
 
     # -- sizes ----------------------------------------------------------------------------
+    @property
+    def varying_counts(self) -> np.ndarray:
+        """(N,) values per curve of a ``varying`` primvar (segment ends)."""
+        return self._varying.copy()
+
     def expected_size(self, interpolation: str) -> int:
         """Values a primvar with this USD ``interpolation`` must have."""
         if interpolation not in INTERPOLATIONS:

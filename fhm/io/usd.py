@@ -644,7 +644,7 @@ class _Curves:
     """The validated topology and points of one BasisCurves prim."""
 
     def __init__(self, prim: Usd.Prim, source: str, *, samples_per_segment: int | None = None,
-                 polylines_only: bool = False) -> None:
+                 polylines_only: bool = False, repair: bool = False) -> None:
         self.prim = prim
         self.source = source
         self.where = dict(file=source, prim=str(prim.GetPath()))
@@ -683,6 +683,18 @@ class _Curves:
             i = int(np.flatnonzero(counts < 0)[0])
             raise FileFormatError(f"negative vertex count {counts[i]}", attribute="curveVertexCounts", index=i,
                                   **self.where)
+        self.repair = None
+        self.authored_counts = counts
+        if repair:  # foreign curves: counts that do not fit the basis are read as USD reads them
+            try:
+                fix = _curves.repair(counts, type=kind, basis=basis, wrap=wrap)
+            except ValidationError as exc:
+                raise FileFormatError(exc.message, attribute=exc.attribute or "curveVertexCounts", index=exc.index,
+                                      **self.where) from None
+            if fix.needed:
+                self.repair = fix
+                self._warn_repair(fix, kind, basis, wrap)
+                counts = fix.usable[fix.keep]
         if self.topology is None and (counts < 2).any():
             i = int(np.flatnonzero(counts < 2)[0])
             raise FileFormatError(f"linear curves need at least 2 vertices, curve {i} has {counts[i]}",
@@ -694,7 +706,7 @@ class _Curves:
             except ValidationError as exc:
                 raise FileFormatError(exc.message, attribute=exc.attribute or "curveVertexCounts", index=exc.index,
                                       **self.where) from None
-        self.n_vertices = int(counts.sum())
+        self.n_vertices = int(self.authored_counts.sum())
         if self.n_vertices > limits.MAX_POINTS:
             raise LimitError(f"curveVertexCounts sum to {self.n_vertices:,} points, over the cap of "
                              f"{limits.MAX_POINTS:,} (fhm.model.limits.MAX_POINTS)", attribute="curveVertexCounts",
@@ -709,9 +721,11 @@ class _Curves:
         bad = ~np.isfinite(points)
         if bad.any():
             i = first_index(bad)[0]
-            c = int(np.searchsorted(np.cumsum(counts), i, side="right"))
+            c = int(np.searchsorted(np.cumsum(self.authored_counts), i, side="right"))
             raise FileFormatError(f"point {i} (curve {c}) is {points[i].tolist()}: NaN or inf",
                                   attribute="points", index=i, **self.where)
+        if self.repair is not None:
+            points = points[self.repair.vertex_index]
         self.control_counts = counts
         if self.evaluation is not None:
             try:
@@ -727,6 +741,44 @@ class _Curves:
         self.api = UsdGeom.PrimvarsAPI(prim)
         self._check_primvar_sizes()
 
+    def _warn_repair(self, fix, kind: str, basis: str, wrap: str) -> None:
+        what = f"{wrap} {kind}" if kind == UsdGeom.Tokens.linear else f"{wrap} cubic {basis}"
+
+        def n(k: int, word: str) -> str:
+            return f"{k} {word}" if k == 1 else f"{k} {word}s" if not word.endswith("x") else f"{k} {word[:-2]}ices"
+
+        parts = []
+        if len(fix.trimmed):
+            i = int(fix.trimmed[0])
+            head = "1 curve ends" if len(fix.trimmed) == 1 else f"{len(fix.trimmed)} curves end"
+            parts.append(f"{head} in vertices no whole {what} segment uses (curve {i}: {n(fix.counts[i], 'vertex')}, "
+                         f"{fix.usable[i]} used{', and others' if len(fix.trimmed) > 1 else ''}): left out, as USD does")
+        if len(fix.dropped):
+            i = int(fix.dropped[0])
+            head = "1 curve is" if len(fix.dropped) == 1 else f"{len(fix.dropped)} curves are"
+            parts.append(f"{head} too short for a {what} segment (curve {i}: {n(fix.counts[i], 'vertex')}"
+                         f"{', and others' if len(fix.dropped) > 1 else ''}): skipped")
+        if not fix.keep.any():
+            raise FileFormatError(f"no curve of the prim has a whole {what} segment ({'; '.join(parts)})",
+                                  attribute="curveVertexCounts", **self.where)
+        warnings.warn(FhmWarning(f"{FhmError('; '.join(parts), attribute='curveVertexCounts', **self.where)}"),
+                      stacklevel=4)
+
+    def _repaired(self, values: np.ndarray, interpolation: str, name: str) -> np.ndarray:
+        """The values of the curves that are read (all of them, unless counts were repaired)."""
+        if self.repair is None:
+            return values
+        return self.repair.select(values, interpolation, self._authored_varying(name))
+
+    def _authored_varying(self, name: str) -> np.ndarray | None:
+        """Varying values per authored curve of a repaired prim (None when undefined for a dropped curve)."""
+        fix = self.repair
+        if self.topology is None:
+            return fix.counts
+        if len(fix.dropped):
+            return None
+        return self.evaluation.varying_counts  # the same for the curves kept: integer division, as USD
+
     def _token(self, attr: Usd.Attribute, fallback: str) -> str:
         if not _has_value(attr):
             return fallback
@@ -740,6 +792,8 @@ class _Curves:
         return read_array(attr, self.time, kind, attribute=attribute, **self.where)
 
     def _expected_size(self, interpolation: str) -> int | None:
+        if self.repair is not None:  # the authored curves' sizes: the values of the curves left out are dropped
+            return self._repaired_size(interpolation)
         if self.evaluation is not None:  # sizes of the control topology (USD's table for the curve type)
             if interpolation not in _curves.INTERPOLATIONS:
                 return None
@@ -752,6 +806,22 @@ class _Curves:
             UsdGeom.Tokens.varying: self.n_vertices,
             UsdGeom.Tokens.faceVarying: self.n_vertices,
         }.get(interpolation)
+
+    def _repaired_size(self, interpolation: str) -> int | None:
+        fix = self.repair
+        if interpolation == UsdGeom.Tokens.constant:
+            return 1
+        if interpolation == UsdGeom.Tokens.uniform:
+            return len(fix.counts)
+        if interpolation == UsdGeom.Tokens.vertex:
+            return self.n_vertices
+        if interpolation in (UsdGeom.Tokens.varying, UsdGeom.Tokens.faceVarying):
+            per_curve = self._authored_varying(interpolation)
+            if per_curve is None:
+                raise FileFormatError(f"'{interpolation}' values on curves too short for a segment (skipped): USD "
+                                      "defines no size for them", attribute="curveVertexCounts", **self.where)
+            return int(per_curve.sum())
+        return None
 
     def _check_size(self, name: str, interpolation: str, size: int, element_size: int = 1) -> None:
         expected = self._expected_size(interpolation)
@@ -789,8 +859,8 @@ class _Curves:
         attr = self.curves.GetWidthsAttr()
         if not _has_value(attr):
             return None
-        w = self.array(attr, FLOATS).astype(np.float32)
         interp = self.widths_interpolation
+        w = self._repaired(self.array(attr, FLOATS).astype(np.float32), interp, "widths")
         if self.evaluation is not None:  # onto the polyline points, by the curve's basis (vertex) or linearly
             w = self.evaluation.interpolate(w, interp, attribute="widths").astype(np.float32)
         elif interp == UsdGeom.Tokens.constant:
@@ -824,6 +894,7 @@ class _Curves:
             return int(value)
         kind = {np.int32: INTS, np.float32: FLOATS, np.bool_: BOOLS}[spec.dtype] if spec.width == 1 else VEC3
         arr = _read_flattened(pv, self.time, kind, **self.where).astype(spec.dtype)
+        arr = self._repaired(arr, spec.interpolation, spec.name)
         return arr.reshape(-1, 3) if spec.width == 3 else arr
 
     def located(self, exc: ValidationError) -> FhmError:
@@ -965,7 +1036,7 @@ class _ForeignPrim:
 
 
 def _read_foreign_prim(prim: Usd.Prim, source: str, scale: float, rotate: bool, samples: int | None) -> _ForeignPrim:
-    c = _Curves(prim, source, samples_per_segment=samples)
+    c = _Curves(prim, source, samples_per_segment=samples, repair=True)
     p = c.points.astype(np.float64)
     try:
         xform = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(c.time), np.float64)
