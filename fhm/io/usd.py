@@ -1076,6 +1076,23 @@ def _curve_prims(stage: Usd.Stage, source: str) -> list[Usd.Prim]:
         raise FileFormatError(f"USD cannot traverse the stage: {usd_message(exc, source)}", file=source) from None
 
 
+def curve_kinds(path: str | os.PathLike) -> dict[str, int]:
+    """What curves a USD file holds: ``{"cubic catmullRom pinned": prims, ...}`` over every BasisCurves
+    prim (instance proxies included), with USD's fallbacks for unauthored tokens and the basis left out
+    of linear curves (it does not apply to them). For tables of real files; raises like :func:`open_stage`."""
+    with _diagnostics.collected(str(path)):
+        stage = open_stage(path)
+        kinds: dict[str, int] = {}
+        for prim in _curve_prims(stage, str(path)):
+            c = UsdGeom.BasisCurves(prim)
+            kind = c.GetTypeAttr().Get() or UsdGeom.Tokens.cubic
+            basis = c.GetBasisAttr().Get() or UsdGeom.Tokens.bezier
+            wrap = c.GetWrapAttr().Get() or UsdGeom.Tokens.nonperiodic
+            key = f"{kind} {wrap}" if kind == UsdGeom.Tokens.linear else f"{kind} {basis} {wrap}"
+            kinds[key] = kinds.get(key, 0) + 1
+    return dict(sorted(kinds.items()))
+
+
 def _read_foreign(stage: Usd.Stage, source: str, convert_units: bool, mpu: float, samples: int | None = None,
                   strict: bool = False) -> Strands:
     prims = _curve_prims(stage, source)
