@@ -106,8 +106,6 @@ def _cmd_import(args) -> int:
     if args.z_up:
         fmt.check_option("z_up", flag="--z-up", file=args.input)
         options["z_up"] = True
-    if args.scale is not None and fmt.accepts("scale"):  # no units in the format: scaled as it is read
-        options["scale"] = args.scale
     if args.samples_per_segment is not None:
         fmt.check_option("samples_per_segment", flag="--samples-per-segment", file=args.input)
         options["samples_per_segment"] = args.samples_per_segment
@@ -116,21 +114,34 @@ def _cmd_import(args) -> int:
         if value:
             fmt.check_option(option, flag=flag, file=args.input)
             options[option] = value
-    obj = fmt.read(args.input, **options)
-    if args.scale is not None and "scale" not in options:
+    if args.scale is None:
+        obj = fmt.read(args.input, **options)
+    else:  # the user rescales the result: its length before that is no reason for a warning
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*implausible for hair")
+            obj = fmt.read(args.input, **options)
+    if args.scale is not None:  # after the units: checked against float32's range, in one line
         if not isinstance(obj, Strands):
             raise FhmError("--scale applies to hair strands, this file holds a groom", file=args.input)
         import numpy as np
 
-        largest = max(float(np.abs(obj.flat_points).max(initial=0.0)), float(obj.widths.max(initial=0.0)))
+        largest = max(float(np.abs(obj.flat_points).max(initial=0.0)),
+                      float(obj.widths.max(initial=0.0)) if fmt.widths else 0.0)
         if largest * args.scale > float(np.finfo(np.float32).max):
             raise FhmError(f"--scale {args.scale:g} takes coordinates past float32's range (the largest, "
                            f"{largest:g}, becomes {largest * args.scale:g}): give a smaller --scale", file=args.input)
+        reach = float(np.abs(obj.flat_points).max(initial=0.0))
+        if reach * args.scale < float(np.finfo(np.float32).tiny):
+            raise FhmError(f"--scale {args.scale:g} shrinks every coordinate below float32's smallest number (the "
+                           f"largest, {reach:g}, becomes {reach * args.scale:g}): give a larger --scale", file=args.input)
         thinnest = float(obj.widths[obj.widths > 0].min(initial=1.0))  # zero-width tips stay zero
-        if thinnest * args.scale < float(np.finfo(np.float32).tiny):
+        if fmt.widths and thinnest * args.scale < float(np.finfo(np.float32).tiny):
             raise FhmError(f"--scale {args.scale:g} makes hairs {thinnest * args.scale:g} wide, below float32's "
                            "smallest number: give a larger --scale", file=args.input)
-        obj = obj.with_(points=obj.flat_points * args.scale, widths=obj.widths * args.scale)
+        obj = obj.with_(points=obj.flat_points * args.scale,
+                        widths=obj.widths * args.scale if fmt.widths else obj.widths)
     if not isinstance(obj, Strands):
         raise FhmError("holds a fhm groom, not third-party hair: nothing to import", file=args.input)
     fhm.io.save(obj, args.output)

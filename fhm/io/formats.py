@@ -76,6 +76,8 @@ class Format:
     writes : the kinds (:data:`KINDS`) ``writer`` can write
     options : reader options it takes (keys of :data:`OPTIONS`)
     stage : opens as a USD stage (a pipeline file can be in this format)
+    widths : the files hold hair widths (False: every hair gets fhm's default diameter, which a
+        change of scale leaves alone)
     """
 
     name: str
@@ -88,6 +90,7 @@ class Format:
     writes: tuple[str, ...] = ()
     options: tuple[str, ...] = ()
     stage: bool = False
+    widths: bool = True
 
     def __post_init__(self) -> None:
         for s in self.suffixes:
@@ -239,7 +242,7 @@ CYHAIR = Format("cyhair", "cyHair", (".hair",), "Cem Yuksel's binary hair format
                 ("scale", "z_up", "units"))
 TFX = Format("tfx", "TressFX 3/4", (".tfx",), "AMD TressFX guide hair, versions 3 and 4 (read only)",
              "none recorded: read as centimetres (TressFX's convention) unless --units says otherwise, Y up",
-             _read_tfx, options=("units", "scale"))
+             _read_tfx, options=("units", "scale"), widths=False)
 
 FORMATS: tuple[Format, ...] = (USD, CYHAIR, TFX)
 """Every format fhm knows, in the order messages list them."""
