@@ -150,15 +150,39 @@ def _cmd_import(args) -> int:
 
 
 def _render_options(args):
-    """The one RenderOptions of ``fhm render``'s arguments: every path (image, frames, tiles) takes it."""
+    """The one RenderOptions of ``fhm render``'s arguments: every path (image, frames, tiles) takes it.
+
+    ``--renderer mitsuba`` (the path-traced reference, :func:`fhm.render.mitsuba.render_mitsuba`)
+    draws one image of the physical model with object-space branches: ``--shading`` other than
+    physical, ``--space screen``, ``--no-aa``, ``--tiles`` and ``--frames`` are errors with it, and
+    ``--spp`` is an error without it. Its options carry the size, view, guides and translate axis
+    (their shading is the rasterizer's and unused: the path tracer takes PhysicalShading's).
+    """
     from fhm.render.options import RenderOptions
 
     _check_range("--size", args.size, 1, MAX_SIZE)
+    if args.renderer == "mitsuba":
+        if args.shading not in (None, "physical"):
+            raise FhmError("--renderer mitsuba path-traces the physical model: give --shading physical or leave "
+                           "--shading out")
+        if args.space == "screen":
+            raise FhmError("--renderer mitsuba expands branches in object space (screen-space branches are made for "
+                           "one view): give --space object or leave --space out")
+        if args.no_aa:
+            raise FhmError("--no-aa applies to --renderer fhm (the path tracer filters every pixel)")
+        if args.tiles is not None or args.frames is not None:
+            raise FhmError("--renderer mitsuba renders one image: --tiles and --frames apply to --renderer fhm")
+        if args.spp is not None:
+            _check_range("--spp", args.spp, 1, 65536)
+        return RenderOptions(size=args.size, camera=args.camera, space="object", guides_only=args.guides_only,
+                             translate_axis=_vector(args.translate_axis, "--translate-axis"))
+    if args.spp is not None:
+        raise FhmError("--spp applies to --renderer mitsuba (the path tracer's samples per pixel)")
     if args.tiles is not None:
         _check_range("--tiles", args.tiles, 1, min(args.size, MAX_TILES), "(and at most --size)")
-    return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space,
+    return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space or "screen",
                          guides_only=args.guides_only, translate_axis=_vector(args.translate_axis, "--translate-axis"),
-                         shading=args.shading)
+                         shading=args.shading or "paper")
 
 
 def _cmd_render(args) -> int:
@@ -190,6 +214,21 @@ def _cmd_render(args) -> int:
     import fhm.render
 
     camera = options.camera_for(obj)  # on the whole file (an animation: its rest pose), as frames and tiles
+    if args.renderer == "mitsuba":
+        from fhm.render.mitsuba import render_mitsuba
+        from fhm.render.shading import PhysicalShading
+
+        spp = 64 if args.spp is None else args.spp
+        if not getattr(args, "quiet", False):
+            print(f"path-tracing {args.size}x{args.size} at {spp} samples per pixel with Mitsuba ...", file=sys.stderr)
+        timings = {}
+        img = render_mitsuba(_pick_frame(obj, args.frame, args.input), camera, shading=PhysicalShading(), spp=spp,
+                             guides_only=options.guides_only, translate_axis=options.translate_axis, timings=timings)
+        with _held_sigint():
+            fhm.render.write_image(img, args.output)
+        _say(args, f"wrote {args.output}: {args.size}x{args.size}, path-traced by Mitsuba at {spp} spp (scene "
+                   f"{timings['scene']:.1f} s, render {timings['render']:.1f} s)")
+        return 0
     img = options.render(_pick_frame(obj, args.frame, args.input), camera)
     with _held_sigint():  # Ctrl-C between OpenImageIO's calls would make libpng complain on stderr
         fhm.render.write_image(img, args.output)
@@ -513,7 +552,7 @@ def _say(args, text: str) -> None:
 CAMERA_CHOICES = ("auto", "paper", "fig1", "front", "side", "back", "three-quarter", "top")
 """``--camera``: ``auto`` and :data:`fhm.camera.VIEWS` (spelled here: a test keeps them equal)."""
 
-SHADING_CHOICES = ("paper", "bundle-color")
+SHADING_CHOICES = ("paper", "bundle-color", "physical")
 """``--shading``: the names of :data:`fhm.render.MODELS` (spelled here: a test keeps them equal)."""
 
 
@@ -573,12 +612,23 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--size", type=int, default=512, help="image width and height in pixels (default 512)")
     sp.add_argument("--no-aa", action="store_true", help="aliased 1-pixel lines (Fig. 3, 7)")
     sp.add_argument("--guides-only", action="store_true", help="draw only the guides of a groom (Fig. 3, 4)")
-    sp.add_argument("--space", choices=("screen", "object"), default="screen",
-                    help="where branches are generated: screen (the paper, default) or object")
+    sp.add_argument("--space", choices=("screen", "object"), default=None,
+                    help="where branches are generated: screen (the paper, default) or object (the only one "
+                         "--renderer mitsuba takes, and its default)")
     _camera_argument(sp)
-    sp.add_argument("--shading", choices=SHADING_CHOICES, default="paper",
-                    help="paper: the paper's ambient + specular cos^n (default); bundle-color: the same lighting "
-                         "with each bundle in the groom's colour (primvars:displayColor), per-fragment RGB")
+    sp.add_argument("--shading", choices=SHADING_CHOICES,
+                    default=None,
+                    help="paper: the paper's ambient + specular cos^n (default with --renderer fhm); bundle-color: "
+                         "the same lighting with each bundle in the groom's colour (primvars:displayColor), "
+                         "per-fragment RGB; physical: fibre scattering (Chiang et al.) under a light and an "
+                         "environment (fhm.render.shading.PhysicalShading), the only model --renderer mitsuba takes "
+                         "and its default")
+    sp.add_argument("--renderer", choices=("fhm", "mitsuba"), default="fhm",
+                    help="fhm: the rasterizer (default); mitsuba: the path-traced reference of the physical model "
+                         "(Mitsuba 3, CPU: pip install -e '.[reference]'), one image with object-space branches: "
+                         "not with --tiles, --frames, --no-aa, --space screen or a --shading other than physical")
+    sp.add_argument("--spp", type=int, metavar="N",
+                    help="with --renderer mitsuba: samples per pixel, 1-65536 (default 64)")
     sp.add_argument("--frame", type=_finite_float, help="time code of an animation file to render (default: its first)")
     sp.add_argument("--frames", metavar="A-B", help="render a frame range (1-240, 1,5,10-20) on a Dask cluster; "
                                                     "-o is then a pattern like frames/hair.####.png")

@@ -269,14 +269,16 @@ def test_head_is_ray_cast_only_where_it_can_show(paper, view):
     else:
         cam = (Camera.paper() if view == "paper" else Camera.named(view)).with_size(96, 80)
     head, shading = paper.head, Shading()
-    bg, depth = pipeline._background(head, cam, shading, 2)
-    full_bg, full_depth = np.empty_like(bg), np.full_like(depth, np.inf)
+    bg, depth, cover = pipeline._background(head, cam, shading, 2)
+    full_bg, full_depth, full_cover = np.empty_like(bg), np.full_like(depth, np.inf), np.zeros_like(depth)
     K.head_ellipsoid(cam.basis, cam.focal_px, cam.cx, cam.cy, head.ellipsoid_center.astype(float),
                      head.ellipsoid_radii.astype(float), pipeline._unit(shading.light),
                      np.asarray(shading.skin_color, float), shading.skin_ambient, shading.skin_diffuse, 2,
-                     np.asarray(shading.background, float), True, np.array([0, 0, 96, 80]), full_bg, full_depth)
+                     np.asarray(shading.background, float), True, np.array([0, 0, 96, 80]), full_bg, full_depth,
+                     full_cover)
     np.testing.assert_array_equal(bg, full_bg)
     np.testing.assert_array_equal(depth, full_depth)
+    np.testing.assert_array_equal(cover, full_cover)
     window = K.head_window(cam.basis, cam.focal_px, cam.cx, cam.cy, head.ellipsoid_center, head.ellipsoid_radii,
                            96, 80)
     if view == "close":
@@ -292,11 +294,12 @@ def test_culling_hair_behind_the_head_does_not_change_the_image(paper):
     cam = Camera.paper().with_size(160, 160)
     strands = fhm.generate.expand(paper, space="object", bundles=np.arange(0, 1722, 3))
     shading = Shading()
-    background, head_depth = pipeline._background(paper.head, cam, shading, 3)
-    culled = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=paper.head)
-    full = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=None)
+    background, head_depth, cover = pipeline._background(paper.head, cam, shading, 3)
+    culled = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=paper.head, head_cover=cover)
+    full = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=None, head_cover=cover)
     diff = np.abs(culled - full).max(axis=-1)
-    # only pixels on the head's silhouette differ (there the depth buffer keeps hair where under
-    # half the pixel is head, while culling uses the exact ellipsoid), and by little
-    assert (diff > 1e-4).mean() < 0.02 and diff.max() < 0.05
+    # only pixels on the head's silhouette differ (there hair behind the head keeps the part of the
+    # pixel the head leaves uncovered, while culling drops the segments the exact ellipsoid hides
+    # wholly), and by little
+    assert (diff > 1e-4).mean() < 0.02 and diff.max() < 0.1
     assert np.sqrt(np.mean((culled - full) ** 2)) < 1e-3

@@ -14,7 +14,8 @@ returns linear premultiplied RGBA; :func:`write_image` writes PNG, EXR or TIFF.
 from ..camera import Camera
 from .image import write_image
 from .pipeline import raster, render
-from .shading import MODELS, BundleColorShading, PaperShading, Shading, ShadingModel
+from .shading import MODELS, BundleColorShading, PaperShading, PhysicalShading, Shading, ShadingModel
 
-__all__ = ["Camera", "Shading", "PaperShading", "BundleColorShading", "ShadingModel", "MODELS", "render", "raster",
+__all__ = ["Camera", "Shading", "PaperShading", "BundleColorShading", "PhysicalShading", "ShadingModel", "MODELS",
+           "render", "raster",
            "write_image"]

@@ -549,7 +549,7 @@ def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
 
 
 @numba.njit(**INLINE)
-def _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+def _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
     """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
     ``buf`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer of
@@ -558,8 +558,9 @@ def _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0,
     just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
     clipped to the tile and walked along its major axis one pixel column (or row) at a time;
     within a column it lies in at most two pixels, and each gets coverage w x (length of the
-    centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` are
-    hidden. Returns the coverage deposited (w x the clipped length).
+    centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` keep
+    the part ``hv`` of the pixel the head leaves uncovered (0 behind a fully covered pixel, between
+    0 and 1 at the head's anti-aliased silhouette). Returns the coverage (w x the clipped length).
     """
     t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep, per_u = _walk(
         stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
@@ -576,15 +577,18 @@ def _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0,
             i0 = base + col * ustep + r0 * vstep
             zc = zoff + 0.5 * (c0 + c1) * dz
             if r0 == r1:
-                if not (test_head and zc >= hd[i0]):
-                    _put(buf, px, i0, (c1 - c0) * per_u, val)
+                vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
+                if vis > 0.0:
+                    _put(buf, px, i0, (c1 - c0) * per_u * vis, val)
             else:  # the centre line crosses into the next row inside this column, at u = uc
                 uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
                 i1 = base + col * ustep + r1 * vstep
-                if not (test_head and zc >= hd[i0]):
-                    _put(buf, px, i0, (uc - c0) * per_u, val)
-                if not (test_head and zc >= hd[i1]):
-                    _put(buf, px, i1, (c1 - uc) * per_u, val)
+                vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
+                if vis > 0.0:
+                    _put(buf, px, i0, (uc - c0) * per_u * vis, val)
+                vis = hv[i1] if test_head and zc >= hd[i1] else 1.0
+                if vis > 0.0:
+                    _put(buf, px, i1, (c1 - uc) * per_u * vis, val)
         c0 = c1
         r0 = r1
         col += 1
@@ -592,11 +596,12 @@ def _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0,
 
 
 @numba.njit(**INLINE)
-def _line_aliased(buf, px, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val):
+def _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val):
     """Draw one aliased 1-pixel line into a tile, z-buffered (``zb``), opaque.
 
     The same pixels as :func:`_line_aa` (those the centre line crosses); a drawn pixel gets
-    transmittance 0 and the line's channels ``val``. Fragments at or behind the head (``hd``) are hidden.
+    transmittance 0 and the line's channels ``val``. Fragments at or behind the head (``hd``) are
+    hidden where it covers at least half the pixel (``hv`` < 0.5).
     """
     t0, t1, ua, ub, col, last, off, slope, _, zoff, dz, ustep, vstep, _ = _walk(
         stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
@@ -610,7 +615,7 @@ def _line_aliased(buf, px, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1
             zc = zoff + 0.5 * (c0 + c1) * dz
             for r in (int(off + c0 * slope) - 1024, int(off + c1 * slope) - 1024):
                 i = base + col * ustep + r * vstep
-                if zc < zb[i] and not (test_head and zc >= hd[i]):
+                if zc < zb[i] and not (test_head and zc >= hd[i] and hv[i] < 0.5):
                     zb[i] = zc
                     buf[px * i] = 0.0
                     _assign(buf, px * i + 1, val)
@@ -643,8 +648,8 @@ def balanced_tile_order(tile_start, threads):
 
 
 @numba.njit(**FAST)
-def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, background, head_depth, aa,
-                 base_rgb, value_rgb, scratch, out):
+def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, background, head_depth, head_cover,
+                 aa, base_rgb, value_rgb, scratch, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
     ``proj`` is :func:`project_points`' output and ``tile_segs`` :func:`bin_segments`'; segment a
@@ -657,8 +662,10 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
       ambient + D x highlight): the fast scalar path;
     - (V, C) float32 and ``value_rgb`` (C, 3): C channels per fragment; per-fragment RGB has C = 3,
       ``base_rgb`` 0 and ``value_rgb`` the identity.
-    ``background`` (H, W, 4) is what lies behind all hair (the shaded head, premultiplied) and
-    ``head_depth`` (H, W) its depth (inf where there is no head).
+    ``background`` (H, W, 4) is what lies behind all hair (the shaded head, premultiplied),
+    ``head_depth`` (H, W) its depth (inf where there is no head) and ``head_cover`` (H, W) the
+    fraction of each pixel it covers: a fragment behind the head deposits its coverage times
+    ``1 - head_cover``, so hair shows through the anti-aliased silhouette in proportion.
 
     ``aa``: each tile's segments are sorted near to far (counting sort on the mean depth, 4096
     buckets over the tile's depth range, ties in segment order) and composited front to back
@@ -686,6 +693,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     buf_scratch = np.empty((threads, px * padded), np.float32)
     zb_scratch = np.empty((threads, padded), np.float32)
     hd_scratch = np.empty((threads, padded), np.float32)
+    hv_scratch = np.empty((threads, padded), np.float32)
     mask_scratch = np.zeros((threads, 2, tile), np.uint64)  # opaque pixels per row, per column
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
@@ -695,21 +703,23 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
         th, tw = min(tile, height - oy), min(tile, width - ox)
         stride = tw + 2
         npx = th * tw
-        buf, zb, hd = buf_scratch[me], zb_scratch[me], hd_scratch[me]
+        buf, zb, hd, hv = buf_scratch[me], zb_scratch[me], hd_scratch[me], hv_scratch[me]
         rowmask, colmask = mask_scratch[me, 0], mask_scratch[me, 1]
         for i in range((th + 2) * stride):  # the padding ring: opaque, nothing drawn, never nearer
             for k in range(px):
                 buf[px * i + k] = 0.0
             zb[i] = -np.inf
             hd[i] = np.inf
-        head_far = -np.inf  # farthest head depth in the tile (inf if some pixel has no head)
+            hv[i] = 1.0
+        head_far = -np.inf  # farthest head depth in the tile (inf if some pixel is not wholly head)
         head_near = np.inf  # nearest head depth in the tile (inf: no head)
         for i in range(th):
             for j in range(tw):
                 q = (i + 1) * stride + j + 1
                 d = head_depth[oy + i, ox + j]
                 hd[q] = d
-                head_far = max(head_far, d)
+                hv[q] = 1.0 - head_cover[oy + i, ox + j]
+                head_far = max(head_far, d if hv[q] <= 0.0 else np.inf)
                 head_near = min(head_near, d)
                 buf[px * q] = 1.0
                 zb[q] = np.inf
@@ -757,9 +767,9 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 continue  # every pixel it could touch is already opaque
             test_head = max(z0, z1) >= head_near
             if not aa:
-                _line_aliased(buf, px, zb, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
+                _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
             elif w <= 1.0:
-                since += _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
+                since += _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
             else:
                 strips = int(math.ceil(w))
                 dx, dy = x1 - x0, y1 - y0
@@ -769,7 +779,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 nx, ny = -dy / ln, dx / ln
                 for k in range(strips):
                     off = ((k + 0.5) / strips - 0.5) * w
-                    since += _line_aa(buf, px, hd, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
+                    since += _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
                                       x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val)
         for i in range(th):
             for j in range(tw):
@@ -800,14 +810,104 @@ def head_window(camera_basis, focal, cx, cy, center, radii, width, height) -> np
                      min(int(np.ceil(x.max())) + 1, width), min(int(np.ceil(y.max())) + 1, height)], np.int64)
 
 
+@numba.njit(**INLINE)
+def _head_ray(basis, focal, cx, cy, px, py, ox, oy, oz, cc, radii):
+    """``(t, hx, hy, hz)`` of the camera ray through pixel point (px, py) and the ellipsoid: t its depth
+    (the ray's forward component is 1), h the hit in the unit-sphere frame; t = -1 on a miss.
+    (ox, oy, oz) is the eye in that frame and cc = |o|^2 - 1."""
+    u = (px - cx) / focal
+    v = -(py - cy) / focal
+    qx = (basis[3, 0] + u * basis[1, 0] + v * basis[2, 0]) / radii[0]
+    qy = (basis[3, 1] + u * basis[1, 1] + v * basis[2, 1]) / radii[1]
+    qz = (basis[3, 2] + u * basis[1, 2] + v * basis[2, 2]) / radii[2]
+    aa = qx * qx + qy * qy + qz * qz
+    bb = ox * qx + oy * qy + oz * qz
+    disc = bb * bb - aa * cc
+    if disc < 0.0:
+        return -1.0, 0.0, 0.0, 0.0
+    tt = (-bb - math.sqrt(disc)) / aa
+    return tt, ox + tt * qx, oy + tt * qy, oz + tt * qz
+
+
+@numba.njit(**FAST)
+def head_ellipsoid_lit(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient, irradiance, samples,
+                       background_rgb, window, frame, origin, inv_texel, front, cumulative, layer_depth, soft,
+                       out_rgba, out_depth, out_alpha):
+    """The ellipsoid head of the physical mode: a Lambert reflector (reflectance ``skin_rgb``) under
+    a directional light of ``irradiance`` whose light the hair's deep opacity map (``frame`` ...
+    ``layer_depth``, see :class:`fhm.render.shadow.DeepOpacityMap`) attenuates, plus a constant
+    environment (``ambient`` x reflectance: a convex surface sees the whole environment's half).
+
+    ``samples`` x ``samples`` rays per pixel. Writes RGBA over the opaque ``background_rgb``, the
+    nearest hit's depth wherever any ray hits (inf elsewhere) and the fraction of rays that hit
+    (``out_alpha``: the head's coverage of the pixel, for compositing hair behind its silhouette).
+    """
+    height, width = out_rgba.shape[0], out_rgba.shape[1]
+    ex, ey, ez = basis[0, 0] - center[0], basis[0, 1] - center[1], basis[0, 2] - center[2]
+    ox, oy, oz = ex / radii[0], ey / radii[1], ez / radii[2]
+    cc = ox * ox + oy * oy + oz * oz - 1.0
+    inv_s = 1.0 / samples
+    size = front.shape[0]
+    q1 = np.empty((1, 3), np.float64)
+    for i in numba.prange(height):
+        for j in range(width):
+            r = g = b = 0.0
+            hits = 0
+            zmin = np.inf
+            inside = window[0] <= j < window[2] and window[1] <= i < window[3]
+            for si in range(samples if inside else 0):
+                for sj in range(samples):
+                    tt, hx, hy, hz = _head_ray(basis, focal, cx, cy, j + (sj + 0.5) * inv_s, i + (si + 0.5) * inv_s,
+                                               ox, oy, oz, cc, radii)
+                    if tt <= 0.0:
+                        continue
+                    hits += 1
+                    zmin = min(zmin, tt)
+                    nx, ny, nz = hx / radii[0], hy / radii[1], hz / radii[2]
+                    nl = math.sqrt(nx * nx + ny * ny + nz * nz)
+                    cos_l = (nx * light[0] + ny * light[1] + nz * light[2]) / nl
+                    lit = 0.0
+                    if cos_l > 0.0:
+                        wx, wy, wz = center[0] + hx * radii[0], center[1] + hy * radii[1], center[2] + hz * radii[2]
+                        wx, wy, wz = wx + soft * nx / nl, wy + soft * ny / nl, wz + soft * nz / nl  # off the surface
+                        q1[0, 0], q1[0, 1], q1[0, 2] = wx, wy, wz
+                        x, y, z = _to_light(q1, 0, frame, origin, inv_texel)
+                        x -= 0.5
+                        y -= 0.5
+                        ix, iy = int(math.floor(x)), int(math.floor(y))
+                        fx, fy = x - ix, y - iy
+                        tau = 0.0
+                        for oy2 in range(2):
+                            for ox2 in range(2):
+                                jx, jy = ix + ox2, iy + oy2
+                                if 0 <= jx < size and 0 <= jy < size:
+                                    wgt = (fx if ox2 else 1.0 - fx) * (fy if oy2 else 1.0 - fy)
+                                    tau += wgt * _dom_tau(front, cumulative, layer_depth, jx, jy, z)
+                        lit = irradiance * cos_l * math.exp(-tau) / math.pi
+                    shade = ambient + lit
+                    r += shade * skin_rgb[0]
+                    g += shade * skin_rgb[1]
+                    b += shade * skin_rgb[2]
+            n = samples * samples
+            alpha = hits / n
+            rest = 1.0 - alpha
+            out_rgba[i, j, 0] = r / n + rest * background_rgb[0]
+            out_rgba[i, j, 1] = g / n + rest * background_rgb[1]
+            out_rgba[i, j, 2] = b / n + rest * background_rgb[2]
+            out_rgba[i, j, 3] = 1.0
+            out_depth[i, j] = zmin if hits else np.inf
+            out_alpha[i, j] = alpha
+
+
 @numba.njit(**FAST)
 def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient, diffuse, samples,
-                   background_rgb, opaque_background, window, out_rgba, out_depth):
+                   background_rgb, opaque_background, window, out_rgba, out_depth, out_cover):
     """Ray-cast the opaque ellipsoid head: ``samples`` x ``samples`` rays per pixel (box filter).
 
     Writes premultiplied RGBA (alpha = the fraction of rays that hit; with
     ``opaque_background``, composited over ``background_rgb``, alpha 1) and the nearest hit's
-    camera depth (inf where fewer than half the rays hit: hair there is not hidden). Skin is
+    camera depth (inf where no ray hits) and the fraction of rays that hit (``out_cover``: hair
+    behind the head shows through the rest of the pixel). Skin is
     Lambert-shaded: ambient + diffuse max(n.l, 0). Rays are cast only inside ``window`` (x0, y0,
     x1, y1: pixel columns x0..x1 - 1 and rows y0..y1 - 1, see :func:`head_window`); outside it
     every pixel is background.
@@ -826,25 +926,12 @@ def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient
             inside = window[0] <= j < window[2] and window[1] <= i < window[3]
             for si in range(samples if inside else 0):
                 for sj in range(samples):
-                    px = j + (sj + 0.5) * inv_s
-                    py = i + (si + 0.5) * inv_s
-                    u = (px - cx) / focal
-                    v = -(py - cy) / focal
-                    dx = basis[3, 0] + u * basis[1, 0] + v * basis[2, 0]
-                    dy = basis[3, 1] + u * basis[1, 1] + v * basis[2, 1]
-                    dz = basis[3, 2] + u * basis[1, 2] + v * basis[2, 2]
-                    qx, qy, qz = dx / radii[0], dy / radii[1], dz / radii[2]
-                    aa = qx * qx + qy * qy + qz * qz
-                    bb = ox * qx + oy * qy + oz * qz
-                    disc = bb * bb - aa * cc
-                    if disc < 0.0:
-                        continue
-                    tt = (-bb - math.sqrt(disc)) / aa
+                    tt, hx, hy, hz = _head_ray(basis, focal, cx, cy, j + (sj + 0.5) * inv_s, i + (si + 0.5) * inv_s,
+                                               ox, oy, oz, cc, radii)
                     if tt <= 0.0:
                         continue
                     hits += 1
                     zmin = min(zmin, tt)  # ray direction has unit forward component: t is depth
-                    hx, hy, hz = ox + tt * qx, oy + tt * qy, oz + tt * qz  # unit-sphere hit
                     nx, ny, nz = hx / radii[0], hy / radii[1], hz / radii[2]
                     nl = math.sqrt(nx * nx + ny * ny + nz * nz)
                     lam = max((nx * light[0] + ny * light[1] + nz * light[2]) / nl, 0.0)
@@ -859,4 +946,192 @@ def head_ellipsoid(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient
             out_rgba[i, j, 1] = g / n + rest * background_rgb[1]
             out_rgba[i, j, 2] = b / n + rest * background_rgb[2]
             out_rgba[i, j, 3] = 1.0 if opaque_background else alpha
-            out_depth[i, j] = zmin if 2 * hits >= n else np.inf
+            out_depth[i, j] = zmin if hits else np.inf
+            out_cover[i, j] = alpha
+
+
+# --------------------------------------------------------------------------------------------
+# deep opacity maps (Yuksel and Keyser 2008): hair shadowing hair, from a directional light
+# --------------------------------------------------------------------------------------------
+@numba.njit(**INLINE)
+def _to_light(p, i, frame, origin, inv_texel):
+    """Light-space texel coordinates (x, y) and depth z (metres along the light's travel) of point i."""
+    dx, dy, dz = p[i, 0] - origin[0], p[i, 1] - origin[1], p[i, 2] - origin[2]
+    x = (dx * frame[0, 0] + dy * frame[0, 1] + dz * frame[0, 2]) * inv_texel
+    y = (dx * frame[1, 0] + dy * frame[1, 1] + dz * frame[1, 2]) * inv_texel
+    z = dx * frame[2, 0] + dy * frame[2, 1] + dz * frame[2, 2]
+    return x, y, z
+
+
+@numba.njit(**PARALLEL)
+def dom_front(points, offsets, hair_bounds, frame, origin, inv_texel, size, scratch):
+    """Pass 1 of a deep opacity map: the nearest hair depth per texel, over the samples along the
+    segments that :func:`dom_splat` deposits (``scratch`` (T, size, size) float32, one per thread,
+    reduced by the caller with ``min``; inf where no hair is)."""
+    for t in range(scratch.shape[0]):
+        scratch[t, :, :] = np.inf
+    for c in numba.prange(hair_bounds.shape[0] - 1):
+        me = numba.get_thread_id()
+        for h in range(hair_bounds[c], hair_bounds[c + 1]):
+            for i in range(offsets[h], offsets[h + 1] - 1):  # the samples of dom_splat, so every texel
+                x0, y0, z0 = _to_light(points, i, frame, origin, inv_texel)  # it fills has a front
+                x1, y1, z1 = _to_light(points, i + 1, frame, origin, inv_texel)
+                dx, dy = x1 - x0, y1 - y0
+                n = max(1, int(2.0 * math.sqrt(dx * dx + dy * dy)) + 1)
+                for k in range(n):
+                    f = (k + 0.5) / n
+                    x, y, z = x0 + f * dx, y0 + f * dy, z0 + f * (z1 - z0)
+                    ix, iy = int(x), int(y)
+                    if 0 <= ix < size and 0 <= iy < size and z < scratch[me, iy, ix]:
+                        scratch[me, iy, ix] = z
+
+
+@numba.njit(**PARALLEL)
+def dom_splat(points, widths, offsets, hair_bounds, frame, origin, inv_texel, size, front, layer_depth, scratch):
+    """Pass 2: each segment deposits its area as the light sees it (width x projected length) over a
+    texel's area (optical depth: how much of the texel it covers) into the layer of its depth behind
+    the texel's front, in samples about half a texel apart (``scratch`` (T, layers, size, size) float32 per thread, summed by the caller).
+    A sample deeper than the last layer's end goes into the last layer."""
+    layers = scratch.shape[1]
+    for t in range(scratch.shape[0]):
+        scratch[t, :, :, :] = 0.0
+    for c in numba.prange(hair_bounds.shape[0] - 1):
+        me = numba.get_thread_id()
+        for h in range(hair_bounds[c], hair_bounds[c + 1]):
+            for i in range(offsets[h], offsets[h + 1] - 1):
+                x0, y0, z0 = _to_light(points, i, frame, origin, inv_texel)
+                x1, y1, z1 = _to_light(points, i + 1, frame, origin, inv_texel)
+                dx, dy = x1 - x0, y1 - y0
+                ln = math.sqrt(dx * dx + dy * dy)  # texels: the segment's length as the light sees it
+                n = max(1, int(2.0 * ln) + 1)
+                w = 0.5 * (widths[i] + widths[i + 1])
+                dep = w * inv_texel * ln / n  # (width x projected length) / texel area, per sample
+                for k in range(n):
+                    f = (k + 0.5) / n
+                    x, y, z = x0 + f * dx, y0 + f * dy, z0 + f * (z1 - z0)
+                    ix, iy = int(x), int(y)
+                    if 0 <= ix < size and 0 <= iy < size:
+                        layer = int((z - front[iy, ix]) / layer_depth)
+                        layer = min(max(layer, 0), layers - 1)
+                        scratch[me, layer, iy, ix] += dep
+
+
+@numba.njit(**INLINE)
+def _dom_tau(front, cumulative, layer_depth, ix, iy, z):
+    """Optical depth at depth z in texel (ix, iy): the layers before z's, and z's own in proportion."""
+    f = front[iy, ix]
+    if not z > f:
+        return 0.0
+    layers = cumulative.shape[0]
+    u = (z - f) / layer_depth
+    k = int(u)
+    if k >= layers:
+        return cumulative[layers - 1, iy, ix]
+    before = cumulative[k - 1, iy, ix] if k > 0 else 0.0
+    return before + (u - k) * (cumulative[k, iy, ix] - before)
+
+
+@numba.njit(**PARALLEL)
+def dom_lookup(queries, frame, origin, inv_texel, front, cumulative, layer_depth, out):
+    """Optical depth towards the light at each query point, bilinear over texels (texel centres at +0.5)."""
+    size = front.shape[0]
+    for q in numba.prange(queries.shape[0]):
+        x, y, z = _to_light(queries, q, frame, origin, inv_texel)
+        x -= 0.5
+        y -= 0.5
+        ix, iy = int(math.floor(x)), int(math.floor(y))
+        fx, fy = x - ix, y - iy
+        acc = 0.0
+        for oy in range(2):
+            for ox in range(2):
+                jx, jy = ix + ox, iy + oy
+                if 0 <= jx < size and 0 <= jy < size:  # outside the map: no hair
+                    wgt = (fx if ox else 1.0 - fx) * (fy if oy else 1.0 - fy)
+                    acc += wgt * _dom_tau(front, cumulative, layer_depth, jx, jy, z)
+        out[q] = acc
+
+
+@numba.njit(**PARALLEL)
+def segment_frames(points, seg_a, eye, out_mid, out_tangent, out_view):
+    """Midpoint, unit tangent and unit direction to ``eye`` of segments ``points[a] -> points[a + 1]``
+    (a zero-length segment gets the tangent (0, 1, 0))."""
+    for s in numba.prange(seg_a.shape[0]):
+        a = seg_a[s]
+        tx = points[a + 1, 0] - points[a, 0]
+        ty = points[a + 1, 1] - points[a, 1]
+        tz = points[a + 1, 2] - points[a, 2]
+        ln = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if ln > 0.0:
+            tx, ty, tz = tx / ln, ty / ln, tz / ln
+        else:
+            tx, ty, tz = 0.0, 1.0, 0.0
+        mx = 0.5 * (points[a, 0] + points[a + 1, 0])
+        my = 0.5 * (points[a, 1] + points[a + 1, 1])
+        mz = 0.5 * (points[a, 2] + points[a + 1, 2])
+        vx, vy, vz = eye[0] - mx, eye[1] - my, eye[2] - mz
+        vl = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if vl > 0.0:
+            vx, vy, vz = vx / vl, vy / vl, vz / vl
+        out_mid[s, 0], out_mid[s, 1], out_mid[s, 2] = mx, my, mz
+        out_tangent[s, 0], out_tangent[s, 1], out_tangent[s, 2] = tx, ty, tz
+        out_view[s, 0], out_view[s, 1], out_view[s, 2] = vx, vy, vz
+
+
+@numba.njit(**INLINE)
+def _fiber_angles(tx, ty, tz, vx, vy, vz, lx, ly, lz):
+    """(theta_i, theta_o, |phi_i - phi_o|) of light and view about a unit tangent."""
+    si = min(max(lx * tx + ly * ty + lz * tz, -1.0), 1.0)
+    so = min(max(vx * tx + vy * ty + vz * tz, -1.0), 1.0)
+    ax, ay, az = lx - si * tx, ly - si * ty, lz - si * tz  # the directions' parts normal to the fibre
+    bx, by, bz = vx - so * tx, vy - so * ty, vz - so * tz
+    na = math.sqrt(ax * ax + ay * ay + az * az)
+    nb = math.sqrt(bx * bx + by * by + bz * bz)
+    c = (ax * bx + ay * by + az * bz) / (na * nb) if na * nb > 1e-12 else 1.0
+    return math.asin(si), math.asin(so), math.acos(min(max(c, -1.0), 1.0))
+
+
+@numba.njit(**FAST)
+def fiber_table_lookup(tangents, views, light, table, out_response):
+    """Per segment: the fibre's response to ``light`` (``table`` (Ti, To, P, 3) over theta_i,
+    theta_o in [-pi/2, pi/2] and |phi| in [0, pi], trilinear)."""
+    ni, no, nphi = table.shape[0], table.shape[1], table.shape[2]
+    lx, ly, lz = light[0], light[1], light[2]
+    for s in numba.prange(tangents.shape[0]):
+        ti, to, ph = _fiber_angles(tangents[s, 0], tangents[s, 1], tangents[s, 2], views[s, 0], views[s, 1],
+                                   views[s, 2], lx, ly, lz)
+        ui = (ti / math.pi + 0.5) * (ni - 1)
+        uo = (to / math.pi + 0.5) * (no - 1)
+        up = ph / math.pi * (nphi - 1)
+        i0, o0, p0 = min(int(ui), ni - 2), min(int(uo), no - 2), min(int(up), nphi - 2)
+        fi, fo, fp = ui - i0, uo - o0, up - p0
+        for c in range(3):
+            acc = 0.0
+            for di in range(2):
+                wi = fi if di else 1.0 - fi
+                for do in range(2):
+                    wo = fo if do else 1.0 - fo
+                    for dp in range(2):
+                        wp = fp if dp else 1.0 - fp
+                        acc += wi * wo * wp * table[i0 + di, o0 + do, p0 + dp, c]
+            out_response[s, c] = acc
+
+
+@numba.njit(**PARALLEL)
+def head_visibility_kernel(points, light, center, radii, band, out):
+    """:func:`fhm.render.shadow.head_visibility` (the smooth ray test) for many points."""
+    dx, dy, dz = light[0] / radii[0], light[1] / radii[1], light[2] / radii[2]
+    dd = dx * dx + dy * dy + dz * dz
+    for q in numba.prange(points.shape[0]):
+        ox = (points[q, 0] - center[0]) / radii[0]
+        oy = (points[q, 1] - center[1]) / radii[1]
+        oz = (points[q, 2] - center[2]) / radii[2]
+        t = -(ox * dx + oy * dy + oz * dz) / dd
+        inside = ox * ox + oy * oy + oz * oz < (1.0 - 1e-6) ** 2
+        if t <= 0.0 and not inside:
+            out[q] = 1.0
+            continue
+        tt = max(t, 0.0)
+        cx, cy, cz = ox + tt * dx, oy + tt * dy, oz + tt * dz
+        closest = math.sqrt(cx * cx + cy * cy + cz * cz)
+        x = min(max((closest - (1.0 - band)) / (2.0 * band), 0.0), 1.0)
+        out[q] = x * x * (3.0 - 2.0 * x)

@@ -168,14 +168,22 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
         strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
                                   translate_axis=translate_axis)
     occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
-    background, head_depth = _background(occluder, camera, shading, head_samples)
+    context = shading.context(strands.flat_points, strands.widths, strands.offsets, occluder)
+    background, head_depth, head_cover = _background(occluder, camera, shading, head_samples, context)
     return _draw(strands, camera, shading, aa, background, head_depth, occluder,
-                 bundle_color=obj.color if isinstance(obj, Groom) else None)
+                 bundle_color=obj.color if isinstance(obj, Groom) else None, context=context, head_cover=head_cover)
 
 
-def _background(head, camera: Camera, shading: ShadingModel, samples: int):
+def _background(head, camera: Camera, shading: ShadingModel, samples: int, context=None):
+    """``(rgba (H, W, 4), depth (H, W), cover (H, W))`` of what lies behind the hair: the background
+    and the ray-cast head (its nearest depth, and the fraction of each pixel it covers)."""
     h, w = camera.height, camera.width
+    if head is not None and head.is_ellipsoid:
+        custom = shading.head_image(head, camera, samples, context)
+        if custom is not None:
+            return custom
     depth = np.full((h, w), np.inf, np.float32)
+    cover = np.zeros((h, w), np.float32)
     opaque = shading.background is not None
     background = np.asarray(shading.background if opaque else (0.0, 0.0, 0.0), np.float64)
     if head is not None and head.is_ellipsoid:
@@ -185,13 +193,13 @@ def _background(head, camera: Camera, shading: ShadingModel, samples: int):
         K.head_ellipsoid(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii,
                          _unit(shading.light), np.asarray(shading.skin_color, np.float64),
                          float(shading.skin_ambient), float(shading.skin_diffuse), int(samples), background, opaque,
-                         window, bg, depth)
+                         window, bg, depth, cover)
     else:
         bg = np.zeros((h, w, 4), np.float32)
         if opaque:
             bg[..., :3] = background
             bg[..., 3] = 1.0
-    return bg, depth
+    return bg, depth, cover
 
 
 def _occluder(camera: Camera, occluder):
@@ -244,7 +252,7 @@ def shade_values(strands: Strands, camera: Camera, shading: Shading, seg_a=None)
 
 
 def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: bool, background, head_depth,
-          occluder=None, bundle_color=None) -> np.ndarray:
+          occluder=None, bundle_color=None, context=None, head_cover=None) -> np.ndarray:
     n = strands.n_points
     proj, hidden = _project(strands, camera, occluder)
     ranges = _workspace("tile_ranges", (n,), np.int64)
@@ -259,10 +267,10 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
         hair = np.repeat(np.arange(strands.n_strands), strands.counts)
         color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
     values = _channels(shading, Segments(strands.flat_points, shaded, strands.offsets, strands.bundle_id, camera,
-                                         bundle_color))
+                                         bundle_color, head=occluder, context=context))
     base, value_rgb = _basis(shading)
     return _raster(proj, bins, color_index, values, camera.width, camera.height, background, head_depth, aa, base,
-                   value_rgb)
+                   value_rgb, head_cover)
 
 
 def _channels(shading: ShadingModel, segments: Segments) -> np.ndarray:
@@ -299,11 +307,14 @@ def _fill(ranges, offsets, bounds, width, counts):
     return start, segs
 
 
-def _raster(proj, bins, color_index, values, width, height, background, head_depth, aa, base, value_rgb):
+def _raster(proj, bins, color_index, values, width, height, background, head_depth, aa, base, value_rgb,
+            head_cover=None):
     if background is None:
         background = np.zeros((height, width, 4), np.float32)
     if head_depth is None:
         head_depth = np.full((height, width), np.inf, np.float32)
+    if head_cover is None:  # an occluder given by its depth alone covers its pixels wholly
+        head_cover = np.isfinite(head_depth).astype(np.float32)
     threads = K.threads()
     start, segs = bins
     out = np.empty((height, width, 4), np.float32)
@@ -314,7 +325,7 @@ def _raster(proj, bins, color_index, values, width, height, background, head_dep
     scratch = _workspace("raster_scratch", (threads, most, 7 + channels), np.float32)
     K.raster_tiles(proj, np.ascontiguousarray(color_index), values, start, segs,
                    K.balanced_tile_order(start, threads), np.ascontiguousarray(background, np.float32),
-                   np.ascontiguousarray(head_depth, np.float32), bool(aa),
+                   np.ascontiguousarray(head_depth, np.float32), np.ascontiguousarray(head_cover, np.float32), bool(aa),
                    np.asarray(base, np.float64), value_rgb, scratch, out)
     return out
 

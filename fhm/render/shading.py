@@ -23,7 +23,7 @@ A model is a frozen dataclass deriving from :class:`ShadingModel`; it also carri
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import ClassVar
 
 import numpy as np
@@ -31,8 +31,8 @@ import numpy as np
 from ..camera import Camera
 from . import _kernels as K
 
-__all__ = ["ShadingModel", "Shading", "PaperShading", "BundleColorShading", "Segments", "MODELS", "model",
-           "paper_specular"]
+__all__ = ["ShadingModel", "Shading", "PaperShading", "BundleColorShading", "PhysicalShading", "Segments", "MODELS",
+           "model", "paper_specular", "volume_color"]
 
 
 def _unit(v) -> np.ndarray:
@@ -56,11 +56,18 @@ class Segments:
     camera : Camera
     bundle_color : (B, 3) float32 or None
         The groom's optional per-bundle colour (linear RGB).
+    head : fhm.model.Head or None
+        The ellipsoid head drawn with the hair (an occluder of the light), if any.
+    context : object or None
+        What the model's :meth:`ShadingModel.context` made for this frame (the physical model's
+        deep opacity map), or None.
     """
 
-    def __init__(self, points, seg_a, offsets, bundle_id, camera: Camera, bundle_color=None) -> None:
+    def __init__(self, points, seg_a, offsets, bundle_id, camera: Camera, bundle_color=None, *, head=None,
+                 context=None) -> None:
         self.points, self.seg_a, self.offsets = points, seg_a, offsets
         self.bundle_id, self.camera, self.bundle_color = bundle_id, camera, bundle_color
+        self.head, self.context = head, context
 
     def __len__(self) -> int:
         return len(self.seg_a)
@@ -115,6 +122,17 @@ class ShadingModel:
     def shade(self, segments: Segments) -> np.ndarray:
         """(S, channels) float32: the channels of every segment's fragments."""
         raise NotImplementedError
+
+    def context(self, points, widths, offsets, head):
+        """What this model computes once per frame from all the hair before shading any of it
+        (e.g. a shadow map), handed to :meth:`shade` and :meth:`head_image`; None by default."""
+        return None
+
+    def head_image(self, head, camera: Camera, samples: int, context):
+        """``(rgba (H, W, 4), depth (H, W), cover (H, W))`` of the ellipsoid ``head`` over the
+        background (its nearest depth, and the fraction of each pixel it covers), or None for the
+        renderer's own Lambert head (the default)."""
+        return None
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         """``(base_rgb (3,), value_rgb (channels, 3))`` float64: a pixel with transmittance T and
@@ -197,7 +215,184 @@ class BundleColorShading(Shading):
         return np.zeros(3), np.eye(3)
 
 
-MODELS: dict[str, type[ShadingModel]] = {"paper": Shading, "bundle-color": BundleColorShading}
+@dataclass(frozen=True)
+class PhysicalShading(ShadingModel):
+    """Hair that looks like hair: a physically based fibre scattering model, lit and shadowed.
+
+    Each hair is a rough dielectric cylinder with a coloured interior, the model of Chiang et al.
+    2016 (after Marschner et al. 2003; the one Mitsuba 3's ``hair`` BSDF and pbrt implement): the R,
+    TT and TRT lobes and the residual, each with a longitudinal shift (the cuticle tilt ``alpha``)
+    and width (``beta_m``) and an azimuthal term (``beta_n``), absorption from the melanin
+    concentrations. Light comes from one directional light (``light``, irradiance
+    ``light_irradiance`` on a plane facing it) and a constant environment of radiance
+    ``environment`` (also the background, as a path tracer sees it); hair shadows hair and the head
+    through a deep opacity map from the light, and a cheap multiple-scattering term keeps dense
+    hair from going black. Per-bundle colour: a groom's ``displayColor`` sets that bundle's
+    absorption (the colour the hair would have, by Chiang et al.'s fit), instead of the melanin.
+
+    eumelanin, pheomelanin : melanin concentrations (Chiang et al. 2016: about 8 black, 1.3 brown,
+        0.3 blonde eumelanin; pheomelanin reddens).
+    beta_m, beta_n : longitudinal and azimuthal roughness in [0, 1].
+    alpha : cuticle scale tilt, degrees.
+    eta : refractive index of the fibre.
+    light_irradiance : irradiance of the directional light (linear, white).
+    environment : radiance of the constant environment (linear RGB).
+    shadows : hair shadows hair and the head (deep opacity map) when True.
+    shadow_size, shadow_layers : the deep opacity map's resolution and layer count.
+    multiple_scattering : weight of the multiple-scattering term (0: single scattering only).
+    fiber_samples : quadrature points across each fibre (the offset h in [-1, 1]).
+    """
+
+    eumelanin: float = 1.3
+    pheomelanin: float = 0.2
+    beta_m: float = 0.3
+    beta_n: float = 0.3
+    alpha: float = 2.0
+    eta: float = 1.55
+    light_irradiance: float = 3.0
+    environment: tuple = (0.18, 0.19, 0.21)
+    background: tuple | None = (0.18, 0.19, 0.21)
+    skin_ambient: float = 0.18
+    skin_diffuse: float = 0.95
+    shadows: bool = True
+    shadow_size: int = 256
+    shadow_layers: int = 16
+    multiple_scattering: float = 1.0
+    fiber_samples: int = 8
+    shade_branches_by_guide: bool = False
+
+    channels: ClassVar[int] = 3
+    name: ClassVar[str] = "physical"
+
+    DIFFUSION: ClassVar[float] = 1.0
+    """Rate at which the light diffused through the hair volume fades with its optical depth
+    towards the light (fitted to the path-traced reference of the paper head)."""
+
+    def absorption(self, colors=None) -> np.ndarray:
+        """(K, 3) absorption coefficients: one row from the melanin, or one per row of ``colors``
+        (linear RGB in (0, 1): the colour each bundle's hair should have, Chiang et al.'s fit) plus
+        the melanin's row last (for hair without a colour)."""
+        from . import hair
+
+        base = np.asarray(hair.sigma_a_from_melanin(self.eumelanin, self.pheomelanin), np.float64).reshape(1, 3)
+        if colors is None or not len(colors):
+            return base
+        c = np.clip(np.asarray(colors, np.float64), 1e-4, 1.0)
+        rows = np.stack([np.asarray(hair.sigma_a_from_color(row, self.beta_n), np.float64) for row in c])
+        return np.concatenate([rows, base])
+
+    def context(self, points, widths, offsets, head):
+        if not self.shadows:
+            return None
+        from .shadow import DeepOpacityMap
+
+        return DeepOpacityMap(points, widths, offsets, self.light, size=self.shadow_size, layers=self.shadow_layers,
+                              head=head)
+
+    def head_image(self, head, camera: Camera, samples: int, context):
+        h, w = camera.height, camera.width
+        rgba = np.empty((h, w, 4), np.float32)
+        depth = np.full((h, w), np.inf, np.float32)
+        alpha = np.zeros((h, w), np.float32)
+        center, radii = head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64)
+        window = K.head_window(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii, w, h)
+        if context is None:
+            frame, origin, inv_texel = np.eye(3), np.zeros(3), 1.0
+            front, cumulative, layer_depth = np.full((1, 1), np.inf, np.float32), np.zeros((1, 1, 1), np.float32), 1.0
+        else:
+            frame, origin, inv_texel = context.frame, context.origin, context.inv_texel
+            front, cumulative, layer_depth = context.front, context.cumulative, context.layer_depth
+        env = float(np.mean(self.environment))
+        K.head_ellipsoid_lit(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii, _unit(self.light),
+                             np.asarray(self.skin_color, np.float64), env, float(self.light_irradiance), int(samples),
+                             np.asarray(self.background if self.background is not None else self.environment,
+                                        np.float64),
+                             window, frame, origin, inv_texel, front, cumulative, layer_depth,
+                             float(context.texel if context is not None else 0.0), rgba, depth, alpha)
+        return rgba, depth, alpha
+
+    def shade(self, segments: Segments) -> np.ndarray:
+        from .hair import _kernels as HK
+        from .shadow import head_visibility
+
+        seg_a = np.ascontiguousarray(segments.seg_a, np.int64)
+        n = len(seg_a)
+        mid, tangent, view = (np.empty((n, 3), np.float32) for _ in range(3))
+        K.segment_frames(segments.points, seg_a, np.asarray(segments.camera.eye, np.float64), mid, tangent, view)
+        light = _unit(self.light)
+        colors = segments.bundle_color
+        params = (float(self.beta_m), float(self.beta_n), float(self.alpha), float(self.eta), int(self.fiber_samples))
+        response = np.empty((n, 3), np.float32)
+        index = np.zeros(n, np.int32)
+        if colors is None or not len(colors):  # one absorption: the tabulated fibre (exact at the nodes)
+            K.fiber_table_lookup(tangent, view, light, _fiber_table(tuple(self.absorption()[0]), *params), response)
+        else:  # per-bundle colour: the fibre model per segment
+            sigma = self.absorption(colors)
+            b = segments.bundle
+            index = np.where((b >= 0) & (b < len(colors)), b, len(colors)).astype(np.int32)
+            out = np.empty((n, 1, 3), np.float32)
+            HK.fiber_response_kernel(tangent, view, light.reshape(1, 3), sigma, index, params[0], params[1],
+                                     float(np.radians(self.alpha)), params[3], params[4], out)
+            response[:] = out[:, 0]
+        context = segments.context
+        tau = context.optical_depth(mid) if context is not None else np.zeros(n, np.float32)
+        unblocked = np.ones(n, np.float32)  # the light the head lets through (hair's own shadow apart)
+        if segments.head is not None and segments.head.is_ellipsoid:
+            unblocked = head_visibility(mid, light, segments.head, soft=2.0 * context.texel if context else 1e-3)
+        light_t = np.exp(-tau) * unblocked
+        sigma_rows = self.absorption(colors) if colors is not None and len(colors) else self.absorption()
+        volume = volume_color(sigma_rows, self.beta_n).astype(np.float32)
+        vol = volume[index] if colors is not None and len(colors) else np.broadcast_to(volume[0], (n, 3))
+        env = np.asarray(self.environment, np.float32)
+        e = float(self.light_irradiance)
+        out = (e * light_t)[:, None] * response  # single scattering of the light, shadowed
+        # the environment, scattered by the volume as a whole: its colour (Chiang et al.'s fit, which
+        # includes what each fibre scatters once)
+        out += env[None, :] * vol * self.multiple_scattering
+        if self.multiple_scattering > 0:
+            # the light diffused through the volume: its colour, fading with the depth into it
+            out += (self.multiple_scattering * e / np.pi) * vol * (np.exp(-self.DIFFUSION * tau) * unblocked)[:, None]
+        return out.astype(np.float32)
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(3), np.eye(3)
+
+
+TABLE_SIZE = (49, 49, 97)
+"""Nodes of the tabulated fibre response over theta_i, theta_o (in [-pi/2, pi/2]) and |phi_i - phi_o| (in [0, pi])."""
+
+
+@lru_cache(maxsize=8)
+def _fiber_table(sigma_a: tuple, beta_m: float, beta_n: float, alpha: float, eta: float, fiber_samples: int):
+    """(Ti, To, P, 3) float64: the response of one fibre (:mod:`fhm.render.hair`) to a unit
+    directional light on :data:`TABLE_SIZE` nodes."""
+    from .hair import _kernels as HK
+
+    ni, no, nphi = TABLE_SIZE
+    edge = 0.5 * np.pi - 1e-4  # a direction along the fibre has no azimuth
+    theta_i, theta_o = np.linspace(-edge, edge, ni), np.linspace(-edge, edge, no)
+    phi = np.linspace(0.0, np.pi, nphi)
+    tangents = np.tile(np.float32([0.0, 0.0, 1.0]), (no, 1))
+    views = np.stack([np.cos(theta_o), np.zeros(no), np.sin(theta_o)], axis=1).astype(np.float32)
+    ti, ph = np.meshgrid(theta_i, phi, indexing="ij")
+    lights = np.stack([np.cos(ti) * np.cos(ph), np.cos(ti) * np.sin(ph), np.sin(ti)], axis=-1).reshape(-1, 3)
+    out = np.empty((no, ni * nphi, 3), np.float32)
+    HK.fiber_response_kernel(tangents, views, np.ascontiguousarray(lights, np.float64),
+                             np.asarray(sigma_a, np.float64).reshape(1, 3), np.zeros(no, np.int32), beta_m, beta_n,
+                             float(np.radians(alpha)), eta, fiber_samples, out)
+    return np.ascontiguousarray(out.reshape(no, ni, nphi, 3).transpose(1, 0, 2, 3), np.float64)
+
+
+def volume_color(sigma_a, beta_n: float) -> np.ndarray:
+    """The colour of a volume of hair whose fibres absorb ``sigma_a`` (Chiang et al. 2016's fit,
+    the inverse of :func:`fhm.render.hair.sigma_a_from_color`): ``exp(-sqrt(sigma_a) d(beta_n))``."""
+    b = float(beta_n)
+    d = 5.969 - 0.215 * b + 2.532 * b**2 - 10.73 * b**3 + 5.574 * b**4 + 0.245 * b**5
+    return np.exp(-np.sqrt(np.maximum(np.asarray(sigma_a, np.float64), 0.0)) * d)
+
+
+MODELS: dict[str, type[ShadingModel]] = {"paper": Shading, "bundle-color": BundleColorShading,
+                                         "physical": PhysicalShading}
 """Shading models by name (``fhm render --shading``)."""
 
 

@@ -1,0 +1,120 @@
+"""Shadows from a directional light: a deep opacity map of the hair and the head as an occluder.
+
+A deep opacity map (Yuksel and Keyser 2008) stores, per texel of an orthographic view from the
+light, the depth of the nearest hair and the optical depth of the hair behind it in ``layers``
+slabs of ``layer_depth`` each: each segment deposits its projected area over the texel's area
+(how much of the texel it covers). A point's transmittance towards the light is
+``exp(-optical depth)`` at its depth, interpolated within its layer and bilinearly between texels.
+The ellipsoid head blocks the light analytically (a ray towards the light that meets it), with a
+soft edge a fraction of a texel wide.
+
+>>> import numpy as np, fhm
+>>> groom = fhm.generate.paper(bundles=200, hairs=2000)
+>>> hair = fhm.generate.expand(groom)
+>>> dom = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0, 1, 0), size=64)
+>>> top, below = np.array([[0, 0.2, 0.0]]), groom.head.ellipsoid_center[None] - [0, 0.2, 0]
+>>> float(dom.transmittance(top)[0]), float(dom.transmittance(below, head=groom.head)[0])
+(1.0, 0.0)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ValidationError
+from . import _kernels as K
+
+__all__ = ["DeepOpacityMap", "head_visibility"]
+
+
+def _frame(light) -> np.ndarray:
+    """(3, 3) rows u, v, d: d the direction light travels (-light), u and v spanning the map."""
+    d = -np.asarray(light, np.float64)
+    d /= np.linalg.norm(d)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(helper, d)
+    u /= np.linalg.norm(u)
+    return np.stack([u, np.cross(d, u), d])
+
+
+class DeepOpacityMap:
+    """The deep opacity map of hairs ``points``/``widths``/``offsets`` seen from ``light``.
+
+    Parameters
+    ----------
+    points, widths, offsets : a Strands' flat points (M, 3), per-point diameters (M,), hair offsets (N + 1,)
+    light : direction towards the light
+    size : texels per side (the map covers the hair's extent across the light, plus a margin)
+    layers : slabs behind each texel's nearest hair
+    layer_depth : each slab's thickness (metres); default a quarter of the hair's extent along the
+        light over ``layers`` (light crosses a few centimetres of a head of hair)
+    head : fhm.model.Head, optional; its bounding box is included in the map's extent
+    """
+
+    def __init__(self, points, widths, offsets, light, *, size: int = 256, layers: int = 16,
+                 layer_depth: float | None = None, head=None) -> None:
+        if not (8 <= int(size) <= 4096 and 1 <= int(layers) <= 256):
+            raise ValidationError(f"shadow map of {size} texels and {layers} layers: give 8-4096 texels, 1-256 layers",
+                                  attribute="shadow_size")
+        points = np.ascontiguousarray(points, np.float32)
+        widths = np.ascontiguousarray(widths, np.float32)
+        offsets = np.ascontiguousarray(offsets, np.int64)
+        self.frame = _frame(light)
+        self.size, self.layers = int(size), int(layers)
+        if len(points):
+            light_space = points.astype(np.float64) @ self.frame.T
+            lo, hi = light_space.min(axis=0), light_space.max(axis=0)
+        else:
+            lo = hi = np.zeros(3)
+        if head is not None and head.is_ellipsoid:
+            corners = head.ellipsoid_center + head.ellipsoid_radii * np.array(
+                [[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], np.float64)
+            cs = corners @ self.frame.T
+            lo, hi = np.minimum(lo, cs.min(axis=0)), np.maximum(hi, cs.max(axis=0))
+        extent = max(float((hi - lo)[:2].max()), 1e-6)
+        margin = 0.02 * extent
+        self.texel = (extent + 2 * margin) / self.size
+        self.origin = (lo[0] - margin) * self.frame[0] + (lo[1] - margin) * self.frame[1]  # z measured from 0
+        self.inv_texel = 1.0 / self.texel
+        depth_extent = max(float(hi[2] - lo[2]), 1e-6)
+        self.layer_depth = float(layer_depth) if layer_depth else 0.25 * depth_extent / self.layers
+        threads = K.threads()
+        bounds = K.hair_chunks(offsets, max(1, min(4 * threads, len(offsets) // 256 + 1)))
+        scratch = np.empty((threads, self.size, self.size), np.float32)
+        K.dom_front(points, offsets, bounds, self.frame, self.origin, self.inv_texel, self.size, scratch)
+        self.front = np.ascontiguousarray(scratch.min(axis=0))
+        del scratch
+        layered = np.empty((threads, self.layers, self.size, self.size), np.float32)
+        K.dom_splat(points, widths, offsets, bounds, self.frame, self.origin, self.inv_texel, self.size, self.front,
+                    self.layer_depth, layered)
+        self.cumulative = np.ascontiguousarray(np.cumsum(layered.sum(axis=0), axis=0, dtype=np.float32))
+
+    def optical_depth(self, queries) -> np.ndarray:
+        """(Q,) float32 optical depth of the hair between each query point (Q, 3) and the light."""
+        q = np.ascontiguousarray(queries, np.float32).reshape(-1, 3)
+        out = np.empty(len(q), np.float32)
+        K.dom_lookup(q, self.frame, self.origin, self.inv_texel, self.front, self.cumulative, self.layer_depth, out)
+        return out
+
+    def transmittance(self, queries, *, head=None) -> np.ndarray:
+        """(Q,) float32 fraction of the light reaching each query point: ``exp(-optical depth)``, times
+        :func:`head_visibility` when a ``head`` is given."""
+        t = np.exp(-self.optical_depth(queries))
+        if head is not None and head.is_ellipsoid:
+            t *= head_visibility(queries, -self.frame[2], head, soft=2.0 * self.texel)
+        return t.astype(np.float32)
+
+
+def head_visibility(points, light, head, *, soft: float = 0.0) -> np.ndarray:
+    """(Q,) float32 in [0, 1]: 1 where the ray from each point towards ``light`` misses the
+    ellipsoid ``head``, 0 where it passes through it, a smooth ramp over a band ``soft`` wide (metres,
+    measured across the ray at its closest approach) around the silhouette."""
+    p = np.ascontiguousarray(points, np.float32).reshape(-1, 3)
+    r = np.asarray(head.ellipsoid_radii, np.float64)
+    light = np.asarray(light, np.float64)
+    out = np.empty(len(p), np.float32)
+    # the ray's closest approach to the unit sphere's centre (in the ellipsoid's unit frame); a ray
+    # leaving the head behind it sees nothing, unless it starts inside (the scalp's own root points)
+    K.head_visibility_kernel(p, light / np.linalg.norm(light), np.asarray(head.ellipsoid_center, np.float64), r,
+                             max(soft / float(r.min()), 1e-9), out)
+    return out

@@ -1,0 +1,118 @@
+"""The physical shading mode (issue 18): fibre scattering under a light and an environment,
+hair shadowing hair and the head, the head's anti-aliased silhouette, and hair that is not one colour."""
+
+import numpy as np
+import pytest
+
+import fhm
+from fhm.cli import main
+from fhm.render import pipeline
+from fhm.render.image import read_image, to_srgb8
+from fhm.render.shading import PhysicalShading, Segments, volume_color
+
+
+@pytest.fixture(scope="module")
+def small():
+    return fhm.generate.paper(bundles=300, hairs=6000)
+
+
+def _render(groom, **kw):
+    size = kw.pop("size", 96)
+    return fhm.render.render(groom, width=size, height=size, shading=PhysicalShading(**kw))
+
+
+def test_the_mode_is_registered_and_renders_from_the_cli(small, tmp_path):
+    src = fhm.io.save(small, tmp_path / "g.usdc")
+    out = tmp_path / "p.exr"
+    assert main(["-q", "render", str(src), "-o", str(out), "--size", "48", "--shading", "physical"]) == 0
+    img = read_image(out)
+    assert img.shape == (48, 48, 4) and np.isfinite(img).all() and (img[..., 3] == 1).all()
+    assert fhm.render.MODELS["physical"] is PhysicalShading
+
+
+def test_renders_are_deterministic_and_hair_is_not_one_colour(small):
+    a, b = _render(small), _render(small)
+    np.testing.assert_array_equal(a, b)
+    sh = PhysicalShading()
+    s8 = to_srgb8(a)[..., :3].reshape(-1, 3).astype(int)
+    bg = to_srgb8(np.array([[[*sh.background, 1.0]]], np.float32))[0, 0, :3].astype(int)
+    hair = np.abs(s8 - bg).max(axis=1) > 2
+    _, counts = np.unique(s8[hair], axis=0, return_counts=True)
+    assert counts.max() / hair.sum() < 0.05  # issue 18: no colour covers more than 5% of the hair pixels
+
+
+def test_hair_shadows_the_head_and_the_head_shadows_the_hair(small):
+    lit = _render(small, shadows=False, size=128)
+    shaded = _render(small, size=128)
+    head = pipeline._background(small.head, fhm.camera.auto(small, 128, 128), PhysicalShading(), 2)[2] == 1.0
+    hair_only = ~head
+    assert shaded[head, :3].mean() < lit[head, :3].mean()  # the fringe's shadow on the forehead
+    assert shaded[hair_only, :3].mean() < lit[hair_only, :3].mean()
+    # a segment below the head, opposite the light, gets no direct light; one above it does
+    light = np.asarray(PhysicalShading().light) / np.linalg.norm(PhysicalShading().light)
+    c = small.head.ellipsoid_center
+    pts = np.array([[c - 0.3 * light, c - 0.3 * light + [0, -0.01, 0]], [c + 0.3 * light, c + 0.3 * light + [0, -0.01, 0]]],
+                   np.float32)
+    strands = fhm.Strands(pts)
+    cam = fhm.camera.auto(small)
+    seg = Segments(strands.flat_points, np.array([0, 2]), strands.offsets, strands.bundle_id, cam, head=small.head)
+    dark = PhysicalShading(environment=(0.0, 0.0, 0.0), multiple_scattering=0.0).shade(seg)
+    assert (dark[0] == 0).all() and (dark[1] > 0).any()
+
+
+def test_hair_behind_the_head_shows_through_its_silhouette_in_proportion():
+    seg = np.array([[0.5, 2.5, 4.5, 2.5, 2.0, 2.0, 1.0]], np.float32)  # a 1-pixel-wide line across row 2
+    depth = np.full((5, 5), np.inf, np.float32)
+    depth[:, :2] = 1.0  # a head in front of it over columns 0-1 ...
+    cover = np.zeros((5, 5), np.float32)
+    cover[:, 0], cover[:, 1] = 1.0, 0.25  # ... wholly in column 0, a quarter of column 1 (its silhouette)
+    from fhm.render import _kernels as K
+
+    out = pipeline._raster(*_one_segment(seg), 5, 5, None, depth, True, np.zeros(3), np.eye(3), cover)
+    assert out[2, 0, 0] == 0.0  # hidden
+    assert out[2, 1, 0] == pytest.approx(0.75, rel=1e-5)  # the line covers the pixel, 3/4 of it open
+    assert out[2, 3, 0] == pytest.approx(1.0, rel=1e-5)  # in the open: fully covered
+    assert K.TILE >= 5
+
+
+def _one_segment(seg):
+    from fhm.render import _kernels as K
+
+    proj = np.empty((2, K.PROJ_FIELDS), np.float32)
+    proj[0] = seg[0, [0, 1, 4, 6]]
+    proj[1] = seg[0, [2, 3, 5, 6]]
+    offsets = np.array([0, 2], np.int64)
+    bins = K.bin_segments(proj, np.zeros(2, np.uint8), offsets, 5, 5, 1)
+    return proj, bins, np.zeros(2, np.int32), np.ones((1, 3), np.float32)
+
+
+def test_volume_colour_inverts_the_absorption_fit():
+    from fhm.render.hair import sigma_a_from_color
+
+    for c in ([0.05, 0.03, 0.02], [0.5, 0.4, 0.3], [0.9, 0.9, 0.9]):
+        np.testing.assert_allclose(volume_color(sigma_a_from_color(c, 0.3), 0.3), c, rtol=1e-9)
+
+
+def test_a_white_groom_under_a_white_sky_is_white(small):
+    """A furnace-style check of the multiple-scattering term: fibres that absorb nothing, under a uniform
+    environment of radiance 1 and no light, reflect the environment as it is."""
+    white = small.with_(color=np.ones((small.n_bundles, 3), np.float32) * 0.999999)
+    img = fhm.render.render(white, width=64, height=64, head=False,
+                            shading=PhysicalShading(light_irradiance=0.0, environment=(1.0, 1.0, 1.0),
+                                                    background=(1.0, 1.0, 1.0)))
+    np.testing.assert_allclose(img[..., :3], 1.0, atol=2e-4)
+
+
+def test_the_physical_mode_is_near_the_path_traced_reference(small):
+    pytest.importorskip("mitsuba")
+    from fhm.render.metrics import compare, foreground
+    from fhm.render.mitsuba import render_mitsuba
+
+    sh = PhysicalShading()
+    ref = render_mitsuba(small, width=64, height=64, shading=sh, spp=64)
+    img = fhm.render.render(small, width=64, height=64, shading=sh, space="object")
+    paper = fhm.render.render(small, width=64, height=64)
+    mask = foreground(img, ref, sh.background)
+    np.testing.assert_allclose(img[mask, :3].mean(axis=0), ref[mask, :3].mean(axis=0), rtol=0.3)
+    ours, theirs = compare(img, ref, background=sh.background), compare(paper, ref, background=sh.background)
+    assert ours["flip"] < theirs["flip"] and ours["ssim"] > theirs["ssim"]
