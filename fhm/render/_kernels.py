@@ -1091,10 +1091,10 @@ def _fiber_angles(tx, ty, tz, vx, vy, vz, lx, ly, lz):
 
 
 @numba.njit(**FAST)
-def fiber_table_lookup(tangents, views, light, table, out_response):
-    """Per segment: the fibre's response to ``light`` (``table`` (Ti, To, P, 3) over theta_i,
-    theta_o in [-pi/2, pi/2] and |phi| in [0, pi], trilinear)."""
-    ni, no, nphi = table.shape[0], table.shape[1], table.shape[2]
+def fiber_table_lookup(tangents, views, light, tables, table_index, out_response):
+    """Per segment s: the fibre's response to ``light`` from ``tables[table_index[s]]`` ((K, Ti, To, P, 3)
+    over theta_i, theta_o in [-pi/2, pi/2] and |phi| in [0, pi], trilinear)."""
+    ni, no, nphi = tables.shape[1], tables.shape[2], tables.shape[3]
     lx, ly, lz = light[0], light[1], light[2]
     for s in numba.prange(tangents.shape[0]):
         ti, to, ph = _fiber_angles(tangents[s, 0], tangents[s, 1], tangents[s, 2], views[s, 0], views[s, 1],
@@ -1104,6 +1104,7 @@ def fiber_table_lookup(tangents, views, light, table, out_response):
         up = ph / math.pi * (nphi - 1)
         i0, o0, p0 = min(int(ui), ni - 2), min(int(uo), no - 2), min(int(up), nphi - 2)
         fi, fo, fp = ui - i0, uo - o0, up - p0
+        table = tables[table_index[s]]
         for c in range(3):
             acc = 0.0
             for di in range(2):

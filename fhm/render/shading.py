@@ -312,7 +312,6 @@ class PhysicalShading(ShadingModel):
         return rgba, depth, alpha
 
     def shade(self, segments: Segments) -> np.ndarray:
-        from .hair import _kernels as HK
         from .shadow import head_visibility
 
         seg_a = np.ascontiguousarray(segments.seg_a, np.int64)
@@ -323,26 +322,23 @@ class PhysicalShading(ShadingModel):
         colors = segments.bundle_color
         params = (float(self.beta_m), float(self.beta_n), float(self.alpha), float(self.eta), int(self.fiber_samples))
         response = np.empty((n, 3), np.float32)
-        index = np.zeros(n, np.int32)
-        if colors is None or not len(colors):  # one absorption: the tabulated fibre (exact at the nodes)
-            K.fiber_table_lookup(tangent, view, light, _fiber_table(tuple(self.absorption()[0]), *params), response)
-        else:  # per-bundle colour: the fibre model per segment
-            sigma = self.absorption(colors)
+        index = np.zeros(n, np.int32)  # each segment's absorption row
+        sigma = self.absorption(colors)
+        if colors is not None and len(colors):
             b = segments.bundle
             index = np.where((b >= 0) & (b < len(colors)), b, len(colors)).astype(np.int32)
-            out = np.empty((n, 1, 3), np.float32)
-            HK.fiber_response_kernel(tangent, view, light.reshape(1, 3), sigma, index, params[0], params[1],
-                                     float(np.radians(self.alpha)), params[3], params[4], out)
-            response[:] = out[:, 0]
+        # the fibre's response, tabulated for up to TABLES absorptions (the rows grouped by darkness);
+        # the volume colour below keeps each row's own absorption
+        group, centres = _groups(sigma)
+        tables = np.stack([_fiber_table(tuple(c), *params) for c in centres])
+        K.fiber_table_lookup(tangent, view, light, tables, group[index].astype(np.int32), response)
         context = segments.context
         tau = context.optical_depth(mid) if context is not None else np.zeros(n, np.float32)
         unblocked = np.ones(n, np.float32)  # the light the head lets through (hair's own shadow apart)
         if segments.head is not None and segments.head.is_ellipsoid:
             unblocked = head_visibility(mid, light, segments.head, soft=2.0 * context.texel if context else 1e-3)
         light_t = np.exp(-tau) * unblocked
-        sigma_rows = self.absorption(colors) if colors is not None and len(colors) else self.absorption()
-        volume = volume_color(sigma_rows, self.beta_n).astype(np.float32)
-        vol = volume[index] if colors is not None and len(colors) else np.broadcast_to(volume[0], (n, 3))
+        vol = volume_color(sigma, self.beta_n).astype(np.float32)[index]
         env = np.asarray(self.environment, np.float32)
         e = float(self.light_irradiance)
         out = (e * light_t)[:, None] * response  # single scattering of the light, shadowed
@@ -362,7 +358,27 @@ TABLE_SIZE = (49, 49, 97)
 """Nodes of the tabulated fibre response over theta_i, theta_o (in [-pi/2, pi/2]) and |phi_i - phi_o| (in [0, pi])."""
 
 
-@lru_cache(maxsize=8)
+TABLES = 8
+"""Absorptions the fibre response is tabulated for per frame: a groom's per-bundle absorptions are
+grouped into this many by darkness, each group tabulated at its mean (the volume colour, which
+carries most of a dark groom's colour, keeps each bundle's own)."""
+
+
+def _groups(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(group of each row (K,), centres (G, 3))``: the rows of ``sigma`` in up to :data:`TABLES`
+    groups of equal count by their mean absorption, each centre its group's mean (rounded, so that
+    the cache of tables sees the same centres frame after frame)."""
+    k = len(sigma)
+    if k <= TABLES:
+        return np.arange(k), np.round(sigma, 6)
+    order = np.argsort(sigma.mean(axis=1), kind="stable")
+    group = np.empty(k, np.int64)
+    group[order] = np.arange(k) * TABLES // k
+    centres = np.stack([sigma[group == g].mean(axis=0) for g in range(TABLES)])
+    return group, np.round(centres, 6)
+
+
+@lru_cache(maxsize=4 * TABLES)
 def _fiber_table(sigma_a: tuple, beta_m: float, beta_n: float, alpha: float, eta: float, fiber_samples: int):
     """(Ti, To, P, 3) float64: the response of one fibre (:mod:`fhm.render.hair`) to a unit
     directional light on :data:`TABLE_SIZE` nodes."""
