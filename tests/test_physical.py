@@ -116,3 +116,27 @@ def test_the_physical_mode_is_near_the_path_traced_reference(small):
     np.testing.assert_allclose(img[mask, :3].mean(axis=0), ref[mask, :3].mean(axis=0), rtol=0.3)
     ours, theirs = compare(img, ref, background=sh.background), compare(paper, ref, background=sh.background)
     assert ours["flip"] < theirs["flip"] and ours["ssim"] > theirs["ssim"]
+
+
+def test_the_report_section_measures_against_the_stored_reference(tmp_path):
+    """reproduce's physical section, with a stand-in reference (the physical mode itself): its numbers
+    come from its JSON, its prose from those numbers, and without a reference it says how to make one."""
+    import json
+
+    from fhm.study import reproduce as R
+
+    assert R._physical(tmp_path, True).endswith(f"--size {R.PHYSICAL_SIZE}`.")  # skipped, with the command
+    g = fhm.generate.paper(seed=0)
+    ref = fhm.render.render(g, camera=fhm.camera.Camera.paper(R.PHYSICAL_SIZE, R.PHYSICAL_SIZE),
+                            shading=PhysicalShading(), space="object")
+    (tmp_path / "physical").mkdir()
+    fhm.render.write_image(ref, tmp_path / R.PHYSICAL_REFERENCE)
+    text = R._physical(tmp_path, True)
+    doc = json.loads((tmp_path / "physical.json").read_text())
+    rows = {r["name"]: r for r in doc["rows"]}
+    assert rows["physical"]["flip"] < 0.05 < rows["paper"]["flip"]  # the reference is the physical mode (EXR half)
+    assert f"| physical | {rows['physical']['flip']:.3f} |" in text and "within the target" in text
+    assert read_image(tmp_path / "figures" / "physical.png").shape == (R.PHYSICAL_SIZE, 3 * R.PHYSICAL_SIZE, 4)
+    ratio = rows["physical"]["median_s"] / rows["paper"]["median_s"]
+    assert f"It takes {ratio:.1f}x the paper shading's time" in text
+    assert doc["fig5_top_colour_share"]["physical"] < 0.05 < doc["fig5_top_colour_share"]["paper"]

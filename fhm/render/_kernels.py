@@ -1136,3 +1136,20 @@ def head_visibility_kernel(points, light, center, radii, band, out):
         closest = math.sqrt(cx * cx + cy * cy + cz * cz)
         x = min(max((closest - (1.0 - band)) / (2.0 * band), 0.0), 1.0)
         out[q] = x * x * (3.0 - 2.0 * x)
+
+
+@numba.njit(**FAST)
+def physical_combine(response, tau, unblocked, volume, index, environment, irradiance, multiple, diffusion, out):
+    """The physical model's radiance per segment (see :class:`fhm.render.shading.PhysicalShading`):
+    ``E exp(-tau) v response + env volume m + m E / pi volume exp(-diffusion tau) v``, v the light the
+    head lets through, ``volume[index[s]]`` the segment's hair volume colour."""
+    inv_pi = 1.0 / math.pi
+    for s in numba.prange(response.shape[0]):
+        t = tau[s]
+        v = unblocked[s]
+        direct = irradiance * math.exp(-t) * v
+        diffused = multiple * irradiance * inv_pi * math.exp(-diffusion * t) * v
+        row = index[s]
+        for c in range(3):
+            vol = volume[row, c]
+            out[s, c] = direct * response[s, c] + vol * (environment[c] * multiple + diffused)

@@ -35,11 +35,13 @@ def _rgb(img, name: str) -> np.ndarray:
     return np.ascontiguousarray(np.maximum(rgb, 0.0))
 
 
-def foreground(img, reference, background, tolerance: float = 1e-3) -> np.ndarray:
-    """(H, W) bool: pixels that differ from ``background`` (linear RGB) by more than ``tolerance`` in either image."""
+def foreground(img, reference, background, tolerance: float = 1e-3, *, img_background=None) -> np.ndarray:
+    """(H, W) bool: pixels that differ from the background (linear RGB) by more than ``tolerance`` in
+    either image; ``img_background`` is ``img``'s own when it differs from the reference's ``background``."""
     bg = np.asarray(background, np.float32).reshape(1, 1, 3)
+    ibg = bg if img_background is None else np.asarray(img_background, np.float32).reshape(1, 1, 3)
     a, b = _rgb(img, "img"), _rgb(reference, "reference")
-    return (np.abs(a - bg).max(axis=-1) > tolerance) | (np.abs(b - bg).max(axis=-1) > tolerance)
+    return (np.abs(a - ibg).max(axis=-1) > tolerance) | (np.abs(b - bg).max(axis=-1) > tolerance)
 
 
 def masked_flip(img, reference, mask) -> tuple[float, np.ndarray]:
@@ -56,14 +58,15 @@ def masked_flip(img, reference, mask) -> tuple[float, np.ndarray]:
     return (float(err[m].mean()) if m.any() else 0.0), err
 
 
-def compare(img, reference, *, background) -> dict:
+def compare(img, reference, *, background, img_background=None) -> dict:
     """``{"flip", "ssim", "masked_pixels"}`` of ``img`` against ``reference`` (both linear RGB(A)):
-    masked HDR FLIP (0 identical, 1 worst) over the pixels that are not ``background`` in either,
-    and SSIM of the clipped luminance over the whole frame (1 identical)."""
+    masked HDR FLIP (0 identical, 1 worst) over the pixels that are not background in either (the
+    reference's ``background``; ``img_background`` for ``img`` when its own differs, as the paper
+    shading's does), and SSIM of the clipped luminance over the whole frame (1 identical)."""
     from skimage.metrics import structural_similarity
 
     a, b = _rgb(img, "img"), _rgb(reference, "reference")
-    mask = foreground(a, b, background)
+    mask = foreground(a, b, background, img_background=img_background)
     flip, _ = masked_flip(a, b, mask)
     la, lb = np.clip(a @ LUMINANCE, 0, 1), np.clip(b @ LUMINANCE, 0, 1)
     win = min(7, *(d if d % 2 else d - 1 for d in la.shape))

@@ -330,24 +330,20 @@ class PhysicalShading(ShadingModel):
         # the fibre's response, tabulated for up to TABLES absorptions (the rows grouped by darkness);
         # the volume colour below keeps each row's own absorption
         group, centres = _groups(sigma)
-        tables = np.stack([_fiber_table(tuple(c), *params) for c in centres])
+        tables = _fiber_tables(tuple(map(tuple, centres)), *params)
         K.fiber_table_lookup(tangent, view, light, tables, group[index].astype(np.int32), response)
         context = segments.context
         tau = context.optical_depth(mid) if context is not None else np.zeros(n, np.float32)
         unblocked = np.ones(n, np.float32)  # the light the head lets through (hair's own shadow apart)
         if segments.head is not None and segments.head.is_ellipsoid:
             unblocked = head_visibility(mid, light, segments.head, soft=2.0 * context.texel if context else 1e-3)
-        light_t = np.exp(-tau) * unblocked
-        vol = volume_color(sigma, self.beta_n).astype(np.float32)[index]
-        env = np.asarray(self.environment, np.float32)
-        e = float(self.light_irradiance)
-        out = (e * light_t)[:, None] * response  # single scattering of the light, shadowed
-        # the environment, scattered by the volume as a whole: its colour (Chiang et al.'s fit, which
-        # includes what each fibre scatters once)
-        out += env[None, :] * vol * self.multiple_scattering
-        if self.multiple_scattering > 0:
-            # the light diffused through the volume: its colour, fading with the depth into it
-            out += (self.multiple_scattering * e / np.pi) * vol * (np.exp(-self.DIFFUSION * tau) * unblocked)[:, None]
+        # single scattering of the light, shadowed; the environment scattered by the volume as a whole
+        # (its colour, Chiang et al.'s fit, which includes what each fibre scatters once); and the light
+        # diffused through the volume, its colour fading with the depth into it
+        out = np.empty((n, 3), np.float32)
+        K.physical_combine(response, tau, unblocked, volume_color(sigma, self.beta_n), index,
+                           np.asarray(self.environment, np.float64), float(self.light_irradiance),
+                           float(self.multiple_scattering), float(self.DIFFUSION), out)
         return out.astype(np.float32)
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
@@ -376,6 +372,12 @@ def _groups(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     group[order] = np.arange(k) * TABLES // k
     centres = np.stack([sigma[group == g].mean(axis=0) for g in range(TABLES)])
     return group, np.round(centres, 6)
+
+
+@lru_cache(maxsize=4)
+def _fiber_tables(centres: tuple, *params) -> np.ndarray:
+    """(G, Ti, To, P, 3) float64: :func:`_fiber_table` of each absorption in ``centres``, stacked once."""
+    return np.ascontiguousarray(np.stack([_fiber_table(tuple(c), *params) for c in centres]))
 
 
 @lru_cache(maxsize=4 * TABLES)

@@ -367,8 +367,118 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
     return lines
 
 
+PHYSICAL_SIZE = 256
+PHYSICAL_SPP = 1024
+PHYSICAL_REFERENCE = "physical/reference.exr"
+"""The path-traced reference of the physical section: stored under reports/, made once by the command
+the section prints (Mitsuba is an optional extra, and the render takes minutes)."""
+
+
+def _alternated(fns: dict, runs: int) -> dict:
+    """Wall times of each of ``fns`` (name -> callable), called in turn A B A B so that the machine's
+    noise falls on all; the first round is warm-up and not kept."""
+    import time
+
+    times = {name: [] for name in fns}
+    for r in range(runs + 1):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            if r:
+                times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def _top_colour_share(img, background) -> float:
+    """Share of the non-background pixels (8-bit sRGB) that the commonest colour covers."""
+    import numpy as np
+
+    from ..render.image import to_srgb8
+
+    s8 = to_srgb8(img)[..., :3].reshape(-1, 3).astype(np.int16)
+    bg = to_srgb8(np.array([[[*background, 1.0]]], np.float32))[0, 0, :3].astype(np.int16)
+    hair = np.abs(s8 - bg).max(axis=1) > 2
+    _, counts = np.unique(s8[hair], axis=0, return_counts=True)
+    return float(counts.max() / hair.sum()) if hair.any() else 0.0
+
+
+def _physical(out: Path, quick: bool) -> str:
+    import statistics
+
+    import numpy as np
+
+    from benchmarks._common import write_json
+
+    from .. import generate
+    from ..render import Camera, PhysicalShading, Shading, render, write_image
+    from ..render.image import read_image
+    from ..render.metrics import compare
+
+    size = PHYSICAL_SIZE
+    ref_path = out / PHYSICAL_REFERENCE
+    command = (f"fhm render paper.usdc -o {PHYSICAL_REFERENCE} --renderer mitsuba --spp {PHYSICAL_SPP} "
+               f"--size {size}")
+    title = "## Physical rendering (beyond the paper): fibre scattering, shadows, a path-traced reference"
+    if not ref_path.is_file():
+        return "\n".join([title, "", f"Skipped: the path-traced reference `{PHYSICAL_REFERENCE}` is not there. "
+                           f"Make it once (Mitsuba 3, `pip install -e '.[reference]'`; minutes): `{command}`."])
+    groom = generate.paper(seed=0)
+    cam = Camera.paper(size, size)
+    physical = PhysicalShading()
+    ref = read_image(ref_path)
+    renders = {"paper": lambda: render(groom, camera=cam),
+               "physical": lambda: render(groom, camera=cam, shading=physical, space="object")}
+    times = _alternated(renders, 3 if quick else 7)
+    images = {name: fn() for name, fn in renders.items()}
+    rows = []
+    own = {"paper": Shading().background, "physical": physical.background}
+    for name, img in images.items():
+        m = compare(img, ref, background=physical.background, img_background=own[name])
+        t = times[name]
+        rows.append({"name": name, **m, "median_s": statistics.median(t), "min_s": min(t), "max_s": max(t),
+                     "runs": len(t)})
+    fig5 = {name: _top_colour_share(render(groom, camera=Camera.paper(), **kw), bg) for name, kw, bg in (
+        ("paper", {}, (0.62, 0.66, 0.72)),
+        ("physical", {"shading": physical, "space": "screen"}, physical.background))}
+    doc = {"size": size, "reference": {"path": PHYSICAL_REFERENCE, "spp": PHYSICAL_SPP, "command": command},
+           "rows": rows, "fig5_top_colour_share": fig5, "target_flip": 0.15}
+    write_json(doc, out / "physical.json")
+    (out / "figures").mkdir(exist_ok=True)
+    side = np.concatenate([images["paper"], images["physical"], ref], axis=1)
+    write_image(side, out / "figures" / "physical.png")
+    by = {r["name"]: r for r in rows}
+    ph, pa = by["physical"], by["paper"]
+    ratio = ph["median_s"] / pa["median_s"]
+    overlap = ph["min_s"] <= pa["max_s"]
+    met = ph["flip"] <= doc["target_flip"]
+    lines = [title, "",
+             "![paper, physical, path-traced](figures/physical.png)", "",
+             f"Left to right: the paper's shading, fhm's physical mode (`--shading physical`, object-space branches) "
+             f"and the path-traced reference (Mitsuba 3, {PHYSICAL_SPP} samples per pixel, the same fibres, camera, "
+             f"light and environment), {size} x {size}. The physical mode is the fibre scattering model of Chiang "
+             "et al. 2016 lit by one directional light and a constant environment, with a deep opacity map for "
+             "hair-on-hair and hair-on-head shadows and the hair volume's colour for multiple scattering (README, "
+             "Render). Data: [physical.json](physical.json).", "",
+             "| shading | masked FLIP (HDR) | SSIM | median s | min-max s | runs |", "|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['name']} | {r['flip']:.3f} | {r['ssim']:.3f} | {r['median_s']:.3f} | "
+                     f"{r['min_s']:.3f}-{r['max_s']:.3f} | {r['runs']} |")
+    lines += ["",
+              f"Against the reference, the physical mode's masked FLIP is {ph['flip']:.3f} "
+              f"({'within' if met else 'above'} the target of {doc['target_flip']}) and the paper shading's "
+              f"{pa['flip']:.3f}; SSIM {ph['ssim']:.3f} against {pa['ssim']:.3f}. "
+              f"It takes {ratio:.1f}x the paper shading's time (medians of runs alternated with it; the ranges "
+              f"{'overlap' if overlap else 'do not overlap'}), where the target is at most 3x. "
+              f"In Fig. 5 ({Camera.paper().width} x {Camera.paper().height}), the commonest colour covers "
+              f"{100 * fig5['physical']:.1f}% of the hair and head pixels in the physical mode and "
+              f"{100 * fig5['paper']:.1f}% with the paper's shading (target: at most 5%).", "",
+              f"Reference: `{command}` (after `fhm groom --preset paper -o paper.usdc`); the report reads it, it "
+              "does not re-render it."]
+    return "\n".join(lines)
+
+
 SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings), ("scale", _scale),
-            ("fitting", _fitting), ("comparison", _comparison))
+            ("fitting", _fitting), ("comparison", _comparison), ("physical", _physical))
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), scheduler: str | None = None) -> Path:
