@@ -116,13 +116,12 @@ def _cmd_import(args) -> int:
             options[option] = value
     if args.scale is None:
         obj = fmt.read(args.input, **options)
-    else:  # the user rescales the result: its length before that is no reason for a warning
+    else:  # after the units, checked against float32's range in one line
         import warnings
 
-        with warnings.catch_warnings():
+        with warnings.catch_warnings():  # the user rescales the result: its length is no reason to warn
             warnings.filterwarnings("ignore", message=".*implausible for hair")
             obj = fmt.read(args.input, **options)
-    if args.scale is not None:  # after the units: checked against float32's range, in one line
         if not isinstance(obj, Strands):
             raise FhmError("--scale applies to hair strands, this file holds a groom", file=args.input)
         import numpy as np

@@ -744,19 +744,19 @@ class _Curves:
     def _warn_repair(self, fix, kind: str, basis: str, wrap: str) -> None:
         what = f"{wrap} {kind}" if kind == UsdGeom.Tokens.linear else f"{wrap} cubic {basis}"
 
-        def n(k: int, word: str) -> str:
-            return f"{k} {word}" if k == 1 else f"{k} {word}s" if not word.endswith("x") else f"{k} {word[:-2]}ices"
+        def vertices(k: int) -> str:
+            return f"{k} vertex" if k == 1 else f"{k} vertices"
 
         parts = []
         if len(fix.trimmed):
             i = int(fix.trimmed[0])
             head = "1 curve ends" if len(fix.trimmed) == 1 else f"{len(fix.trimmed)} curves end"
-            parts.append(f"{head} in vertices no whole {what} segment uses (curve {i}: {n(fix.counts[i], 'vertex')}, "
+            parts.append(f"{head} in vertices no whole {what} segment uses (curve {i}: {vertices(fix.counts[i])}, "
                          f"{fix.usable[i]} used{', and others' if len(fix.trimmed) > 1 else ''}): left out, as USD does")
         if len(fix.dropped):
             i = int(fix.dropped[0])
             head = "1 curve is" if len(fix.dropped) == 1 else f"{len(fix.dropped)} curves are"
-            parts.append(f"{head} too short for a {what} segment (curve {i}: {n(fix.counts[i], 'vertex')}"
+            parts.append(f"{head} too short for a {what} segment (curve {i}: {vertices(fix.counts[i])}"
                          f"{', and others' if len(fix.dropped) > 1 else ''}): skipped")
         if not fix.keep.any():
             raise FileFormatError(f"no curve of the prim has a whole {what} segment ({'; '.join(parts)})",
@@ -764,13 +764,13 @@ class _Curves:
         warnings.warn(FhmWarning(f"{FhmError('; '.join(parts), attribute='curveVertexCounts', **self.where)}"),
                       stacklevel=4)
 
-    def _repaired(self, values: np.ndarray, interpolation: str, name: str) -> np.ndarray:
+    def _repaired(self, values: np.ndarray, interpolation: str) -> np.ndarray:
         """The values of the curves that are read (all of them, unless counts were repaired)."""
         if self.repair is None:
             return values
-        return self.repair.select(values, interpolation, self._authored_varying(name))
+        return self.repair.select(values, interpolation, self._authored_varying())
 
-    def _authored_varying(self, name: str) -> np.ndarray | None:
+    def _authored_varying(self) -> np.ndarray | None:
         """Varying values per authored curve of a repaired prim (None when undefined for a dropped curve)."""
         fix = self.repair
         if self.topology is None:
@@ -816,7 +816,7 @@ class _Curves:
         if interpolation == UsdGeom.Tokens.vertex:
             return self.n_vertices
         if interpolation in (UsdGeom.Tokens.varying, UsdGeom.Tokens.faceVarying):
-            per_curve = self._authored_varying(interpolation)
+            per_curve = self._authored_varying()
             if per_curve is None:
                 raise FileFormatError(f"'{interpolation}' values on curves too short for a segment (skipped): USD "
                                       "defines no size for them", attribute="curveVertexCounts", **self.where)
@@ -860,7 +860,7 @@ class _Curves:
         if not _has_value(attr):
             return None
         interp = self.widths_interpolation
-        w = self._repaired(self.array(attr, FLOATS).astype(np.float32), interp, "widths")
+        w = self._repaired(self.array(attr, FLOATS).astype(np.float32), interp)
         if self.evaluation is not None:  # onto the polyline points, by the curve's basis (vertex) or linearly
             w = self.evaluation.interpolate(w, interp, attribute="widths").astype(np.float32)
         elif interp == UsdGeom.Tokens.constant:
@@ -894,7 +894,7 @@ class _Curves:
             return int(value)
         kind = {np.int32: INTS, np.float32: FLOATS, np.bool_: BOOLS}[spec.dtype] if spec.width == 1 else VEC3
         arr = _read_flattened(pv, self.time, kind, **self.where).astype(spec.dtype)
-        arr = self._repaired(arr, spec.interpolation, spec.name)
+        arr = self._repaired(arr, spec.interpolation)
         return arr.reshape(-1, 3) if spec.width == 3 else arr
 
     def located(self, exc: ValidationError) -> FhmError:

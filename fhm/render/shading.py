@@ -30,6 +30,7 @@ import numpy as np
 
 from ..camera import Camera
 from . import _kernels as K
+from .hair import color_from_sigma_a as volume_color
 
 __all__ = ["ShadingModel", "Shading", "PaperShading", "BundleColorShading", "PhysicalShading", "Segments", "MODELS",
            "model", "paper_specular", "volume_color"]
@@ -278,7 +279,7 @@ class PhysicalShading(ShadingModel):
         if colors is None or not len(colors):
             return base
         c = np.clip(np.asarray(colors, np.float64), 1e-4, 1.0)
-        rows = np.stack([np.asarray(hair.sigma_a_from_color(row, self.beta_n), np.float64) for row in c])
+        rows = hair.sigma_a_from_color(c, self.beta_n)  # elementwise: one row per colour
         return np.concatenate([rows, base])
 
     def context(self, points, widths, offsets, head):
@@ -399,14 +400,6 @@ def _fiber_table(sigma_a: tuple, beta_m: float, beta_n: float, alpha: float, eta
                              np.asarray(sigma_a, np.float64).reshape(1, 3), np.zeros(no, np.int32), beta_m, beta_n,
                              float(np.radians(alpha)), eta, fiber_samples, out)
     return np.ascontiguousarray(out.reshape(no, ni, nphi, 3).transpose(1, 0, 2, 3), np.float64)
-
-
-def volume_color(sigma_a, beta_n: float) -> np.ndarray:
-    """The colour of a volume of hair whose fibres absorb ``sigma_a`` (Chiang et al. 2016's fit,
-    the inverse of :func:`fhm.render.hair.sigma_a_from_color`): ``exp(-sqrt(sigma_a) d(beta_n))``."""
-    b = float(beta_n)
-    d = 5.969 - 0.215 * b + 2.532 * b**2 - 10.73 * b**3 + 5.574 * b**4 + 0.245 * b**5
-    return np.exp(-np.sqrt(np.maximum(np.asarray(sigma_a, np.float64), 0.0)) * d)
 
 
 MODELS: dict[str, type[ShadingModel]] = {"paper": Shading, "bundle-color": BundleColorShading,

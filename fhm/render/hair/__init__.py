@@ -76,6 +76,7 @@ import math
 import numpy as np
 
 __all__ = ["P_MAX", "EUMELANIN_SIGMA_A", "PHEOMELANIN_SIGMA_A", "sigma_a_from_melanin", "sigma_a_from_color",
+           "color_from_sigma_a",
            "longitudinal_variances", "azimuthal_scale", "offsets", "fsum", "fiber_response", "albedo",
            "albedo_table"]
 
@@ -121,9 +122,23 @@ def sigma_a_from_color(rgb, beta_n: float) -> np.ndarray:
     True
     """
     c = np.clip(np.asarray(rgb, np.float64), 1e-6, 1.0)
+    return (np.log(c) / _color_scale(beta_n)) ** 2
+
+
+def _color_scale(beta_n: float) -> float:
+    """Chiang et al.'s polynomial in the azimuthal roughness relating absorption to a volume's colour."""
     b = float(beta_n)
-    d = 5.969 - 0.215 * b + 2.532 * b**2 - 10.73 * b**3 + 5.574 * b**4 + 0.245 * b**5
-    return (np.log(c) / d) ** 2
+    return 5.969 - 0.215 * b + 2.532 * b**2 - 10.73 * b**3 + 5.574 * b**4 + 0.245 * b**5
+
+
+def color_from_sigma_a(sigma_a, beta_n: float) -> np.ndarray:
+    """The colour of a volume of hair whose fibres absorb ``sigma_a``: ``exp(-sqrt(sigma_a) d(beta_n))``,
+    the inverse of :func:`sigma_a_from_color` (Chiang et al. 2016's fit).
+
+    >>> np.round(color_from_sigma_a(sigma_a_from_color([0.5, 0.3, 0.1], 0.3), 0.3), 12).tolist()
+    [0.5, 0.3, 0.1]
+    """
+    return np.exp(-np.sqrt(np.maximum(np.asarray(sigma_a, np.float64), 0.0)) * _color_scale(beta_n))
 
 
 def longitudinal_variances(beta_m: float) -> np.ndarray:
