@@ -77,9 +77,9 @@ def test_a_killed_worker_still_yields_every_frame_exactly_once(anim_file, tmp_pa
     from distributed import Client, LocalCluster
 
     frames = [float(f) for f in range(12)]
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
-        pids = list(client.run(os.getpid).values())
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Client(cluster) as client:  # closed before the farm's own client starts: one client at a time,
+            pids = list(client.run(os.getpid).values())  # as for a user (two in one process raced in CI)
         killed = []
 
         def kill_one(done, total):
