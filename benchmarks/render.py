@@ -10,7 +10,16 @@ Cases (after JIT warm-up, which is reported separately as ``warmup_s``):
 - ``paper-1024/strands``: 1024 x 1024, against VTK at 1024 x 1024;
 - ``million/strands``: a 1,000,000-hair groom (``paper(hairs=1_000_000)``) at 512 x 512, time and
   peak memory (tracemalloc of the render call, the renderer's reusable buffers released first so
-  that they count), no peer.
+  that they count), no peer;
+- ``physical-vs-mitsuba``: the physical shading (``--shading physical``, object-space branches) of
+  the paper head at 256 x 256 against the path tracer it approximates, Mitsuba 3 (``scalar_rgb``,
+  optional: skipped with a message when it is not installed), each scored by masked HDR FLIP
+  against the stored converged reference (``reports/physical/reference.exr``, 1024 samples per
+  pixel; skipped when it is not there). Mitsuba renders at 1, 2, 4, ... samples per pixel (seed 1,
+  not the reference's) until its FLIP is at most the physical mode's; then that setting and the
+  physical mode are timed alternately (A B A B), each call whole (Mitsuba: scene, acceleration
+  structure and render). ratio = Mitsuba's time at equal FLIP / the physical mode's (issue 18's
+  target: 20x).
 
 VTK's offscreen renderer here is Mesa llvmpipe (software rasterisation on the CPU), the same
 machine resources as ours. ratio = VTK time / fhm time (> 1: fhm is faster).
@@ -22,6 +31,7 @@ from __future__ import annotations
 
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
@@ -62,8 +72,77 @@ def _vtk_frame(strands, camera, size: int):
     return frame, plotter
 
 
-def run(*, quick: bool = False) -> dict:
-    """Time the cases above; ``quick`` uses fewer repetitions and skips the million-hair case."""
+REFERENCE = Path(__file__).resolve().parents[1] / "reports" / "physical" / "reference.exr"
+"""The converged path-traced reference of the physical case (``fhm reproduce`` reads the same file)."""
+
+LADDER = (1, 2, 4, 8, 16, 32, 64, 128)
+"""Mitsuba's samples per pixel tried in the physical case, fewest first."""
+
+
+def physical_vs_mitsuba(*, runs: int = 3, reference=None) -> dict:
+    """The ``physical-vs-mitsuba`` case (module notes), or ``{"name", "skipped": why}``."""
+    import statistics
+
+    import fhm
+    from fhm.render import Camera, PhysicalShading, render
+    from fhm.render.image import read_image
+    from fhm.render.metrics import compare
+
+    name = "physical-vs-mitsuba"
+    reference = Path(reference) if reference is not None else REFERENCE
+    try:
+        from fhm.render.mitsuba import _mitsuba, render_mitsuba
+
+        _mitsuba()
+    except Exception as exc:  # optional peer: say why it is missing
+        return {"name": name, "skipped": f"Mitsuba 3 is not available ({exc}): pip install -e '.[reference]'"}
+    if not reference.is_file():
+        return {"name": name, "skipped": f"the reference {reference} is not there: make it with fhm render paper.usdc "
+                                         "-o reference.exr --renderer mitsuba --spp 1024 --size 256"}
+    ref = read_image(reference)
+    size = ref.shape[0]
+    groom = fhm.generate.paper(seed=0)
+    cam = Camera.paper(size, size)
+    shading = PhysicalShading()
+
+    def ours():
+        return render(groom, camera=cam, shading=shading, space="object")
+
+    def score(img):
+        return compare(img, ref, background=shading.background)["flip"]
+
+    img = ours()  # warm-up (JIT, tables) and the score
+    flip = score(img)
+    ladder = []
+    for spp in LADDER:
+        t = time.perf_counter()
+        peer_img = render_mitsuba(groom, camera=cam, shading=shading, spp=spp, seed=1)
+        ladder.append({"spp": spp, "flip": score(peer_img), "seconds": time.perf_counter() - t})
+        if ladder[-1]["flip"] <= flip:
+            break
+    equal = ladder[-1]
+    case = {"name": name, "hairs": groom.total_hairs, "size": size, "flip": flip, "ladder": ladder,
+            "reference": str(reference), "target_ratio": 20.0}
+    if equal["flip"] > flip:
+        return {**case, "skipped": f"Mitsuba did not reach the physical mode's FLIP {flip:.3f} within "
+                                   f"{LADDER[-1]} samples per pixel"}
+    times = {"ours": [], "peer": []}
+    for _ in range(runs):  # A B A B
+        for key, fn in (("ours", ours),
+                        ("peer", lambda: render_mitsuba(groom, camera=cam, shading=shading, spp=equal["spp"], seed=1))):
+            t = time.perf_counter()
+            fn()
+            times[key].append(time.perf_counter() - t)
+    med, peer_med = statistics.median(times["ours"]), statistics.median(times["peer"])
+    return {**case, "median_s": med, "min_s": min(times["ours"]), "max_s": max(times["ours"]), "runs": runs,
+            "peer": f"Mitsuba 3 path tracer, {equal['spp']} spp (the fewest with masked FLIP <= fhm's)",
+            "peer_median_s": peer_med, "peer_min_s": min(times["peer"]), "peer_max_s": max(times["peer"]),
+            "peer_flip": equal["flip"], "peer_spp": equal["spp"], "ratio": peer_med / med}
+
+
+def run(*, quick: bool = False, reference=None) -> dict:
+    """Time the cases above; ``quick`` uses fewer repetitions and skips the million-hair case;
+    ``reference`` is the physical case's converged reference (default :data:`REFERENCE`)."""
     import fhm
     from fhm.render import Camera, render
     from fhm.render.pipeline import release_workspace
@@ -114,16 +193,27 @@ def run(*, quick: bool = False) -> dict:
         tracemalloc.stop()
         cases.append({"name": "million/strands", "median_s": elapsed, "runs": 1, "hairs": big_strands.n_strands,
                       "peak_bytes": peak, "input_bytes": int(big_strands.flat_points.nbytes)})
+    cases.append(physical_vs_mitsuba(runs=2 if quick else 3, reference=reference))
     return result("render", cases, warmup_s=warmup)
 
 
 def table(doc: dict) -> str:
     rows = ["| case | hairs | fhm (s) | peer | peer (s) | ratio (peer / fhm) |", "|---|---:|---:|---|---:|---:|"]
+    notes = []
     for c in doc["cases"]:
+        if "skipped" in c:
+            notes.append(f"{c['name']}: skipped ({c['skipped']})")
+            continue
         peer = (f"{c['peer']} | {c['peer_median_s']:.3f} | {c['ratio']:.1f}x" if "peer" in c else
                 f"peak memory {c['peak_bytes'] / 2**20:.0f} MiB (input points {c['input_bytes'] / 2**20:.0f} MiB) | | ")
         rows.append(f"| {c['name']} | {c['hairs']:,} | {c['median_s']:.3f} | {peer} |")
+        if "flip" in c:
+            notes.append(f"{c['name']}: masked FLIP fhm {c['flip']:.3f}, Mitsuba {c['peer_flip']:.3f} at "
+                         f"{c['peer_spp']} spp; fhm {c['min_s']:.3f}-{c['max_s']:.3f} s, Mitsuba "
+                         f"{c['peer_min_s']:.2f}-{c['peer_max_s']:.2f} s over {c['runs']} alternated runs each; "
+                         "ladder " + ", ".join(f"{r['spp']} spp FLIP {r['flip']:.3f}" for r in c["ladder"]))
     rows.append(f"\nJIT warm-up (first render in a fresh process, numba cache on disk): {doc['warmup_s']:.2f} s")
+    rows += [f"\n{n}" for n in notes]
     return "\n".join(rows)
 
 

@@ -174,14 +174,40 @@ def _render_options(args):
         if args.spp is not None:
             _check_range("--spp", args.spp, 1, 65536)
         return RenderOptions(size=args.size, camera=args.camera, space="object", guides_only=args.guides_only,
-                             translate_axis=_vector(args.translate_axis, "--translate-axis"))
+                             translate_axis=_vector(args.translate_axis, "--translate-axis"),
+                             shading="physical", lights=_lights(args))
     if args.spp is not None:
         raise FhmError("--spp applies to --renderer mitsuba (the path tracer's samples per pixel)")
     if args.tiles is not None:
         _check_range("--tiles", args.tiles, 1, min(args.size, MAX_TILES), "(and at most --size)")
     return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space or "screen",
                          guides_only=args.guides_only, translate_axis=_vector(args.translate_axis, "--translate-axis"),
-                         shading=args.shading or "paper")
+                         shading=args.shading or "paper", lights=_lights(args))
+
+
+def _lights(args):
+    """``--light X,Y,Z[:E]`` (repeated) as the physical shading's ``lights``, or None."""
+    if not args.light:
+        return None
+    if (args.shading or ("physical" if args.renderer == "mitsuba" else "paper")) != "physical":
+        raise FhmError("--light sets the physical shading's lights (the paper's model has its one fixed light): "
+                       "add --shading physical")
+    from fhm.render.shading import PhysicalShading
+
+    lights = []
+    for text in args.light:
+        direction, _, power = text.partition(":")
+        d = _vector(direction, f"--light {text}")
+        try:
+            e = float(power) if power else PhysicalShading.light_irradiance
+        except ValueError:
+            raise FhmError(f"--light {text}: the irradiance after ':' must be a number, got {power!r}") from None
+        if not math.hypot(*d) > 0:
+            raise FhmError(f"--light {text}: the direction must not be zero")
+        if not (math.isfinite(e) and 0 <= e <= 1e6):
+            raise FhmError(f"--light {text}: the irradiance must be in [0, 1e6], got {e:g}")
+        lights.append((tuple(float(v) for v in d), e))
+    return tuple(lights)
 
 
 def _cmd_render(args) -> int:
@@ -215,13 +241,12 @@ def _cmd_render(args) -> int:
     camera = options.camera_for(obj)  # on the whole file (an animation: its rest pose), as frames and tiles
     if args.renderer == "mitsuba":
         from fhm.render.mitsuba import render_mitsuba
-        from fhm.render.shading import PhysicalShading
 
         spp = 64 if args.spp is None else args.spp
         if not getattr(args, "quiet", False):
             print(f"path-tracing {args.size}x{args.size} at {spp} samples per pixel with Mitsuba ...", file=sys.stderr)
         timings = {}
-        img = render_mitsuba(_pick_frame(obj, args.frame, args.input), camera, shading=PhysicalShading(), spp=spp,
+        img = render_mitsuba(_pick_frame(obj, args.frame, args.input), camera, shading=options.shading_model(), spp=spp,
                              guides_only=options.guides_only, translate_axis=options.translate_axis, timings=timings)
         with _held_sigint():
             fhm.render.write_image(img, args.output)
@@ -622,6 +647,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "per-fragment RGB; physical: fibre scattering (Chiang et al.) under a light and an "
                          "environment (fhm.render.shading.PhysicalShading), the only model --renderer mitsuba takes "
                          "and its default")
+    sp.add_argument("--light", action="append", metavar="X,Y,Z[:E]",
+                    help="with --shading physical (or --renderer mitsuba): a directional light towards X,Y,Z of "
+                         "irradiance E (default 3); repeat for more lights, each with its own shadow map "
+                         "(default: one light towards -0.2,0.55,0.85; write --light=-0.2,0.55,0.85 when X is negative)")
     sp.add_argument("--renderer", choices=("fhm", "mitsuba"), default="fhm",
                     help="fhm: the rasterizer (default); mitsuba: the path-traced reference of the physical model "
                          "(Mitsuba 3, CPU: pip install -e '.[reference]'), one image with object-space branches: "

@@ -183,3 +183,12 @@ def test_cli_bad_combinations_exit_2_with_one_line(groom_file, tmp_path, capsys,
     err = capsys.readouterr().err
     assert err.startswith("error: ") and words in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_every_light_is_a_directional_emitter():
+    from fhm.render.shading import PhysicalShading
+
+    groom = fhm.generate.paper(bundles=5, hairs=20)
+    two = PhysicalShading(lights=(((0, 1, 0), 2.0), ((1, 0, 0), 1.0), ((0, 0, 1), 0.0)))  # a dark one is none
+    kinds = sorted(str(e).split("[")[0] for e in mitsuba_scene(groom, width=8, height=8, shading=two).emitters())
+    assert kinds == ["ConstantBackgroundEmitter", "DirectionalEmitter", "DirectionalEmitter"]

@@ -140,3 +140,42 @@ def test_the_report_section_measures_against_the_stored_reference(tmp_path):
     ratio = rows["physical"]["median_s"] / rows["paper"]["median_s"]
     assert f"It takes {ratio:.1f}x the paper shading's time" in text
     assert doc["fig5_top_colour_share"]["physical"] < 0.05 < doc["fig5_top_colour_share"]["paper"]
+
+
+def test_two_lights_add_up_to_the_sum_of_each_light_alone(small):
+    """Light is additive: every term of the model is linear in each light's irradiance (each light
+    with its own shadow map), and the compositor is linear in the fragments' radiance."""
+    a, b = ((-0.2, 0.55, 0.85), 2.0), ((0.8, 0.2, -0.5), 4.0)
+    kw = {"size": 80, "environment": (0.05, 0.06, 0.07), "background": (0.05, 0.06, 0.07)}
+    both = _render(small, lights=(a, b), **kw)
+    one, two = _render(small, lights=(a,), **kw), _render(small, lights=(b,), **kw)
+    none = _render(small, lights=((a[0], 0.0),), **kw)  # no light that shines: the environment alone
+    np.testing.assert_allclose(both[..., :3], one[..., :3] + two[..., :3] - none[..., :3], atol=2e-5)
+    assert (both[..., :3] > one[..., :3] + 1e-3).any() and (both[..., :3] > two[..., :3] + 1e-3).any()
+    # the default light is lights=((light, light_irradiance),)
+    sh = PhysicalShading()
+    np.testing.assert_array_equal(_render(small, size=48), _render(small, size=48, lights=((sh.light, sh.light_irradiance),)))
+
+
+def test_bad_lights_name_the_light(small, tmp_path, capsys):
+    from fhm.errors import ValidationError
+
+    cases = (((((0, 0, 0), 1.0),), "non-zero direction"), ((((1, 0, 0), -1.0),), "irradiance >= 0"),
+             (((1, 0, 0),), "pairs"))
+    for bad, why in cases:
+        with pytest.raises(ValidationError, match=why) as info:
+            PhysicalShading(lights=bad).directional_lights()
+        assert info.value.attribute == "lights" and info.value.index == 0
+    src = fhm.io.save(small, tmp_path / "g.usdc")
+    out = tmp_path / "two.png"
+    assert main(["-q", "render", str(src), "-o", str(out), "--size", "40", "--shading", "physical",
+                 "--light=-0.2,0.55,0.85:2", "--light", "0.8,0.2,-0.5:4"]) == 0
+    assert read_image(out).shape == (40, 40, 4)
+    for args, why in ((["--light", "1,0,0"], "add --shading physical"),
+                      (["--shading", "physical", "--light", "1,0,0:x"], "must be a number"),
+                      (["--shading", "physical", "--light", "0,0,0"], "must not be zero"),
+                      (["--shading", "physical", "--light", "1,0,0:-2"], r"in \[0, 1e6\]")):
+        assert main(["-q", "render", str(src), "-o", str(tmp_path / "x.png"), "--size", "16", *args]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and __import__("re").search(why, err), err
+    assert not (tmp_path / "x.png").exists()

@@ -22,7 +22,7 @@ def _slab(n=4000, seed=0, width=2e-4, length=0.02, side=0.1, depth=0.04):
 def test_optical_depth_grows_through_the_slab_as_it_must():
     hair, total = _slab()
     dom = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0, 1, 0), size=64, layers=32,
-                         layer_depth=0.04 / 24)
+                         layer_depth=0.04 / 24, bias=0.0)  # the map itself, no shadow-acne bias
     rng = np.random.default_rng(1)
     xz = rng.uniform(-0.035, 0.035, (400, 2))  # away from the slab's sides
     for frac in (0.25, 0.5, 0.75, 1.0):
@@ -60,3 +60,15 @@ def test_head_visibility_is_a_ray_test_with_a_soft_edge():
     np.testing.assert_array_equal(vis < 0.5, hit)
     soft = head_visibility(pts, light, head, soft=0.01)
     assert ((soft > 0) & (soft < 1)).any() and np.abs(soft - vis).max() <= 1.0
+
+
+def test_the_bias_looks_points_up_nearer_the_light_by_exactly_its_length():
+    hair, _ = _slab(seed=4)
+    biased = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0.3, 1, 0.2), size=48)
+    exact = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0.3, 1, 0.2), size=48, bias=0.0)
+    assert biased.bias == pytest.approx(1.25 * biased.texel)  # BIAS_TEXELS texels by default
+    towards = np.array([0.3, 1, 0.2]) / np.linalg.norm([0.3, 1, 0.2])
+    q = np.random.default_rng(2).uniform([-0.04, -0.04, -0.04], [0.04, 0.0, 0.04], (500, 3))
+    np.testing.assert_allclose(biased.optical_depth(q), exact.optical_depth(q + biased.bias * towards),
+                               rtol=1e-4, atol=1e-5)
+    assert (biased.optical_depth(q) <= exact.optical_depth(q) + 1e-5).all()  # never more shadow

@@ -830,13 +830,15 @@ def _head_ray(basis, focal, cx, cy, px, py, ox, oy, oz, cc, radii):
 
 
 @numba.njit(**FAST)
-def head_ellipsoid_lit(basis, focal, cx, cy, center, radii, light, skin_rgb, ambient, irradiance, samples,
-                       background_rgb, window, frame, origin, inv_texel, front, cumulative, layer_depth, soft,
+def head_ellipsoid_lit(basis, focal, cx, cy, center, radii, lights, skin_rgb, ambient, irradiance, samples,
+                       background_rgb, window, frames, origins, inv_texels, fronts, cumulatives, layer_depths, softs,
                        out_rgba, out_depth, out_alpha):
     """The ellipsoid head of the physical mode: a Lambert reflector (reflectance ``skin_rgb``) under
-    a directional light of ``irradiance`` whose light the hair's deep opacity map (``frame`` ...
-    ``layer_depth``, see :class:`fhm.render.shadow.DeepOpacityMap`) attenuates, plus a constant
-    environment (``ambient`` x reflectance: a convex surface sees the whole environment's half).
+    directional ``lights`` (L, 3) of ``irradiance`` (L,) whose light the hair's deep opacity maps
+    (stacked, one per light: ``frames`` ... ``layer_depths``, see :func:`physical_shade`; none when
+    ``fronts.shape[0] == 0``) attenuate, looked up ``softs[l]`` (a texel of light l's map) off the
+    surface, plus a constant environment (``ambient`` x reflectance: a convex surface sees the whole
+    environment's half).
 
     ``samples`` x ``samples`` rays per pixel. Writes RGBA over the opaque ``background_rgb``, the
     nearest hit's depth wherever any ray hits (inf elsewhere) and the fraction of rays that hit
@@ -847,8 +849,7 @@ def head_ellipsoid_lit(basis, focal, cx, cy, center, radii, light, skin_rgb, amb
     ox, oy, oz = ex / radii[0], ey / radii[1], ez / radii[2]
     cc = ox * ox + oy * oy + oz * oz - 1.0
     inv_s = 1.0 / samples
-    size = front.shape[0]
-    q1 = np.empty((1, 3), np.float64)
+    shadowed = fronts.shape[0] > 0
     for i in numba.prange(height):
         for j in range(width):
             r = g = b = 0.0
@@ -865,26 +866,18 @@ def head_ellipsoid_lit(basis, focal, cx, cy, center, radii, light, skin_rgb, amb
                     zmin = min(zmin, tt)
                     nx, ny, nz = hx / radii[0], hy / radii[1], hz / radii[2]
                     nl = math.sqrt(nx * nx + ny * ny + nz * nz)
-                    cos_l = (nx * light[0] + ny * light[1] + nz * light[2]) / nl
-                    lit = 0.0
-                    if cos_l > 0.0:
-                        wx, wy, wz = center[0] + hx * radii[0], center[1] + hy * radii[1], center[2] + hz * radii[2]
-                        wx, wy, wz = wx + soft * nx / nl, wy + soft * ny / nl, wz + soft * nz / nl  # off the surface
-                        q1[0, 0], q1[0, 1], q1[0, 2] = wx, wy, wz
-                        x, y, z = _to_light(q1, 0, frame, origin, inv_texel)
-                        x -= 0.5
-                        y -= 0.5
-                        ix, iy = int(math.floor(x)), int(math.floor(y))
-                        fx, fy = x - ix, y - iy
-                        tau = 0.0
-                        for oy2 in range(2):
-                            for ox2 in range(2):
-                                jx, jy = ix + ox2, iy + oy2
-                                if 0 <= jx < size and 0 <= jy < size:
-                                    wgt = (fx if ox2 else 1.0 - fx) * (fy if oy2 else 1.0 - fy)
-                                    tau += wgt * _dom_tau(front, cumulative, layer_depth, jx, jy, z)
-                        lit = irradiance * cos_l * math.exp(-tau) / math.pi
-                    shade = ambient + lit
+                    px, py, pz = center[0] + hx * radii[0], center[1] + hy * radii[1], center[2] + hz * radii[2]
+                    shade = ambient
+                    for li in range(lights.shape[0]):
+                        cos_l = (nx * lights[li, 0] + ny * lights[li, 1] + nz * lights[li, 2]) / nl
+                        if cos_l > 0.0:
+                            tau = 0.0
+                            if shadowed:  # the point, moved off the surface
+                                off = softs[li] / nl
+                                tau = _dom_bilinear(px + off * nx, py + off * ny, pz + off * nz, frames[li],
+                                                    origins[li], inv_texels[li], fronts[li], cumulatives[li],
+                                                    layer_depths[li], 0.0)
+                            shade += irradiance[li] * cos_l * math.exp(-tau) / math.pi
                     r += shade * skin_rgb[0]
                     g += shade * skin_rgb[1]
                     b += shade * skin_rgb[2]
@@ -963,21 +956,54 @@ def _to_light(p, i, frame, origin, inv_texel):
     return x, y, z
 
 
+DOM_SAMPLES_PER_TEXEL = 1.0
+"""Samples along a segment per texel it crosses, in both passes of a deep opacity map (each
+deposits its share of the segment's area, so the total is exact; 1 per texel makes the map in
+half the time of 2 at the same optical depths to within the map's own noise)."""
+
+
 @numba.njit(**PARALLEL)
-def dom_front(points, offsets, hair_bounds, frame, origin, inv_texel, size, scratch):
+def light_bounds(points, frame, part, out):
+    """``out`` (2, 3): the min (row 0) and max (row 1) of ``points`` in the light's frame (rows of
+    ``frame``), over ``part.shape[0]`` chunks whose partials ``part`` (C, 2, 3) are reduced here (no
+    shared writes in the ``prange``)."""
+    chunks = part.shape[0]
+    n = points.shape[0]
+    step = (n + chunks - 1) // chunks
+    for t in numba.prange(chunks):
+        for k in range(3):
+            part[t, 0, k] = np.inf
+            part[t, 1, k] = -np.inf
+        for i in range(t * step, min(n, (t + 1) * step)):
+            for k in range(3):
+                v = points[i, 0] * frame[k, 0] + points[i, 1] * frame[k, 1] + points[i, 2] * frame[k, 2]
+                part[t, 0, k] = min(part[t, 0, k], v)
+                part[t, 1, k] = max(part[t, 1, k], v)
+    for k in range(3):
+        out[0, k] = np.inf
+        out[1, k] = -np.inf
+        for t in range(chunks):
+            out[0, k] = min(out[0, k], part[t, 0, k])
+            out[1, k] = max(out[1, k], part[t, 1, k])
+
+
+@numba.njit(**PARALLEL)
+def dom_front(points, offsets, hair_bounds, stride, frame, origin, inv_texel, size, scratch):
     """Pass 1 of a deep opacity map: the nearest hair depth per texel, over the samples along the
-    segments that :func:`dom_splat` deposits (``scratch`` (T, size, size) float32, one per thread,
+    segments that :func:`dom_splat` deposits (of every ``stride``-th hair) (``scratch`` (T, size, size) float32, one per thread,
     reduced by the caller with ``min``; inf where no hair is)."""
     for t in range(scratch.shape[0]):
         scratch[t, :, :] = np.inf
     for c in numba.prange(hair_bounds.shape[0] - 1):
         me = numba.get_thread_id()
         for h in range(hair_bounds[c], hair_bounds[c + 1]):
+            if h % stride:
+                continue
             for i in range(offsets[h], offsets[h + 1] - 1):  # the samples of dom_splat, so every texel
                 x0, y0, z0 = _to_light(points, i, frame, origin, inv_texel)  # it fills has a front
                 x1, y1, z1 = _to_light(points, i + 1, frame, origin, inv_texel)
                 dx, dy = x1 - x0, y1 - y0
-                n = max(1, int(2.0 * math.sqrt(dx * dx + dy * dy)) + 1)
+                n = max(1, int(DOM_SAMPLES_PER_TEXEL * math.sqrt(dx * dx + dy * dy)) + 1)
                 for k in range(n):
                     f = (k + 0.5) / n
                     x, y, z = x0 + f * dx, y0 + f * dy, z0 + f * (z1 - z0)
@@ -987,9 +1013,10 @@ def dom_front(points, offsets, hair_bounds, frame, origin, inv_texel, size, scra
 
 
 @numba.njit(**PARALLEL)
-def dom_splat(points, widths, offsets, hair_bounds, frame, origin, inv_texel, size, front, layer_depth, scratch):
-    """Pass 2: each segment deposits its area as the light sees it (width x projected length) over a
-    texel's area (optical depth: how much of the texel it covers) into the layer of its depth behind
+def dom_splat(points, widths, offsets, hair_bounds, stride, frame, origin, inv_texel, size, front, layer_depth,
+              scratch):
+    """Pass 2: each segment of every ``stride``-th hair deposits ``stride`` times its area as the light
+    sees it (width x projected length) over a texel's area (optical depth: how much of the texel it covers) into the layer of its depth behind
     the texel's front, in samples about half a texel apart (``scratch`` (T, layers, size, size) float32 per thread, summed by the caller).
     A sample deeper than the last layer's end goes into the last layer."""
     layers = scratch.shape[1]
@@ -998,14 +1025,16 @@ def dom_splat(points, widths, offsets, hair_bounds, frame, origin, inv_texel, si
     for c in numba.prange(hair_bounds.shape[0] - 1):
         me = numba.get_thread_id()
         for h in range(hair_bounds[c], hair_bounds[c + 1]):
+            if h % stride:
+                continue
             for i in range(offsets[h], offsets[h + 1] - 1):
                 x0, y0, z0 = _to_light(points, i, frame, origin, inv_texel)
                 x1, y1, z1 = _to_light(points, i + 1, frame, origin, inv_texel)
                 dx, dy = x1 - x0, y1 - y0
                 ln = math.sqrt(dx * dx + dy * dy)  # texels: the segment's length as the light sees it
-                n = max(1, int(2.0 * ln) + 1)
+                n = max(1, int(DOM_SAMPLES_PER_TEXEL * ln) + 1)
                 w = 0.5 * (widths[i] + widths[i + 1])
-                dep = w * inv_texel * ln / n  # (width x projected length) / texel area, per sample
+                dep = stride * w * inv_texel * ln / n  # (width x projected length) / texel area, per sample
                 for k in range(n):
                     f = (k + 0.5) / n
                     x, y, z = x0 + f * dx, y0 + f * dy, z0 + f * (z1 - z0)
@@ -1031,30 +1060,96 @@ def _dom_tau(front, cumulative, layer_depth, ix, iy, z):
     return before + (u - k) * (cumulative[k, iy, ix] - before)
 
 
-@numba.njit(**PARALLEL)
-def dom_lookup(queries, frame, origin, inv_texel, front, cumulative, layer_depth, out):
-    """Optical depth towards the light at each query point, bilinear over texels (texel centres at +0.5)."""
+@numba.njit(**INLINE)
+def _dom_bilinear(px, py, pz, frame, origin, inv_texel, front, cumulative, layer_depth, bias):
+    """Optical depth towards the light at world point (px, py, pz) moved ``bias`` towards the light
+    (against shadow acne: a surface fibre must not shadow itself through its texel's neighbours),
+    bilinear over texels (texel centres at +0.5)."""
     size = front.shape[0]
-    for q in numba.prange(queries.shape[0]):
-        x, y, z = _to_light(queries, q, frame, origin, inv_texel)
-        x -= 0.5
-        y -= 0.5
-        ix, iy = int(math.floor(x)), int(math.floor(y))
-        fx, fy = x - ix, y - iy
-        acc = 0.0
-        for oy in range(2):
-            for ox in range(2):
-                jx, jy = ix + ox, iy + oy
-                if 0 <= jx < size and 0 <= jy < size:  # outside the map: no hair
-                    wgt = (fx if ox else 1.0 - fx) * (fy if oy else 1.0 - fy)
-                    acc += wgt * _dom_tau(front, cumulative, layer_depth, jx, jy, z)
-        out[q] = acc
+    dx = px - bias * frame[2, 0] - origin[0]
+    dy = py - bias * frame[2, 1] - origin[1]
+    dz = pz - bias * frame[2, 2] - origin[2]
+    x = (dx * frame[0, 0] + dy * frame[0, 1] + dz * frame[0, 2]) * inv_texel - 0.5
+    y = (dx * frame[1, 0] + dy * frame[1, 1] + dz * frame[1, 2]) * inv_texel - 0.5
+    z = dx * frame[2, 0] + dy * frame[2, 1] + dz * frame[2, 2]
+    ix, iy = int(math.floor(x)), int(math.floor(y))
+    fx, fy = x - ix, y - iy
+    acc = 0.0
+    for oy in range(2):
+        for ox in range(2):
+            jx, jy = ix + ox, iy + oy
+            if 0 <= jx < size and 0 <= jy < size:  # outside the map: no hair
+                wgt = (fx if ox else 1.0 - fx) * (fy if oy else 1.0 - fy)
+                acc += wgt * _dom_tau(front, cumulative, layer_depth, jx, jy, z)
+    return acc
 
 
 @numba.njit(**PARALLEL)
-def segment_frames(points, seg_a, eye, out_mid, out_tangent, out_view):
-    """Midpoint, unit tangent and unit direction to ``eye`` of segments ``points[a] -> points[a + 1]``
-    (a zero-length segment gets the tangent (0, 1, 0))."""
+def dom_lookup(queries, frame, origin, inv_texel, front, cumulative, layer_depth, bias, out):
+    """Optical depth towards the light at each query point (:func:`_dom_bilinear`)."""
+    for q in numba.prange(queries.shape[0]):
+        out[q] = _dom_bilinear(queries[q, 0], queries[q, 1], queries[q, 2], frame, origin, inv_texel, front,
+                               cumulative, layer_depth, bias)
+
+
+@numba.njit(**INLINE)
+def _fiber_angles(tx, ty, tz, vx, vy, vz, lx, ly, lz):
+    """(theta_i, theta_o, |phi_i - phi_o|) of light and view about a unit tangent."""
+    si = min(max(lx * tx + ly * ty + lz * tz, -1.0), 1.0)
+    so = min(max(vx * tx + vy * ty + vz * tz, -1.0), 1.0)
+    ax, ay, az = lx - si * tx, ly - si * ty, lz - si * tz  # the directions' parts normal to the fibre
+    bx, by, bz = vx - so * tx, vy - so * ty, vz - so * tz
+    na = math.sqrt(ax * ax + ay * ay + az * az)
+    nb = math.sqrt(bx * bx + by * by + bz * bz)
+    c = (ax * bx + ay * by + az * bz) / (na * nb) if na * nb > 1e-12 else 1.0
+    return math.asin(si), math.asin(so), math.acos(min(max(c, -1.0), 1.0))
+
+
+@numba.njit(**INLINE)
+def _head_vis(px, py, pz, light, center, radii, band):
+    """1 where the ray from (px, py, pz) towards the unit ``light`` misses the ellipsoid, 0 where it
+    passes through it, smooth over ``band`` (in the ellipsoid's unit frame) about its silhouette."""
+    dx, dy, dz = light[0] / radii[0], light[1] / radii[1], light[2] / radii[2]
+    dd = dx * dx + dy * dy + dz * dz
+    ox = (px - center[0]) / radii[0]
+    oy = (py - center[1]) / radii[1]
+    oz = (pz - center[2]) / radii[2]
+    t = -(ox * dx + oy * dy + oz * dz) / dd
+    inside = ox * ox + oy * oy + oz * oz < (1.0 - 1e-6) ** 2
+    if t <= 0.0 and not inside:
+        return 1.0
+    tt = max(t, 0.0)
+    cx, cy, cz = ox + tt * dx, oy + tt * dy, oz + tt * dz
+    closest = math.sqrt(cx * cx + cy * cy + cz * cz)
+    x = min(max((closest - (1.0 - band)) / (2.0 * band), 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@numba.njit(**PARALLEL)
+def head_visibility_kernel(points, light, center, radii, band, out):
+    """:func:`fhm.render.shadow.head_visibility` (the smooth ray test, :func:`_head_vis`) for many points."""
+    for q in numba.prange(points.shape[0]):
+        out[q] = _head_vis(points[q, 0], points[q, 1], points[q, 2], light, center, radii, band)
+
+
+@numba.njit(**FAST)
+def physical_shade(points, seg_a, eye, lights, irradiance, frames, origins, inv_texels, fronts, cumulatives,
+                   layer_depths, biases, head, center, radii, bands, tables, group, index, volume, environment,
+                   multiple, diffusion, out):
+    """The physical model's radiance of each segment ``points[a] -> points[a + 1]``, ``a = seg_a[s]``
+    (see :class:`fhm.render.shading.PhysicalShading`), at the segment's midpoint, summed over the
+    directional ``lights`` (L, 3) (unit, towards the light) of ``irradiance`` (L,):
+
+    ``sum_l E_l v_l (exp(-tau_l) response_l + m / pi volume exp(-diffusion tau_l)) + m env volume``
+
+    with ``tau_l`` the optical depth of light l's deep opacity map (stacked: ``frames`` (L, 3, 3) ...
+    ``biases`` (L,); an empty stack, ``fronts.shape[0] == 0``, is no shadow), ``v_l`` the light the
+    ellipsoid head lets through (when ``head``; ``bands`` (L,) its soft edge), ``response_l`` the
+    fibre's response from ``tables[group[index[s]]]`` (trilinear over theta_i, theta_o, |phi|) and
+    ``volume[index[s]]`` the segment's hair volume colour."""
+    ni, no, nphi = tables.shape[1], tables.shape[2], tables.shape[3]
+    shadowed = fronts.shape[0] > 0
+    inv_pi = 1.0 / math.pi
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
         tx = points[a + 1, 0] - points[a, 0]
@@ -1072,84 +1167,45 @@ def segment_frames(points, seg_a, eye, out_mid, out_tangent, out_view):
         vl = math.sqrt(vx * vx + vy * vy + vz * vz)
         if vl > 0.0:
             vx, vy, vz = vx / vl, vy / vl, vz / vl
-        out_mid[s, 0], out_mid[s, 1], out_mid[s, 2] = mx, my, mz
-        out_tangent[s, 0], out_tangent[s, 1], out_tangent[s, 2] = tx, ty, tz
-        out_view[s, 0], out_view[s, 1], out_view[s, 2] = vx, vy, vz
-
-
-@numba.njit(**INLINE)
-def _fiber_angles(tx, ty, tz, vx, vy, vz, lx, ly, lz):
-    """(theta_i, theta_o, |phi_i - phi_o|) of light and view about a unit tangent."""
-    si = min(max(lx * tx + ly * ty + lz * tz, -1.0), 1.0)
-    so = min(max(vx * tx + vy * ty + vz * tz, -1.0), 1.0)
-    ax, ay, az = lx - si * tx, ly - si * ty, lz - si * tz  # the directions' parts normal to the fibre
-    bx, by, bz = vx - so * tx, vy - so * ty, vz - so * tz
-    na = math.sqrt(ax * ax + ay * ay + az * az)
-    nb = math.sqrt(bx * bx + by * by + bz * bz)
-    c = (ax * bx + ay * by + az * bz) / (na * nb) if na * nb > 1e-12 else 1.0
-    return math.asin(si), math.asin(so), math.acos(min(max(c, -1.0), 1.0))
-
-
-@numba.njit(**FAST)
-def fiber_table_lookup(tangents, views, light, tables, table_index, out_response):
-    """Per segment s: the fibre's response to ``light`` from ``tables[table_index[s]]`` ((K, Ti, To, P, 3)
-    over theta_i, theta_o in [-pi/2, pi/2] and |phi| in [0, pi], trilinear)."""
-    ni, no, nphi = tables.shape[1], tables.shape[2], tables.shape[3]
-    lx, ly, lz = light[0], light[1], light[2]
-    for s in numba.prange(tangents.shape[0]):
-        ti, to, ph = _fiber_angles(tangents[s, 0], tangents[s, 1], tangents[s, 2], views[s, 0], views[s, 1],
-                                   views[s, 2], lx, ly, lz)
-        ui = (ti / math.pi + 0.5) * (ni - 1)
-        uo = (to / math.pi + 0.5) * (no - 1)
-        up = ph / math.pi * (nphi - 1)
-        i0, o0, p0 = min(int(ui), ni - 2), min(int(uo), no - 2), min(int(up), nphi - 2)
-        fi, fo, fp = ui - i0, uo - o0, up - p0
-        table = tables[table_index[s]]
-        for c in range(3):
-            acc = 0.0
-            for di in range(2):
-                wi = fi if di else 1.0 - fi
-                for do in range(2):
-                    wo = fo if do else 1.0 - fo
-                    for dp in range(2):
-                        wp = fp if dp else 1.0 - fp
-                        acc += wi * wo * wp * table[i0 + di, o0 + do, p0 + dp, c]
-            out_response[s, c] = acc
-
-
-@numba.njit(**PARALLEL)
-def head_visibility_kernel(points, light, center, radii, band, out):
-    """:func:`fhm.render.shadow.head_visibility` (the smooth ray test) for many points."""
-    dx, dy, dz = light[0] / radii[0], light[1] / radii[1], light[2] / radii[2]
-    dd = dx * dx + dy * dy + dz * dz
-    for q in numba.prange(points.shape[0]):
-        ox = (points[q, 0] - center[0]) / radii[0]
-        oy = (points[q, 1] - center[1]) / radii[1]
-        oz = (points[q, 2] - center[2]) / radii[2]
-        t = -(ox * dx + oy * dy + oz * dz) / dd
-        inside = ox * ox + oy * oy + oz * oz < (1.0 - 1e-6) ** 2
-        if t <= 0.0 and not inside:
-            out[q] = 1.0
-            continue
-        tt = max(t, 0.0)
-        cx, cy, cz = ox + tt * dx, oy + tt * dy, oz + tt * dz
-        closest = math.sqrt(cx * cx + cy * cy + cz * cz)
-        x = min(max((closest - (1.0 - band)) / (2.0 * band), 0.0), 1.0)
-        out[q] = x * x * (3.0 - 2.0 * x)
-
-
-@numba.njit(**FAST)
-def physical_combine(response, tau, unblocked, volume, index, environment, irradiance, multiple, diffusion, out):
-    """The physical model's radiance per segment (see :class:`fhm.render.shading.PhysicalShading`):
-    ``E exp(-tau) v response + env volume m + m E / pi volume exp(-diffusion tau) v``, v the light the
-    head lets through, ``volume[index[s]]`` the segment's hair volume colour."""
-    inv_pi = 1.0 / math.pi
-    for s in numba.prange(response.shape[0]):
-        t = tau[s]
-        v = unblocked[s]
-        direct = irradiance * math.exp(-t) * v
-        diffused = multiple * irradiance * inv_pi * math.exp(-diffusion * t) * v
         row = index[s]
-        for c in range(3):
-            vol = volume[row, c]
-            out[s, c] = direct * response[s, c] + vol * (environment[c] * multiple + diffused)
+        table = tables[group[row]]
+        r0 = r1 = r2 = 0.0
+        d0 = 0.0  # the diffused light, grey before the volume colour
+        for li in range(lights.shape[0]):
+            v = irradiance[li]
+            if head:
+                v *= _head_vis(mx, my, mz, lights[li], center, radii, bands[li])
+            if v <= 0.0:
+                continue
+            tau = 0.0
+            if shadowed:
+                tau = _dom_bilinear(mx, my, mz, frames[li], origins[li], inv_texels[li], fronts[li],
+                                    cumulatives[li], layer_depths[li], biases[li])
+            ti, to, ph = _fiber_angles(tx, ty, tz, vx, vy, vz, lights[li, 0], lights[li, 1], lights[li, 2])
+            ui = (ti / math.pi + 0.5) * (ni - 1)
+            uo = (to / math.pi + 0.5) * (no - 1)
+            up = ph / math.pi * (nphi - 1)
+            i0, o0, p0 = min(int(ui), ni - 2), min(int(uo), no - 2), min(int(up), nphi - 2)
+            fi, fo, fp = ui - i0, uo - o0, up - p0
+            direct = v * math.exp(-tau)
+            for c in range(3):
+                acc = 0.0
+                for di in range(2):
+                    wi = fi if di else 1.0 - fi
+                    for do in range(2):
+                        wo = fo if do else 1.0 - fo
+                        for dp in range(2):
+                            wp = fp if dp else 1.0 - fp
+                            acc += wi * wo * wp * table[i0 + di, o0 + do, p0 + dp, c]
+                if c == 0:
+                    r0 += direct * acc
+                elif c == 1:
+                    r1 += direct * acc
+                else:
+                    r2 += direct * acc
+            d0 += multiple * inv_pi * v * math.exp(-diffusion * tau)
+        out[s, 0] = r0 + volume[row, 0] * (environment[0] * multiple + d0)
+        out[s, 1] = r1 + volume[row, 1] * (environment[1] * multiple + d0)
+        out[s, 2] = r2 + volume[row, 2] * (environment[2] * multiple + d0)
+
+

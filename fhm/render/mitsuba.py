@@ -30,7 +30,7 @@ The scene (:func:`mitsuba_scene`)
   BSDF. (A ``sphere`` shape with a non-uniform scale in ``to_world`` is not an ellipsoid in
   Mitsuba: it warns and keeps the sphere of the first axis's radius.) A head without an ellipsoid
   is not drawn, as :func:`fhm.render.render` does not draw it.
-- lights: a ``directional`` emitter and a ``constant`` environment emitter; integrator ``path``
+- lights: a ``directional`` emitter per light and a ``constant`` environment emitter; integrator ``path``
   with ``max_depth``; sampler ``independent`` with ``spp`` samples per pixel and ``seed``, so the
   same seed gives the same image (Mitsuba seeds each image block from it, whatever the threads).
 - camera: ``perspective`` at ``camera.eye`` looking along its forward axis with its true up,
@@ -64,6 +64,7 @@ Groom.color (per bundle)       ``hair``: ``sigma_a`` = a ``bitmap`` texture with
                                (``bundle_color=False`` keeps the melanin)
 light (towards the light)      ``directional``: ``direction`` = -light (the way light travels)
 light_irradiance               ``directional``: ``irradiance`` (white)
+lights                         one ``directional`` emitter per (direction, irradiance) pair
 environment (radiance, RGB)    ``constant``: ``radiance``
 skin_color                     head ``diffuse``: ``reflectance``
 background                     composited over the render (see above)
@@ -164,6 +165,7 @@ def _physical(shading):
     light = np.asarray(s.light, np.float64)
     if light.shape != (3,) or not np.isfinite(light).all() or not np.linalg.norm(light) > 0:
         raise ValidationError(f"must be a non-zero direction, got {s.light!r}", attribute="light")
+    s.directional_lights()  # checks ``lights``
     _color("environment", s.environment)
     _color("skin_color", s.skin_color)
     _color("background", s.background, allow_none=True)
@@ -432,10 +434,9 @@ def mitsuba_scene(obj, camera: Camera | None = None, width: int | None = None, h
     environment = np.asarray(shading.environment, np.float64)
     if (environment > 0).any():
         scene["environment"] = {"type": "constant", "radiance": {"type": "rgb", "value": environment.tolist()}}
-    if float(shading.light_irradiance) > 0:
-        light = np.asarray(shading.light, np.float64)
-        scene["light"] = {"type": "directional", "direction": (-light / np.linalg.norm(light)).tolist(),
-                          "irradiance": float(shading.light_irradiance)}
+    for k, (light, power) in enumerate(zip(*shading.directional_lights())):
+        scene[f"light{k}" if k else "light"] = {"type": "directional", "direction": (-light).tolist(),
+                                                "irradiance": float(power)}
     if occluder is not None:
         scene["head"] = _head_mesh(mi, occluder, _color("skin_color", shading.skin_color),
                                    head_facets(occluder, camera))

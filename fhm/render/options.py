@@ -28,6 +28,8 @@ class RenderOptions:
         :data:`fhm.camera.VIEWS`.
     aa, space, guides_only, translate_axis, shading : as :func:`fhm.render.render` takes them
         (``shading`` by name, :data:`fhm.render.MODELS`).
+    lights : the physical shading's directional lights, ``((x, y, z), irradiance)`` pairs
+        (:attr:`fhm.render.PhysicalShading.lights`); None: its default light.
 
     Examples
     --------
@@ -42,6 +44,7 @@ class RenderOptions:
     guides_only: bool = False
     translate_axis: tuple | None = None
     shading: str = "paper"
+    lights: tuple | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)) or not 1 <= self.size <= 65536:
@@ -58,6 +61,20 @@ class RenderOptions:
         if self.shading not in MODELS:
             raise ValidationError(f"unknown shading model {self.shading!r}: use one of {', '.join(MODELS)}",
                                   attribute="shading")
+        if self.lights is not None:
+            if self.shading != "physical":
+                raise ValidationError("lights are the physical shading's (the paper's model has its one fixed light): "
+                                      "give shading='physical' (--shading physical)", attribute="lights")
+            lights = tuple((tuple(float(v) for v in d), float(e)) for d, e in self.lights)
+            object.__setattr__(self, "lights", lights)
+            self.shading_model().directional_lights()  # checks them
+
+    def shading_model(self):
+        """The shading model these options name, with their ``lights``."""
+        from .shading import model
+
+        m = model(self.shading)
+        return m.with_(lights=self.lights) if self.lights is not None else m
 
     @classmethod
     def coerce(cls, options) -> RenderOptions:
@@ -94,4 +111,4 @@ class RenderOptions:
 
         self.check(obj)
         return render(obj, camera=camera or self.camera_for(obj), aa=self.aa, space=self.space,
-                      guides_only=self.guides_only, translate_axis=self.translate_axis, shading=self.shading)
+                      guides_only=self.guides_only, translate_axis=self.translate_axis, shading=self.shading_model())

@@ -224,11 +224,11 @@ class PhysicalShading(ShadingModel):
     2016 (after Marschner et al. 2003; the one Mitsuba 3's ``hair`` BSDF and pbrt implement): the R,
     TT and TRT lobes and the residual, each with a longitudinal shift (the cuticle tilt ``alpha``)
     and width (``beta_m``) and an azimuthal term (``beta_n``), absorption from the melanin
-    concentrations. Light comes from one directional light (``light``, irradiance
-    ``light_irradiance`` on a plane facing it) and a constant environment of radiance
-    ``environment`` (also the background, as a path tracer sees it); hair shadows hair and the head
-    through a deep opacity map from the light, and a cheap multiple-scattering term keeps dense
-    hair from going black. Per-bundle colour: a groom's ``displayColor`` sets that bundle's
+    concentrations. Light comes from directional lights (by default the one ``light`` of irradiance
+    ``light_irradiance`` on a plane facing it; ``lights`` gives any number) and a constant
+    environment of radiance ``environment`` (also the background, as a path tracer sees it); hair
+    shadows hair and the head through a deep opacity map from each light, and a cheap
+    multiple-scattering term keeps dense hair from going black. Per-bundle colour: a groom's ``displayColor`` sets that bundle's
     absorption (the colour the hair would have, by Chiang et al.'s fit), instead of the melanin.
 
     eumelanin, pheomelanin : melanin concentrations (Chiang et al. 2016: about 8 black, 1.3 brown,
@@ -237,6 +237,8 @@ class PhysicalShading(ShadingModel):
     alpha : cuticle scale tilt, degrees.
     eta : refractive index of the fibre.
     light_irradiance : irradiance of the directional light (linear, white).
+    lights : directional lights as ``((x, y, z), irradiance)`` pairs (direction towards the light),
+        replacing ``light`` and ``light_irradiance`` when given (``--light X,Y,Z[:E]``, repeated).
     environment : radiance of the constant environment (linear RGB).
     shadows : hair shadows hair and the head (deep opacity map) when True.
     shadow_size, shadow_layers : the deep opacity map's resolution and layer count.
@@ -251,6 +253,7 @@ class PhysicalShading(ShadingModel):
     alpha: float = 2.0
     eta: float = 1.55
     light_irradiance: float = 3.0
+    lights: tuple | None = None
     environment: tuple = (0.18, 0.19, 0.21)
     background: tuple | None = (0.18, 0.19, 0.21)
     skin_ambient: float = 0.18
@@ -265,9 +268,11 @@ class PhysicalShading(ShadingModel):
     channels: ClassVar[int] = 3
     name: ClassVar[str] = "physical"
 
-    DIFFUSION: ClassVar[float] = 1.0
+    DIFFUSION: ClassVar[float] = 5.0
     """Rate at which the light diffused through the hair volume fades with its optical depth
-    towards the light (fitted to the path-traced reference of the paper head)."""
+    towards the light (fitted to the path-traced reference of the paper head at 256 x 256: masked
+    FLIP 0.314, 0.299, 0.289, 0.279, 0.273, 0.273 at rates 1, 1.5, 2, 3, 5, 10, and 0.296 with the
+    term on the lit surface only; so it lights mostly the outer fibres)."""
 
     def absorption(self, colors=None) -> np.ndarray:
         """(K, 3) absorption coefficients: one row from the melanin, or one per row of ``colors``
@@ -282,70 +287,93 @@ class PhysicalShading(ShadingModel):
         rows = hair.sigma_a_from_color(c, self.beta_n)  # elementwise: one row per colour
         return np.concatenate([rows, base])
 
+    def directional_lights(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(directions (L, 3) unit, towards each light; irradiances (L,))`` float64 of the lights
+        that shine (irradiance > 0): ``lights`` when given, else ``light`` and ``light_irradiance``."""
+        pairs = self.lights if self.lights is not None else ((self.light, self.light_irradiance),)
+        dirs, power = [], []
+        for k, pair in enumerate(pairs):
+            try:
+                d, e = pair
+                d, e = np.asarray(d, np.float64).reshape(3), float(e)
+            except (TypeError, ValueError):
+                from ..errors import ValidationError
+
+                raise ValidationError(f"must be ((x, y, z), irradiance) pairs, got {pair!r}", attribute="lights",
+                                      index=k) from None
+            n = float(np.linalg.norm(d))
+            if not (np.isfinite(d).all() and n > 0 and np.isfinite(e) and e >= 0):
+                from ..errors import ValidationError
+
+                raise ValidationError("needs a finite non-zero direction and a finite irradiance >= 0, got "
+                                      f"{tuple(d)} and {e}", attribute="lights", index=k)
+            if e > 0:
+                dirs.append(d / n)
+                power.append(e)
+        return np.asarray(dirs, np.float64).reshape(-1, 3), np.asarray(power, np.float64)
+
     def context(self, points, widths, offsets, head):
         if not self.shadows:
             return None
         from .shadow import DeepOpacityMap
 
-        return DeepOpacityMap(points, widths, offsets, self.light, size=self.shadow_size, layers=self.shadow_layers,
-                              head=head)
+        return [DeepOpacityMap(points, widths, offsets, d, size=self.shadow_size, layers=self.shadow_layers,
+                               head=head) for d in self.directional_lights()[0]]
 
     def head_image(self, head, camera: Camera, samples: int, context):
+        from .shadow import stack
+
         h, w = camera.height, camera.width
         rgba = np.empty((h, w, 4), np.float32)
         depth = np.full((h, w), np.inf, np.float32)
         alpha = np.zeros((h, w), np.float32)
         center, radii = head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64)
         window = K.head_window(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii, w, h)
-        if context is None:
-            frame, origin, inv_texel = np.eye(3), np.zeros(3), 1.0
-            front, cumulative, layer_depth = np.full((1, 1), np.inf, np.float32), np.zeros((1, 1, 1), np.float32), 1.0
-        else:
-            frame, origin, inv_texel = context.frame, context.origin, context.inv_texel
-            front, cumulative, layer_depth = context.front, context.cumulative, context.layer_depth
+        dirs, power = self.directional_lights()
+        frames, origins, inv_texels, fronts, cumulatives, layer_depths, _ = stack(context or ())
+        softs = np.array([m.texel for m in context] if context else [0.0] * len(dirs), np.float64)
         env = float(np.mean(self.environment))
-        K.head_ellipsoid_lit(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii, _unit(self.light),
-                             np.asarray(self.skin_color, np.float64), env, float(self.light_irradiance), int(samples),
+        K.head_ellipsoid_lit(camera.basis, camera.focal_px, camera.cx, camera.cy, center, radii, dirs,
+                             np.asarray(self.skin_color, np.float64), env, power, int(samples),
                              np.asarray(self.background if self.background is not None else self.environment,
                                         np.float64),
-                             window, frame, origin, inv_texel, front, cumulative, layer_depth,
-                             float(context.texel if context is not None else 0.0), rgba, depth, alpha)
+                             window, frames, origins, inv_texels, fronts, cumulatives, layer_depths, softs,
+                             rgba, depth, alpha)
         return rgba, depth, alpha
 
     def shade(self, segments: Segments) -> np.ndarray:
-        from .shadow import head_visibility
+        from .shadow import stack
 
         seg_a = np.ascontiguousarray(segments.seg_a, np.int64)
         n = len(seg_a)
-        mid, tangent, view = (np.empty((n, 3), np.float32) for _ in range(3))
-        K.segment_frames(segments.points, seg_a, np.asarray(segments.camera.eye, np.float64), mid, tangent, view)
-        light = _unit(self.light)
         colors = segments.bundle_color
         params = (float(self.beta_m), float(self.beta_n), float(self.alpha), float(self.eta), int(self.fiber_samples))
-        response = np.empty((n, 3), np.float32)
         index = np.zeros(n, np.int32)  # each segment's absorption row
         sigma = self.absorption(colors)
         if colors is not None and len(colors):
             b = segments.bundle
             index = np.where((b >= 0) & (b < len(colors)), b, len(colors)).astype(np.int32)
         # the fibre's response, tabulated for up to TABLES absorptions (the rows grouped by darkness);
-        # the volume colour below keeps each row's own absorption
+        # the volume colour keeps each row's own absorption
         group, centres = _groups(sigma)
         tables = _fiber_tables(tuple(map(tuple, centres)), *params)
-        K.fiber_table_lookup(tangent, view, light, tables, group[index].astype(np.int32), response)
-        context = segments.context
-        tau = context.optical_depth(mid) if context is not None else np.zeros(n, np.float32)
-        unblocked = np.ones(n, np.float32)  # the light the head lets through (hair's own shadow apart)
-        if segments.head is not None and segments.head.is_ellipsoid:
-            unblocked = head_visibility(mid, light, segments.head, soft=2.0 * context.texel if context else 1e-3)
-        # single scattering of the light, shadowed; the environment scattered by the volume as a whole
-        # (its colour, Chiang et al.'s fit, which includes what each fibre scatters once); and the light
-        # diffused through the volume, its colour fading with the depth into it
+        dirs, power = self.directional_lights()
+        maps = segments.context or ()
+        head = segments.head is not None and segments.head.is_ellipsoid
+        center = segments.head.ellipsoid_center.astype(np.float64) if head else np.zeros(3)
+        radii = segments.head.ellipsoid_radii.astype(np.float64) if head else np.ones(3)
+        # the head's soft shadow edge: two texels of the light's map (1 mm without maps), in its unit frame
+        bands = np.array([max((2.0 * m.texel if maps else 1e-3) / float(radii.min()), 1e-9) for m in
+                          (maps or [None] * len(dirs))], np.float64).reshape(len(dirs))
         out = np.empty((n, 3), np.float32)
-        K.physical_combine(response, tau, unblocked, volume_color(sigma, self.beta_n), index,
-                           np.asarray(self.environment, np.float64), float(self.light_irradiance),
-                           float(self.multiple_scattering), float(self.DIFFUSION), out)
-        return out.astype(np.float32)
+        # single scattering of each light, shadowed; the environment scattered by the volume as a whole
+        # (its colour, Chiang et al.'s fit, which includes what each fibre scatters once); and each
+        # light diffused through the volume, its colour fading with the depth into it
+        K.physical_shade(segments.points, seg_a, np.asarray(segments.camera.eye, np.float64), dirs, power,
+                         *stack(maps), head, center, radii, bands, tables, group.astype(np.int32), index,
+                         volume_color(sigma, self.beta_n), np.asarray(self.environment, np.float64),
+                         float(self.multiple_scattering), float(self.DIFFUSION), out)
+        return out
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(3), np.eye(3)
@@ -377,8 +405,9 @@ def _groups(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=4)
 def _fiber_tables(centres: tuple, *params) -> np.ndarray:
-    """(G, Ti, To, P, 3) float64: :func:`_fiber_table` of each absorption in ``centres``, stacked once."""
-    return np.ascontiguousarray(np.stack([_fiber_table(tuple(c), *params) for c in centres]))
+    """(G, Ti, To, P, 3) float32: :func:`_fiber_table` of each absorption in ``centres``, stacked once
+    (float32: half the memory the per-segment lookups gather from, at 1e-7 relative rounding)."""
+    return np.ascontiguousarray(np.stack([_fiber_table(tuple(c), *params) for c in centres]), np.float32)
 
 
 @lru_cache(maxsize=4 * TABLES)

@@ -4,7 +4,11 @@ A deep opacity map (Yuksel and Keyser 2008) stores, per texel of an orthographic
 light, the depth of the nearest hair and the optical depth of the hair behind it in ``layers``
 slabs of ``layer_depth`` each: each segment deposits its projected area over the texel's area
 (how much of the texel it covers). A point's transmittance towards the light is
-``exp(-optical depth)`` at its depth, interpolated within its layer and bilinearly between texels.
+``exp(-optical depth)`` at its depth, interpolated within its layer and bilinearly between texels,
+looked up :data:`BIAS_TEXELS` texels nearer the light than the point (the shadow-map bias against
+"acne": a fibre on the lit surface would otherwise take the optical depth that its neighbouring
+texels hold at its depth, where the surface lies nearer the light; 1.25 texels brought the
+single-scattering image of the paper head closest to Mitsuba's, masked FLIP 0.32 -> 0.24).
 The ellipsoid head blocks the light analytically (a ray towards the light that meets it), with a
 soft edge a fraction of a texel wide.
 
@@ -24,7 +28,13 @@ import numpy as np
 from ..errors import ValidationError
 from . import _kernels as K
 
-__all__ = ["DeepOpacityMap", "head_visibility"]
+__all__ = ["DeepOpacityMap", "head_visibility", "stack", "BIAS_TEXELS", "MAX_HAIRS"]
+
+BIAS_TEXELS = 1.25
+"""How far towards the light (in texels of the map) a point's optical depth is looked up."""
+
+MAX_HAIRS = 32768
+"""Hairs a deep opacity map is made of, at most about (see ``max_hairs``)."""
 
 
 def _frame(light) -> np.ndarray:
@@ -49,10 +59,16 @@ class DeepOpacityMap:
     layer_depth : each slab's thickness (metres); default a quarter of the hair's extent along the
         light over ``layers`` (light crosses a few centimetres of a head of hair)
     head : fhm.model.Head, optional; its bounding box is included in the map's extent
+    bias : metres towards the light at which :meth:`optical_depth` looks a point up (default
+        :data:`BIAS_TEXELS` texels)
+    max_hairs : the map is made of at most about this many hairs: of more, every k-th hair with k
+        times its area (k = ceil(hairs / max_hairs); ``stride``), so its cost stops growing with
+        the hair count (a bundle's hairs shadow as fewer, wider ones would, on average); None: all
     """
 
     def __init__(self, points, widths, offsets, light, *, size: int = 256, layers: int = 16,
-                 layer_depth: float | None = None, head=None) -> None:
+                 layer_depth: float | None = None, head=None, bias: float | None = None,
+                 max_hairs: int | None = MAX_HAIRS) -> None:
         if not (8 <= int(size) <= 4096 and 1 <= int(layers) <= 256):
             raise ValidationError(f"shadow map of {size} texels and {layers} layers: give 8-4096 texels, 1-256 layers",
                                   attribute="shadow_size")
@@ -62,8 +78,9 @@ class DeepOpacityMap:
         self.frame = _frame(light)
         self.size, self.layers = int(size), int(layers)
         if len(points):
-            light_space = points.astype(np.float64) @ self.frame.T
-            lo, hi = light_space.min(axis=0), light_space.max(axis=0)
+            bounds = np.empty((2, 3), np.float64)
+            K.light_bounds(points, self.frame, np.empty((4 * K.threads(), 2, 3)), bounds)
+            lo, hi = bounds[0], bounds[1]
         else:
             lo = hi = np.zeros(3)
         if head is not None and head.is_ellipsoid:
@@ -76,16 +93,19 @@ class DeepOpacityMap:
         self.texel = (extent + 2 * margin) / self.size
         self.origin = (lo[0] - margin) * self.frame[0] + (lo[1] - margin) * self.frame[1]  # z measured from 0
         self.inv_texel = 1.0 / self.texel
+        self.bias = float(BIAS_TEXELS * self.texel if bias is None else bias)
         depth_extent = max(float(hi[2] - lo[2]), 1e-6)
         self.layer_depth = float(layer_depth) if layer_depth else 0.25 * depth_extent / self.layers
         threads = K.threads()
+        hairs = len(offsets) - 1
+        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
         bounds = K.hair_chunks(offsets, max(1, min(4 * threads, len(offsets) // 256 + 1)))
         scratch = np.empty((threads, self.size, self.size), np.float32)
-        K.dom_front(points, offsets, bounds, self.frame, self.origin, self.inv_texel, self.size, scratch)
+        K.dom_front(points, offsets, bounds, self.stride, self.frame, self.origin, self.inv_texel, self.size, scratch)
         self.front = np.ascontiguousarray(scratch.min(axis=0))
         del scratch
         layered = np.empty((threads, self.layers, self.size, self.size), np.float32)
-        K.dom_splat(points, widths, offsets, bounds, self.frame, self.origin, self.inv_texel, self.size, self.front,
+        K.dom_splat(points, widths, offsets, bounds, self.stride, self.frame, self.origin, self.inv_texel, self.size, self.front,
                     self.layer_depth, layered)
         self.cumulative = np.ascontiguousarray(np.cumsum(layered.sum(axis=0), axis=0, dtype=np.float32))
 
@@ -93,7 +113,8 @@ class DeepOpacityMap:
         """(Q,) float32 optical depth of the hair between each query point (Q, 3) and the light."""
         q = np.ascontiguousarray(queries, np.float32).reshape(-1, 3)
         out = np.empty(len(q), np.float32)
-        K.dom_lookup(q, self.frame, self.origin, self.inv_texel, self.front, self.cumulative, self.layer_depth, out)
+        K.dom_lookup(q, self.frame, self.origin, self.inv_texel, self.front, self.cumulative, self.layer_depth,
+                     self.bias, out)
         return out
 
     def transmittance(self, queries, *, head=None) -> np.ndarray:
@@ -103,6 +124,20 @@ class DeepOpacityMap:
         if head is not None and head.is_ellipsoid:
             t *= head_visibility(queries, -self.frame[2], head, soft=2.0 * self.texel)
         return t.astype(np.float32)
+
+
+def stack(maps) -> tuple:
+    """The deep opacity maps ``maps`` (one per light, of one size and layer count) as the stacked
+    arrays the physical kernels take: ``(frames (L, 3, 3), origins (L, 3), inv_texels (L,), fronts
+    (L, S, S), cumulatives (L, K, S, S), layer_depths (L,), biases (L,))``; no maps give empty stacks."""
+    maps = list(maps)
+    if not maps:
+        return (np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 1, 1), np.float32),
+                np.zeros((0, 1, 1, 1), np.float32), np.zeros(0), np.zeros(0))
+    return (np.stack([m.frame for m in maps]), np.stack([m.origin for m in maps]),
+            np.array([m.inv_texel for m in maps]), np.ascontiguousarray(np.stack([m.front for m in maps])),
+            np.ascontiguousarray(np.stack([m.cumulative for m in maps])), np.array([m.layer_depth for m in maps]),
+            np.array([m.bias for m in maps]))
 
 
 def head_visibility(points, light, head, *, soft: float = 0.0) -> np.ndarray:

@@ -68,7 +68,8 @@ def _timings(out: Path, quick: bool) -> str:
     rows = ["| benchmark | case | fhm (s) | peer | peer (s) | ratio (peer / fhm) |", "|---|---|---:|---|---:|---:|"]
     docs = {}
     for name, module in (("generate", generate), ("render", render), ("animate", animate), ("io", io)):
-        doc = module.run(quick=True) if quick else module.run()
+        kw = {"reference": out / PHYSICAL_REFERENCE} if name == "render" else {}  # the physical case's
+        doc = module.run(quick=True, **kw) if quick else module.run(**kw)
         docs[name] = doc
         write_json(doc, out / f"bench-{name}.json")
         for c in doc["cases"]:
