@@ -19,7 +19,8 @@ Cases (after JIT warm-up, which is reported separately as ``warmup_s``):
   not the reference's) until its FLIP is at most the physical mode's; then that setting and the
   physical mode are timed alternately (A B A B), each call whole (Mitsuba: scene, acceleration
   structure and render). ratio = Mitsuba's time at equal FLIP / the physical mode's (issue 18's
-  target: 20x).
+  target: 20x); ``ratio_render_only`` leaves Mitsuba's scene building out (what a still frame
+  rendered again would cost; hair that moves needs a new scene every frame).
 
 VTK's offscreen renderer here is Mesa llvmpipe (software rasterisation on the CPU), the same
 machine resources as ours. ratio = VTK time / fhm time (> 1: fhm is faster).
@@ -126,18 +127,25 @@ def physical_vs_mitsuba(*, runs: int = 3, reference=None) -> dict:
     if equal["flip"] > flip:
         return {**case, "skipped": f"Mitsuba did not reach the physical mode's FLIP {flip:.3f} within "
                                    f"{LADDER[-1]} samples per pixel"}
-    times = {"ours": [], "peer": []}
+    times = {"ours": [], "peer": [], "peer_render": []}
+
+    def peer():
+        parts = {}
+        render_mitsuba(groom, camera=cam, shading=shading, spp=equal["spp"], seed=1, timings=parts)
+        times["peer_render"].append(parts["render"])
+
     for _ in range(runs):  # A B A B
-        for key, fn in (("ours", ours),
-                        ("peer", lambda: render_mitsuba(groom, camera=cam, shading=shading, spp=equal["spp"], seed=1))):
+        for key, fn in (("ours", ours), ("peer", peer)):
             t = time.perf_counter()
             fn()
             times[key].append(time.perf_counter() - t)
     med, peer_med = statistics.median(times["ours"]), statistics.median(times["peer"])
+    render_med = statistics.median(times["peer_render"])
     return {**case, "median_s": med, "min_s": min(times["ours"]), "max_s": max(times["ours"]), "runs": runs,
             "peer": f"Mitsuba 3 path tracer, {equal['spp']} spp (the fewest with masked FLIP <= fhm's)",
             "peer_median_s": peer_med, "peer_min_s": min(times["peer"]), "peer_max_s": max(times["peer"]),
-            "peer_flip": equal["flip"], "peer_spp": equal["spp"], "ratio": peer_med / med}
+            "peer_flip": equal["flip"], "peer_spp": equal["spp"], "ratio": peer_med / med,
+            "peer_render_median_s": render_med, "ratio_render_only": render_med / med}
 
 
 def run(*, quick: bool = False, reference=None) -> dict:
@@ -210,7 +218,8 @@ def table(doc: dict) -> str:
         if "flip" in c:
             notes.append(f"{c['name']}: masked FLIP fhm {c['flip']:.3f}, Mitsuba {c['peer_flip']:.3f} at "
                          f"{c['peer_spp']} spp; fhm {c['min_s']:.3f}-{c['max_s']:.3f} s, Mitsuba "
-                         f"{c['peer_min_s']:.2f}-{c['peer_max_s']:.2f} s over {c['runs']} alternated runs each; "
+                         f"{c['peer_min_s']:.2f}-{c['peer_max_s']:.2f} s over {c['runs']} alternated runs each "
+                         f"(Mitsuba's render alone {c['peer_render_median_s']:.2f} s: {c['ratio_render_only']:.1f}x); "
                          "ladder " + ", ".join(f"{r['spp']} spp FLIP {r['flip']:.3f}" for r in c["ladder"]))
     rows.append(f"\nJIT warm-up (first render in a fresh process, numba cache on disk): {doc['warmup_s']:.2f} s")
     rows += [f"\n{n}" for n in notes]

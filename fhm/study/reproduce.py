@@ -403,78 +403,119 @@ def _top_colour_share(img, background) -> float:
     return float(counts.max() / hair.sum()) if hair.any() else 0.0
 
 
+PHYSICAL_REAL = "tests/data/tressfx/TestHair1.tfx"
+"""The real imported groom of the physical-rendering section (TressFX viewer test hair, read as mm)."""
+
+PHYSICAL_REAL_REFERENCE = "physical/testhair1.exr"
+
+
 def _physical(out: Path, quick: bool) -> str:
+    import json
     import statistics
 
     import numpy as np
 
     from benchmarks._common import write_json
 
-    from .. import generate
-    from ..render import Camera, PhysicalShading, Shading, render, write_image
+    from .. import generate, io
+    from ..render import Camera, PhysicalShading, Shading, write_image
     from ..render.image import read_image
     from ..render.metrics import compare
+    from ..render.options import RenderOptions
 
     size = PHYSICAL_SIZE
-    ref_path = out / PHYSICAL_REFERENCE
-    command = (f"fhm render paper.usdc -o {PHYSICAL_REFERENCE} --renderer mitsuba --spp {PHYSICAL_SPP} "
-               f"--size {size}")
+    root = Path(__file__).resolve().parents[2]
     title = "## Physical rendering (beyond the paper): fibre scattering, shadows, a path-traced reference"
-    if not ref_path.is_file():
-        return "\n".join([title, "", f"Skipped: the path-traced reference `{PHYSICAL_REFERENCE}` is not there. "
-                           f"Make it once (Mitsuba 3, `pip install -e '.[reference]'`; minutes): `{command}`."])
-    groom = generate.paper(seed=0)
-    cam = Camera.paper(size, size)
+    subjects = [
+        {"name": "paper head", "path": PHYSICAL_REFERENCE, "make": "fhm groom --preset paper -o paper.usdc",
+         "command": f"fhm render paper.usdc -o {PHYSICAL_REFERENCE} --renderer mitsuba --spp {PHYSICAL_SPP} "
+                    f"--size {size}",
+         "load": lambda: generate.paper(seed=0), "camera": lambda obj: Camera.paper(size, size)},
+        {"name": "TressFX TestHair1 (imported)", "path": PHYSICAL_REAL_REFERENCE,
+         "make": f"fhm import {PHYSICAL_REAL} -o testhair1.usdc --units mm",
+         "command": f"fhm render testhair1.usdc -o {PHYSICAL_REAL_REFERENCE} --renderer mitsuba --spp {PHYSICAL_SPP} "
+                    f"--size {size}",
+         "load": lambda: io.load(root / PHYSICAL_REAL, units="mm"),
+         "camera": lambda obj: RenderOptions(size=size).camera_for(obj)}]
+    missing = [sub for sub in subjects if not (out / sub["path"]).is_file()]
+    if missing:
+        return "\n".join([title, "", "Skipped: the path-traced references are not there. Make them once (Mitsuba 3, "
+                           "`pip install -e '.[reference]'`; minutes): "
+                           + "; ".join(f"`{sub['make']} && {sub['command']}`" for sub in missing) + "."])
     physical = PhysicalShading()
-    ref = read_image(ref_path)
-    renders = {"paper": lambda: render(groom, camera=cam),
-               "physical": lambda: render(groom, camera=cam, shading=physical, space="object")}
-    times = _alternated(renders, 3 if quick else 7)
-    images = {name: fn() for name, fn in renders.items()}
-    rows = []
     own = {"paper": Shading().background, "physical": physical.background}
-    for name, img in images.items():
-        m = compare(img, ref, background=physical.background, img_background=own[name])
-        t = times[name]
-        rows.append({"name": name, **m, "median_s": statistics.median(t), "min_s": min(t), "max_s": max(t),
-                     "runs": len(t)})
-    fig5 = {name: _top_colour_share(render(groom, camera=Camera.paper(), **kw), bg) for name, kw, bg in (
-        ("paper", {}, (0.62, 0.66, 0.72)),
-        ("physical", {"shading": physical, "space": "screen"}, physical.background))}
-    doc = {"size": size, "reference": {"path": PHYSICAL_REFERENCE, "spp": PHYSICAL_SPP, "command": command},
-           "rows": rows, "fig5_top_colour_share": fig5, "target_flip": 0.15}
+    rows, panels = [], []
+    for sub in subjects:
+        obj = sub["load"]()
+        cam = sub["camera"](obj)
+        ref = read_image(out / sub["path"])
+        renders = {"paper": lambda o=obj, c=cam: RenderOptions(size=size).render(o, c),
+                   "physical": lambda o=obj, c=cam: RenderOptions(size=size, shading="physical",
+                                                                  space="object").render(o, c)}
+        times = _alternated(renders, 3 if quick else 7)
+        images = {name: fn() for name, fn in renders.items()}
+        for name, img in images.items():
+            m = compare(img, ref, background=physical.background, img_background=own[name])
+            t = times[name]
+            rows.append({"subject": sub["name"], "name": name, **m, "median_s": statistics.median(t), "min_s": min(t),
+                         "max_s": max(t), "runs": len(t)})
+        panels.append(np.concatenate([images["paper"], images["physical"], ref], axis=1))
+    fig5 = {name: _top_colour_share(RenderOptions(size=512, camera="paper", **kw).render(generate.paper(seed=0)), bg)
+            for name, kw, bg in (("paper", {}, (0.62, 0.66, 0.72)),
+                                 ("physical", {"shading": "physical"}, physical.background))}
+    doc = {"size": size, "spp": PHYSICAL_SPP,
+           "references": [{"subject": sub["name"], "path": sub["path"], "command": f"{sub['make']} && {sub['command']}"}
+                          for sub in subjects],
+           "rows": rows, "fig5_top_colour_share": fig5, "target_flip": 0.15, "target_time_ratio": 3.0}
     write_json(doc, out / "physical.json")
     (out / "figures").mkdir(exist_ok=True)
-    side = np.concatenate([images["paper"], images["physical"], ref], axis=1)
-    write_image(side, out / "figures" / "physical.png")
-    by = {r["name"]: r for r in rows}
-    ph, pa = by["physical"], by["paper"]
-    ratio = ph["median_s"] / pa["median_s"]
-    overlap = ph["min_s"] <= pa["max_s"]
-    met = ph["flip"] <= doc["target_flip"]
+    write_image(np.concatenate(panels, axis=0), out / "figures" / "physical.png")
     lines = [title, "",
              "![paper, physical, path-traced](figures/physical.png)", "",
              f"Left to right: the paper's shading, fhm's physical mode (`--shading physical`, object-space branches) "
              f"and the path-traced reference (Mitsuba 3, {PHYSICAL_SPP} samples per pixel, the same fibres, camera, "
-             f"light and environment), {size} x {size}. The physical mode is the fibre scattering model of Chiang "
-             "et al. 2016 lit by one directional light and a constant environment, with a deep opacity map for "
-             "hair-on-hair and hair-on-head shadows and the hair volume's colour for multiple scattering (README, "
-             "Render). Data: [physical.json](physical.json).", "",
-             "| shading | masked FLIP (HDR) | SSIM | median s | min-max s | runs |", "|---|---:|---:|---:|---:|---:|"]
+             f"lights and environment), {size} x {size}; top the paper head, below a real imported groom (AMD's "
+             "TressFX TestHair1, 10,027 strands of 4 points, read in millimetres so that it is head-sized; fhm's own "
+             "framing). The physical mode is the fibre scattering model of Chiang et al. 2016 lit by a directional "
+             "light and a constant environment, with a deep opacity map for hair-on-hair and hair-on-head shadows "
+             "and the hair volume's colour for multiple scattering (README, Render). Data: "
+             "[physical.json](physical.json).", "",
+             "| subject | shading | masked FLIP (HDR) | SSIM | median s | min-max s | runs |",
+             "|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['name']} | {r['flip']:.3f} | {r['ssim']:.3f} | {r['median_s']:.3f} | "
+        lines.append(f"| {r['subject']} | {r['name']} | {r['flip']:.3f} | {r['ssim']:.3f} | {r['median_s']:.3f} | "
                      f"{r['min_s']:.3f}-{r['max_s']:.3f} | {r['runs']} |")
-    lines += ["",
-              f"Against the reference, the physical mode's masked FLIP is {ph['flip']:.3f} "
-              f"({'within' if met else 'above'} the target of {doc['target_flip']}) and the paper shading's "
-              f"{pa['flip']:.3f}; SSIM {ph['ssim']:.3f} against {pa['ssim']:.3f}. "
-              f"It takes {ratio:.1f}x the paper shading's time (medians of runs alternated with it; the ranges "
-              f"{'overlap' if overlap else 'do not overlap'}), where the target is at most 3x. "
-              f"In Fig. 5 ({Camera.paper().width} x {Camera.paper().height}), the commonest colour covers "
+    lines.append("")
+    for sub in subjects:
+        by = {r["name"]: r for r in rows if r["subject"] == sub["name"]}
+        ph, pa = by["physical"], by["paper"]
+        ratio = ph["median_s"] / pa["median_s"]
+        overlap = ph["min_s"] <= pa["max_s"]
+        met = ph["flip"] <= doc["target_flip"]
+        lines.append(f"{sub['name'][0].upper() + sub['name'][1:]}: against the reference the physical mode's masked "
+                     f"FLIP is {ph['flip']:.3f} ({'within' if met else 'above'} the target of {doc['target_flip']}) "
+                     f"and the paper shading's {pa['flip']:.3f}; SSIM {ph['ssim']:.3f} against {pa['ssim']:.3f}. It "
+                     f"takes {ratio:.1f}x the paper shading's time (medians of runs alternated with it; the ranges "
+                     f"{'overlap' if overlap else 'do not overlap'}), where the target is at most "
+                     f"{doc['target_time_ratio']:g}x.")
+        lines.append("")
+    bench = out / "bench-render.json"
+    case = None
+    if bench.is_file():
+        case = next((c for c in json.loads(bench.read_text())["cases"] if c["name"] == "physical-vs-mitsuba"), None)
+    if case is not None and "ratio" in case:
+        lines += [f"Against the path tracer at equal quality (`fhm bench render`, case physical-vs-mitsuba, Timings): "
+                  f"Mitsuba first reaches the physical mode's masked FLIP ({case['flip']:.3f}) at {case['peer_spp']} "
+                  f"samples per pixel ({case['peer_flip']:.3f}), and takes {case['ratio']:.1f}x the physical mode's "
+                  f"time for it ({case['peer_median_s']:.2f} s against {case['median_s']:.2f} s; its render alone, "
+                  f"without building the scene, {case['ratio_render_only']:.1f}x); the target is 20x.", ""]
+    elif case is not None:
+        lines += [f"The benchmark case physical-vs-mitsuba was skipped: {case['skipped']}.", ""]
+    lines += [f"In Fig. 5 ({Camera.paper().width} x {Camera.paper().height}), the commonest colour covers "
               f"{100 * fig5['physical']:.1f}% of the hair and head pixels in the physical mode and "
               f"{100 * fig5['paper']:.1f}% with the paper's shading (target: at most 5%).", "",
-              f"Reference: `{command}` (after `fhm groom --preset paper -o paper.usdc`); the report reads it, it "
-              "does not re-render it."]
+              "References (the report reads them, it does not re-render them): "
+              + "; ".join(f"`{d['command']}`" for d in doc["references"]) + "."]
     return "\n".join(lines)
 
 
