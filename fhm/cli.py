@@ -56,7 +56,26 @@ def _cmd_groom(args) -> int:
     import fhm.generate
     import fhm.io
 
-    if args.preset == "paper":
+    if args.head is None and args.scalp_mask is not None:
+        raise FhmError("--scalp-mask applies to --head only")
+    if args.head is not None:
+        if args.preset == "fig1":
+            raise FhmError("--head grows the paper preset's hair on a mesh; --preset fig1 has no head")
+        if args.variant is not None:
+            raise FhmError("--variant applies to --preset fig1 only")
+        from fhm.generate.mesh_scalp import load_scalp_mask
+        from fhm.model import load_head
+
+        head = load_head(args.head, scale=args.head_scale)
+        mask = None if args.scalp_mask is None else load_scalp_mask(args.scalp_mask, len(head.vertices))
+        sizes = {k: v for k, v in (("bundles", args.bundles), ("hairs", args.hairs)) if v is not None}
+        groom = fhm.generate.mesh_groom(head, seed=args.seed, randomness_scale=args.randomness_scale, mask=mask,
+                                        **sizes)
+    elif args.head_scale != 1.0:
+        raise FhmError("--head-scale applies to --head only")
+    elif args.preset is None:
+        raise FhmError("give --preset paper|fig1, or --head HEAD.obj|.ply|.stl")
+    elif args.preset == "paper":
         if args.variant is not None:
             raise FhmError("--variant applies to --preset fig1 only")
         sizes = {k: v for k, v in (("bundles", args.bundles), ("hairs", args.hairs)) if v is not None}
@@ -383,6 +402,10 @@ def _cmd_animate(args) -> int:
         raise FhmError(f"--randomness-gain must be in [-{MAX_RANDOMNESS_GAIN}, {MAX_RANDOMNESS_GAIN}], "
                        f"got {args.randomness_gain:g}")
     wind = _vector(args.wind, "--wind") if args.wind is not None else None
+    if args.volume is None:
+        args.volume = fhm.animate.DEFAULT_VOLUME
+    elif not 0.0 <= args.volume <= fhm.animate.dynamics.MAX_VOLUME:
+        raise FhmError(f"--volume must be in [0, {fhm.animate.dynamics.MAX_VOLUME:g}], got {args.volume:g}")
     groom = fhm.io.load(args.input)
     if isinstance(groom, Animation):
         groom = groom.frame(-1) if args.continue_ else groom.groom
@@ -397,7 +420,8 @@ def _cmd_animate(args) -> int:
 
     with tqdm(total=args.frames, desc="simulating", unit="frame", disable=args.quiet or None) as bar:
         anim = fhm.animate.simulate(groom, frames=args.frames, wind=wind, randomness_gain=args.randomness_gain,
-                                    fps=args.fps, start_frame=0.0, progress=lambda done: bar.update(done - bar.n))
+                                    fps=args.fps, start_frame=0.0, progress=lambda done: bar.update(done - bar.n),
+                                    wind_model=args.wind_model, volume=args.volume)
     fhm.io.save(anim, args.output)
     _say(args, f"wrote {args.output}: {anim.n_frames} frames of {_n(groom.n_bundles, 'guide')} at {anim.fps:g} fps "
                f"(time codes {anim.time_codes[0]:g}-{anim.time_codes[-1]:g})")
@@ -608,15 +632,28 @@ def build_parser() -> argparse.ArgumentParser:
         sp.set_defaults(func=func)
         return sp
 
-    sp = cmd("groom", "make a groom from a preset (the paper's head, or a Fig. 1 bundle)", _cmd_groom)
-    sp.add_argument("--preset", choices=("paper", "fig1"), required=True,
-                    help="paper: 1722 bundles, 76,619 hairs on an ellipsoid head; fig1: one bundle of Fig. 1")
+    sp = cmd("groom", "make a groom from a preset (the paper's head, or a Fig. 1 bundle), or on a head mesh",
+             _cmd_groom)
+    sp.add_argument("--preset", choices=("paper", "fig1"),
+                    help="paper: 1722 bundles, 76,619 hairs on an ellipsoid head; fig1: one bundle of Fig. 1 "
+                         "(required without --head)")
+    sp.add_argument("--head", metavar="HEAD",
+                    help="grow the paper preset's hair on this head mesh (.obj, .ply, .stl; metres, Y up, face "
+                         "towards +Z): cleaned with pymeshlab, roots as blue noise on its scalp (the hairline rule), "
+                         "draped with its signed distance field; the groom's head is the mesh")
+    sp.add_argument("--head-scale", type=float, default=1.0, metavar="S",
+                    help="multiply the head mesh's coordinates by S (0.01 for a mesh in centimetres)")
+    sp.add_argument("--scalp-mask", metavar="MASK",
+                    help="with --head: the scalp as a vertex mask instead of the hairline rule: .npy or text, one "
+                         "value in [0, 1] per vertex of the cleaned mesh (>= 0.5 is scalp)")
     sp.add_argument("--variant", choices=tuple("abcdef"), help="Fig. 1 variant (with --preset fig1; default f)")
     sp.add_argument("--seed", type=int, default=0, help="random seed of the groom and its branches (default 0)")
     sp.add_argument("--randomness-scale", type=float, default=1.0,
                     help="scale the bundles' randomness (paper preset; Fig. 6 uses a large value)")
-    sp.add_argument("--bundles", type=int, metavar="B", help="paper preset: this many bundles (default 1722)")
-    sp.add_argument("--hairs", type=int, metavar="N", help="paper preset: this many hairs in all (default 76,619)")
+    sp.add_argument("--bundles", type=int, metavar="B",
+                    help="paper preset or --head: this many bundles (default 1722)")
+    sp.add_argument("--hairs", type=int, metavar="N",
+                    help="paper preset or --head: this many hairs in all (default 76,619)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT", help="output .usda, .usdc or .usd")
 
     sp = cmd("expand", "expand a groom into the per-strand baseline (every hair explicit)", _cmd_expand)
@@ -676,7 +713,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="frames to write: frame 0 (time code 0) is the rest pose (default 21: frames 0-20)")
     sp.add_argument("--wind", default=None, metavar="X,Y,Z",
                     help="wind acceleration in m/s^2 (default 4,0,0 = fhm.animate.DEFAULT_WIND: from the left of the "
-                         "paper's screen, with gusts)")
+                         "paper's screen; its gusts and variation follow --wind-model)")
+    sp.add_argument("--wind-model", choices=("constant", "gusty"), default="gusty",
+                    help="constant: the paper's Fig. 7 wind, constant direction and strength everywhere and at all "
+                         "times (after a 0.15 s onset); gusty (default, fhm's figures): gusts travelling over the head, "
+                         "strength varying across it and ramping in along each guide")
+    sp.add_argument("--volume", type=_finite_float, default=None, metavar="K",
+                    help="strength (m^2/s^2) of the volume term that keeps bundles apart where the wind packs them "
+                         "(default 1 = fhm.animate.DEFAULT_VOLUME; 0: every guide on its own)")
     sp.add_argument("--randomness-gain", type=_finite_float, default=0.0, metavar="K",
                     help="randomness grows with deformation: r = r_rest (1 + K d), d the guide's mean displacement "
                          "over its length; 0 keeps it constant (Fig. 8), 20 is Fig. 9's")

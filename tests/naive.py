@@ -11,6 +11,11 @@ Branch expansion
     project/unproject.
 Scalp sampling
     :func:`farthest_point_sampling` is a direct O(n M) NumPy loop.
+Mesh heads
+    :func:`mesh_distance` (every point against every triangle: the plane distance where the
+    projection falls inside, else the nearest of the three edge segments) and :func:`winding_number`
+    (the sum of the triangles' solid angles, van Oosterom & Strackee 1983, over 4 pi: 1 inside a
+    closed outward mesh, 0 outside), the oracles of the signed distance field.
 Renderer
     :func:`shade` (the normal as the half vector projected off the tangent), :func:`coverage`
     (centre-line length clipped to each pixel square), :func:`composite` (per-pixel depth-sorted
@@ -90,7 +95,47 @@ def object_branch(groom, b: int, k: int, *, translate_axis=None, collide: bool =
             lv = float((q * q).sum())
             if lv < level0:
                 pts[i] = c + q * math.sqrt(level0 / lv) * r
+        sr = r * math.sqrt(level0)
+        for i in range(len(pts) - 1):
+            pts[i + 1] = segment_out(pts[i], pts[i + 1], c, sr)
     return pts
+
+
+def segment_min_level(a, b, center, radii) -> tuple[float, float]:
+    """(t, level) of the deepest point of segment a -> b: the minimum over t in [0, 1] of the
+    quadratic ``|((a - center) + t (b - a)) / radii|^2``."""
+    A = (np.asarray(a, np.float64) - center) / radii
+    D = (np.asarray(b, np.float64) - a) / radii
+    dd = float(D @ D)
+    t = 0.0 if dd == 0.0 else min(1.0, max(0.0, -float(A @ D) / dd))
+    m = A + t * D
+    return t, float(m @ m)
+
+
+def segment_out(a, b, center, radii) -> np.ndarray:
+    """b after turning segment a -> b about a until it no longer dips into the ellipsoid, one segment
+    at a time: when the deepest point is strictly inside the segment and inside the ellipsoid, the
+    new direction (in the ellipsoid's unit-sphere coordinates) is the ray from a tangent to the
+    sphere, in the plane of the old direction and the radius through a (Rodrigues rotation by the
+    angle between the direction and the tangent cone)."""
+    t, lv = segment_min_level(a, b, center, radii)
+    if not (0.0 < t < 1.0 and lv < 1.0):
+        return b
+    A = (np.asarray(a, np.float64) - center) / radii
+    D = (np.asarray(b, np.float64) - a) / radii
+    rho = math.sqrt(float(A @ A))
+    u = D / math.sqrt(float(D @ D))
+    axis = np.cross(-A / rho, u)  # rotate u away from the cone axis -A, about this axis
+    if np.linalg.norm(axis) <= 1e-12:
+        k = int(np.argmin(np.abs(A)))
+        e = np.eye(3)[k]
+        axis = np.cross(-A / rho, e - (e @ A / rho) * A / rho)
+    axis /= np.linalg.norm(axis)
+    half_angle = math.asin(min(1.0, 1.0 / rho))  # of the cone of rays from a that hit the sphere
+    angle = half_angle - math.acos(max(-1.0, min(1.0, float(u @ (-A / rho)))))
+    new = (math.cos(angle) * u + math.sin(angle) * np.cross(axis, u) + (1 - math.cos(angle)) * (axis @ u) * axis)
+    w = new * radii
+    return a + w * (np.linalg.norm(np.asarray(b, np.float64) - a) / np.linalg.norm(w))
 
 
 def screen_branch(groom, camera, b: int, k: int, *, translate_axis=None) -> np.ndarray:
@@ -281,3 +326,56 @@ def ssim_loops(a, b, window: int = 8, data_range: float = 1.0) -> float:
             cov = ((x - mx) * (y - my)).mean()
             vals.append(((2 * mx * my + c1) * (2 * cov + c2)) / ((mx * mx + my * my + c1) * (x.var() + y.var() + c2)))
     return float(np.mean(vals))
+
+
+# -- mesh heads ---------------------------------------------------------------------------------
+def _segment_distance(p, a, b):
+    """(P, F) distance from points p (P, 1, 3) to segments a-b (1, F, 3)."""
+    ab = b - a
+    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def mesh_distance(points, vertices, faces, chunk: int = 256) -> np.ndarray:
+    """(P,) unsigned distance from each point to the nearest triangle, brute force."""
+    pts = np.asarray(points, np.float64)
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    a, b, c = v[f[:, 0]][None], v[f[:, 1]][None], v[f[:, 2]][None]
+    n = np.cross(b - a, c - a)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    out = np.empty(len(pts))
+    for s in range(0, len(pts), chunk):
+        p = pts[s:s + chunk, None, :]
+        h = ((p - a) * n).sum(-1)
+        q = p - h[..., None] * n
+        # inside test: q on the inner side of all three edges
+        e0 = (np.cross(b - a, q - a) * n).sum(-1) >= 0
+        e1 = (np.cross(c - b, q - b) * n).sum(-1) >= 0
+        e2 = (np.cross(a - c, q - c) * n).sum(-1) >= 0
+        edge = np.minimum(np.minimum(_segment_distance(p, a, b), _segment_distance(p, b, c)), _segment_distance(p, c, a))
+        d = np.where(e0 & e1 & e2, np.abs(h), edge)
+        out[s:s + chunk] = d.min(axis=1)
+    return out
+
+
+def winding_number(points, vertices, faces, chunk: int = 256) -> np.ndarray:
+    """(P,) generalized winding number of each point: about 1 inside, 0 outside."""
+    pts = np.asarray(points, np.float64)
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    out = np.empty(len(pts))
+    for s in range(0, len(pts), chunk):
+        p = pts[s:s + chunk, None, :]
+        a, b, c = v[f[:, 0]][None] - p, v[f[:, 1]][None] - p, v[f[:, 2]][None] - p
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = (a * np.cross(b, c)).sum(-1)
+        den = la * lb * lc + (a * b).sum(-1) * lc + (a * c).sum(-1) * lb + (b * c).sum(-1) * la
+        out[s:s + chunk] = 2.0 * np.arctan2(det, den).sum(axis=1) / (4.0 * np.pi)
+    return out
+
+
+def signed_mesh_distance(points, vertices, faces) -> np.ndarray:
+    """(P,) brute-force signed distance: negative where the winding number is above 1/2."""
+    d = mesh_distance(points, vertices, faces)
+    return np.where(winding_number(points, vertices, faces) > 0.5, -d, d)

@@ -8,15 +8,21 @@ import pytest
 
 import fhm
 from fhm.animate import (
+    DEFAULT_VOLUME,
     DEFAULT_WIND,
     FIG9_RANDOMNESS_GAIN,
     WindField,
+    _kernels,
+    _reference,
     deformation,
     prepare,
     randomness_schedule,
     simulate,
+    spread,
 )
 from fhm.errors import LimitError, ValidationError
+
+import naive
 
 
 def subset(groom: fhm.Groom, idx, *, head: bool = True) -> fhm.Groom:
@@ -105,10 +111,13 @@ def test_bit_identical_reruns(small, blown):
     assert not np.array_equal(other.points, blown.points)
 
 
-def test_bundles_are_independent(small, blown):
+def test_bundles_are_independent_without_the_volume_term(small):
     idx = np.arange(3, small.n_bundles, 7)
-    part = simulate(subset(small, idx), frames=21)
-    np.testing.assert_array_equal(part.points, blown.points[:, idx])
+    whole = simulate(small, frames=21, volume=0.0)
+    part = simulate(subset(small, idx), frames=21, volume=0.0)
+    np.testing.assert_array_equal(part.points, whole.points[:, idx])
+    coupled = simulate(subset(small, idx), frames=21)  # the volume term couples them
+    assert not np.array_equal(coupled.points, simulate(small, frames=21).points[:, idx])
 
 
 def test_without_ellipsoid_head_guides_move_freely(small):
@@ -224,6 +233,13 @@ def test_kernel_matches_numpy_reference(bend):
     (dict(bend_stiffness=2.0), "bend_stiffness"),
     (dict(damping=-1.0), "damping"),
     (dict(progress=3), "progress"),
+    (dict(volume=-1.0), "volume"),
+    (dict(volume=np.nan), "volume"),
+    (dict(volume_friction=1.5), "volume_friction"),
+    (dict(volume_cell=0.0), "volume_cell"),
+    (dict(volume_cell=1e-4), "volume_cell"),  # too many cells for the groom's reach
+    (dict(wind_model="breeze"), "wind_model"),
+    (dict(wind=WindField(), wind_model="constant"), "wind_model"),
 ])
 def test_invalid_arguments(small, kwargs, attribute):
     with pytest.raises(ValidationError) as info:
@@ -244,3 +260,209 @@ def test_zero_length_segment_and_non_groom(small):
         simulate(small.with_(guides=g), frames=2)
     with pytest.raises(ValidationError, match="Groom"):
         simulate(small.guides, frames=2)
+
+
+# -- collision of whole segments -------------------------------------------------------------
+def _pressed_guides(rng, head, bundles=30, points=12):
+    """Guides rooted just off the head that lie along it (tangent walks), so the wind presses them onto it."""
+    radii = np.asarray(head.ellipsoid_radii, np.float64)
+    u = rng.normal(size=(bundles, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    tangent = np.cross(u, rng.normal(size=(bundles, 3)))
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    s = np.linspace(0.0, 0.25, points)
+    ang = s / radii.mean()
+    pts = (np.cos(ang)[None, :, None] * u[:, None] + np.sin(ang)[None, :, None] * tangent[:, None]) * radii * 1.02
+    normal = u / radii**2
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    return fhm.Groom(pts, np.full(bundles, 3), np.full(bundles, 0.002), np.full(bundles, 0.05), normal, seed=5,
+                     head=head)
+
+
+def _segments_inside(points, head, margin=0.0):
+    """Segments of (..., P, 3) polylines with a point inside the head ellipsoid (grown by ``margin``),
+    by the exact minimum of each segment's level (tests/naive.py)."""
+    c = np.asarray(head.ellipsoid_center, np.float64)
+    r = np.asarray(head.ellipsoid_radii, np.float64) + margin
+    pts = np.asarray(points, np.float64).reshape(-1, points.shape[-2], 3)
+    count = 0
+    for line in pts:
+        for i in range(len(line) - 1):
+            count += naive.segment_min_level(line[i], line[i + 1], c, r)[1] < 1.0
+    return count
+
+
+def test_segment_out_matches_oracle_and_touches_the_ellipsoid():
+    rng = np.random.default_rng(3)
+    c, r = np.array([0.01, -0.02, 0.0]), np.array([0.075, 0.095, 0.09])
+    turned = 0
+    for _ in range(2000):
+        a = c + r * rng.normal(size=3) * rng.uniform(0.3, 0.7)
+        a = c + (a - c) / np.sqrt((((a - c) / r) ** 2).sum()) * rng.uniform(1.0, 1.3)  # a on or outside
+        b = a + rng.normal(size=3) * rng.uniform(0.005, 0.1)
+        length = float(np.linalg.norm(b - a))
+        got = np.array(_kernels._segment_out(*a, *b, length, c, r, 1.0 / r)[:3])
+        want = naive.segment_out(a, b, c, r)
+        ref = _reference._segment_out(a[None], b[None], length, c, r, 1.0 / r)[0]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ref, want, rtol=0, atol=1e-12)
+        t, low = naive.segment_min_level(a, got, c, r)
+        assert low >= 1.0 - 1e-9 or t == 1.0  # nothing of it inside, but an end point inside (the point test's)
+        assert abs(np.linalg.norm(got - a) - length) < 1e-12
+        turned += not np.array_equal(got, b)
+    assert turned > 200  # the random segments do cut through the ellipsoid
+
+
+def test_no_segment_inside_the_head_pressed_hair():
+    head = fhm.Head.ellipsoid((0.075, 0.095, 0.09), rings=6, segments=8)
+    groom = _pressed_guides(np.random.default_rng(4), head)
+    assert _segments_inside(groom.guides, head) == 0
+    anim = simulate(groom, frames=16, wind=(0.0, -30.0, 0.0), volume=0.0)
+    assert _segments_inside(anim.points, head) == 0  # not one segment, not one frame
+    assert _segments_inside(anim.points, head, margin=0.9e-4) == 0  # even the 0.1 mm margin holds (float32 aside)
+    mid = 0.5 * (anim.points[:, :, 1:] + anim.points[:, :, :-1])
+    assert head.ellipsoid_level(mid).min() < 1.01  # it does lie on the head
+    assert np.abs(_segments(anim.points) / _segments(groom.guides) - 1.0).max() < 1e-3
+
+
+@pytest.mark.parametrize("volume", [0.0, DEFAULT_VOLUME])
+def test_kernel_matches_numpy_reference_on_pressed_hair(volume):
+    head = fhm.Head.ellipsoid((0.075, 0.095, 0.09), rings=6, segments=8)
+    groom = _pressed_guides(np.random.default_rng(8), head)
+    kw = dict(wind=(3.0, -20.0, 5.0), substeps=4, volume=volume, volume_friction=0.2 if volume else 0.0,
+              volume_cell=0.01)
+    fast, slow = prepare(groom, **kw), prepare(groom, **kw)
+    a = np.empty(groom.guides.shape, np.float32)
+    b = np.empty_like(a)
+    for _ in range(5):
+        fast.step(a)
+        slow.step(b, reference=True)
+        np.testing.assert_allclose(a, b, rtol=0, atol=2e-6)
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-6)
+    assert _segments_inside(a, head) == 0
+
+
+def test_volume_grid_kernel_matches_numpy():
+    rng = np.random.default_rng(12)
+    x = rng.normal(scale=0.05, size=(40, 9, 3))
+    v = rng.normal(size=x.shape)
+    origin, inv_h = np.array([-0.3, -0.3, -0.3]), 1.0 / 0.015
+    box = np.zeros(6, np.int64)
+    grid = np.zeros((_kernels.grid_box(x, origin, inv_h, box), 4))
+    _kernels.splat(x, v, origin, inv_h, box, grid, True)
+    rho, g, mass, mom = _reference.density_sample(x.reshape(-1, 3), v.reshape(-1, 3), origin, inv_h,
+                                                  _reference.grid_box(x, origin, inv_h))
+    got = np.array([_kernels._sample(*p, origin, inv_h, box, grid)[:4] for p in x.reshape(-1, 3)])
+    np.testing.assert_allclose(got[:, 0], rho, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[:, 1:], g, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(grid[:, 0].sum(), x.shape[0] * x.shape[1])  # unit mass per point
+    # the gradient is that of the others' density: a finite difference of the field without the point
+    p = x[3, 4]
+    h = 1e-7
+    others = np.delete(x.reshape(-1, 3), 3 * 9 + 4, axis=0)
+    whole_box = _reference.grid_box(x, origin, inv_h)
+
+    def field(q):
+        return _reference.density_sample(np.vstack([others, q[None]]), np.zeros((len(others) + 1, 3)), origin,
+                                         inv_h, whole_box)[0][-1]
+
+    for axis in range(3):
+        e = np.zeros(3)
+        e[axis] = h
+        fd = (field(p + e) - field(p - e)) / (2 * h)
+        assert abs(fd - got[3 * 9 + 4, 1 + axis]) < 1e-4 * max(1.0, abs(fd))
+
+
+def test_volume_zero_is_the_independent_model_and_rest_is_an_equilibrium(paper, small):
+    off = prepare(small, volume=0.0)
+    assert off.grid.size == 4  # no grid at all
+    anim = simulate(paper, frames=12, wind=(0.0, 0.0, 0.0))  # the default volume term is on
+    np.testing.assert_array_equal(anim.points, np.broadcast_to(paper.guides, anim.points.shape))
+
+
+def test_volume_term_keeps_bundles_apart(paper):
+    """The spread statistic: under a gale the independent guides pile up (crowded points: twice the
+    neighbours of other guides they had at rest); the volume term cuts that share and the tail."""
+    gale = (12.0, 0.0, -2.0)
+    free = simulate(paper, frames=21, wind=gale, volume=0.0)
+    kept = simulate(paper, frames=21, wind=gale)
+    s_free = spread(free.points[20], paper.guides)
+    s_kept = spread(kept.points[20], paper.guides)
+    assert s_kept["crowded_fraction"] < 0.8 * s_free["crowded_fraction"]
+    assert s_kept["crowding_p99"] < s_free["crowding_p99"]
+    assert s_kept["tip_spread"] > s_free["tip_spread"]  # the tips move less alike
+    rest = spread(paper.guides, paper.guides)
+    assert rest["crowded_fraction"] == 0.0 and rest["crowding_p99"] == 1.0 and rest["tip_spread"] == 0.0
+    with pytest.raises(ValidationError) as info:
+        spread(paper.guides[:10], paper.guides)
+    assert info.value.attribute == "points"
+
+
+# -- wind models -------------------------------------------------------------------------------
+def test_wind_models(small):
+    const = WindField.named("constant", (5.0, 0.0, 1.0), seed=3)
+    assert const.model == "constant" and WindField.named("gusty", seed=3).model == "gusty"
+    assert WindField().model == "gusty"
+    for t in (0.3, 0.9, 2.0):  # the same acceleration at every non-root point, at every time after the onset
+        a = const.acceleration(small.guides, t)
+        np.testing.assert_allclose(a[:, 1:], np.broadcast_to([5.0, 0.0, 1.0], a[:, 1:].shape), rtol=1e-12)
+    gusty = WindField.named("gusty", (5.0, 0.0, 1.0), seed=3)
+    assert gusty == WindField((5.0, 0.0, 1.0), seed=3)  # gusty is today's field
+    g = gusty.acceleration(small.guides, 0.9)[:, 1:, 0]
+    assert g.std() > 0.05 * g.mean()
+    c = simulate(small, frames=6, wind=(5.0, 0.0, 1.0), wind_model="constant")
+    d = simulate(small, frames=6, wind=const)
+    np.testing.assert_array_equal(c.points, d.points)
+    np.testing.assert_array_equal(simulate(small, frames=6, wind_model="gusty").points, simulate(small, frames=6).points)
+    assert not np.array_equal(c.points, simulate(small, frames=6, wind=(5.0, 0.0, 1.0)).points)
+
+
+def _min_segment_levels(points, center, radii):
+    """Exact minimum of the ellipsoid level over every segment of (N, P, 3) polylines (vectorised
+    tests/naive.segment_min_level)."""
+    y = (np.asarray(points, np.float64) - center) / radii
+    a, d = y[:, :-1], np.diff(y, axis=1)
+    dd = (d * d).sum(-1)
+    t = np.clip(-(a * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    m = a + t[..., None] * d
+    return (m * m).sum(-1)
+
+
+@pytest.mark.slow
+def test_no_rendered_hair_inside_the_head(paper):
+    """Issue 19: no segment of any guide (every frame) or object-space branch hair (frames 10, 20, 60, 100) of the
+    paper groom has a point inside the head ellipsoid, in the default wind and in a gale, 100 frames."""
+    c = paper.head.ellipsoid_center.astype(np.float64)
+    r = paper.head.ellipsoid_radii.astype(np.float64)
+    for wind in (None, (12.0, 0.0, -2.0)):
+        anim = simulate(paper, frames=101, wind=wind)
+        guides = _min_segment_levels(anim.points.reshape(-1, 20, 3), c, r)
+        assert (guides < 1.0).sum() == 0
+        for f in (10, 20, 60, 100):
+            hairs = fhm.generate.expand_points(anim.frame(f))
+            assert (_min_segment_levels(hairs, c, r) < 1.0).sum() == 0, f
+    # the check itself sees what the point-only collision let through: chords between points
+    free = fhm.generate.expand_points(anim.frame(100), collide=False)
+    assert (_min_segment_levels(free, c, r) < 1.0).sum() > 1000
+
+
+def test_cli_wind_model(small, tmp_path, capfd):
+    from fhm.cli import main
+
+    src = fhm.io.save(small, tmp_path / "small.usdc")
+    for model in ("constant", "gusty"):
+        assert main(["animate", str(src), "-o", str(tmp_path / f"{model}.usdc"), "--frames", "4", "--wind-model", model,
+                     "-q"]) == 0
+        got = fhm.io.load(tmp_path / f"{model}.usdc")
+        want = simulate(small, frames=4, wind_model=model, start_frame=0.0)
+        np.testing.assert_array_equal(got.points, want.points)
+    assert not np.array_equal(fhm.io.load(tmp_path / "constant.usdc").points, fhm.io.load(tmp_path / "gusty.usdc").points)
+    capfd.readouterr()
+    with pytest.raises(SystemExit) as info:
+        main(["animate", str(src), "-o", str(tmp_path / "x.usdc"), "--wind-model", "breeze"])
+    assert info.value.code == 2 and "--wind-model" in capfd.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["animate", "--help"])
+    assert "the paper's Fig. 7 wind" in capfd.readouterr().out
+    assert main(["animate", str(src), "-o", str(tmp_path / "x.usdc"), "--volume", "-1"]) == 2
+    assert "--volume must be in" in capfd.readouterr().err

@@ -477,6 +477,15 @@ def test_object_space_roots_stay_on_the_scalp():
     # this guide dips into the head; its branches are pushed out (collide), the guide is not changed
     assert (head.ellipsoid_level(p[0, 1:]) < lv[0]).any()
     assert (head.ellipsoid_level(p[1:, 1:]) >= lv[0] * (1 - 2e-6)).all()
+    # ... and so are the segments between their points (the exact minimum of the level along each)
+    c, r = np.zeros(3), np.asarray(G.PAPER_HEAD_RADII, np.float64)
+    low = np.array([[naive.segment_min_level(h[i], h[i + 1], c, r)[1] for i in range(19)] for h in p[1:200]])
+    assert (low >= lv[0] * (1 - 2e-6)).all()
+    free = G.expand(g, bundles=[0], collide=False).points
+    assert sum(naive.segment_min_level(h[i], h[i + 1], c, r)[1] < lv[0] for h in free[1:200] for i in range(19)) > 100
+    for k in range(1, 6):  # the kernel, the NumPy twin and the per-hair oracle agree where segments are turned
+        np.testing.assert_allclose(p[k], naive.object_branch(g, 0, k - 1), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(p, G.expand_numpy(g).points, rtol=0, atol=1e-6)
     # the offsets are still spread like the thickness (the projection back barely changes them)
     off = p[1:, 0].astype(np.float64) - p[0, 0]
     assert 0.9 < np.sqrt((off ** 2).sum(axis=1).mean() / 2) / (TRUNCATED_STD * 0.004) < 1.05

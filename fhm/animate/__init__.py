@@ -2,10 +2,13 @@
 
 - :func:`simulate` - a groom and a wind -> :class:`fhm.model.Animation` (frame 0 = rest pose);
   the physical model (pinned roots, inextensible segments, bending / shape stiffness, head
-  collision, damping, gravity balanced by the draped rest pose) is documented in
-  :mod:`fhm.animate.dynamics`;
+  collision of points and segments, a volume term over a grid, damping, gravity balanced by the
+  draped rest pose) is documented in :mod:`fhm.animate.dynamics`;
 - :class:`WindField` - the wind: constant direction, strength varying along each guide, across
-  the head and in time (travelling gusts), keyed on a seed (:mod:`fhm.animate.wind`);
+  the head and in time (travelling gusts), keyed on a seed; named models ``"constant"`` (the
+  paper's Fig. 7) and ``"gusty"`` (fhm's default) (:mod:`fhm.animate.wind`);
+- :func:`spread` - crowding of guide points and spread of the tips against rest (the volume
+  term's measure, :mod:`fhm.animate.spread`);
 - :func:`deformation`, :func:`randomness_schedule`, :data:`FIG9_RANDOMNESS_GAIN` - randomness
   ``r_rest (1 + K d)`` growing with each guide's deformation d (:mod:`fhm.animate.randomness`).
 
@@ -19,6 +22,9 @@ from .dynamics import (
     DEFAULT_DAMPING,
     DEFAULT_FTL_DAMPING,
     DEFAULT_SUBSTEPS,
+    DEFAULT_VOLUME,
+    DEFAULT_VOLUME_CELL,
+    DEFAULT_VOLUME_FRICTION,
     GRAVITY,
     MAX_FRAMES,
     Dynamics,
@@ -26,10 +32,12 @@ from .dynamics import (
     simulate,
 )
 from .randomness import FIG9_RANDOMNESS_GAIN, deformation, randomness_schedule
-from .wind import DEFAULT_GUST, DEFAULT_WIND, WindField
+from .spread import crowding, spread
+from .wind import DEFAULT_GUST, DEFAULT_WIND, DEFAULT_WIND_MODEL, WIND_MODELS, WindField
 
 __all__ = [
     "simulate", "prepare", "Dynamics", "WindField", "deformation", "randomness_schedule",
     "FIG9_RANDOMNESS_GAIN", "DEFAULT_WIND", "DEFAULT_GUST", "DEFAULT_SUBSTEPS", "DEFAULT_BEND_STIFFNESS",
-    "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "MAX_FRAMES", "GRAVITY",
+    "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "MAX_FRAMES", "GRAVITY", "DEFAULT_VOLUME",
+    "DEFAULT_VOLUME_FRICTION", "DEFAULT_VOLUME_CELL", "WIND_MODELS", "DEFAULT_WIND_MODEL", "spread", "crowding",
 ]

@@ -57,6 +57,69 @@ def _at_length(a0, a1, a2, q0, q1, q2, length):
 
 
 @njit(**JIT)
+def _segment_out(a0, a1, a2, f0, f1, f2, length, center, radii, inv_radii):
+    """End point f of segment a -> f rotated about a onto the collision ellipsoid's tangent cone, if needed.
+
+    In the ellipsoid's normalised coordinates ``y = (x - center) / radii`` (the ellipsoid is the
+    unit sphere) the level along the segment, ``|A + t D|^2`` for t in [0, 1], is a quadratic
+    with its minimum at ``t* = -A.D / D.D``. When ``0 < t* < 1`` and the minimum is below 1 the
+    segment dips into the head between its end points: its direction ``u`` lies in the cone of
+    rays from ``A`` that hit the sphere (axis ``-A``, half-angle ``asin(1 / |A|)``), and it is
+    rotated, in the plane of ``u`` and ``A``, onto that cone (the plane tangent at ``A`` when
+    ``|A| <= 1``); the ray from ``A`` then touches the sphere at one point, and so does its image
+    in world space (a linear map keeps rays and tangency). The new end point is at ``length``
+    from a along it. Returns the end point and whether it moved.
+    """
+    A0 = (a0 - center[0]) * inv_radii[0]
+    A1 = (a1 - center[1]) * inv_radii[1]
+    A2 = (a2 - center[2]) * inv_radii[2]
+    D0 = (f0 - a0) * inv_radii[0]
+    D1 = (f1 - a1) * inv_radii[1]
+    D2 = (f2 - a2) * inv_radii[2]
+    ad = A0 * D0 + A1 * D1 + A2 * D2
+    dd = D0 * D0 + D1 * D1 + D2 * D2
+    if not (ad < 0.0 and -ad < dd):  # the deepest point is an end point (the point test covers it)
+        return f0, f1, f2, False
+    aa = A0 * A0 + A1 * A1 + A2 * A2
+    if aa - ad * ad / dd >= 1.0:
+        return f0, f1, f2, False
+    rho = math.sqrt(aa)
+    n0 = A0 / rho
+    n1 = A1 / rho
+    n2 = A2 / rho
+    dn = math.sqrt(dd)
+    u0 = D0 / dn
+    u1 = D1 / dn
+    u2 = D2 / dn
+    c = -(u0 * n0 + u1 * n1 + u2 * n2)  # cosine of the angle between u and the cone axis -n, > 0
+    e0 = u0 + c * n0
+    e1 = u1 + c * n1
+    e2 = u2 + c * n2
+    en = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    if en <= 1e-12:  # straight into the head: turn towards the axis least aligned with n
+        k = 0
+        if abs(n1) < abs(n0):
+            k = 1
+        if abs(n2) < min(abs(n0), abs(n1)):
+            k = 2
+        nk = n0 if k == 0 else (n1 if k == 1 else n2)
+        e0 = (1.0 if k == 0 else 0.0) - nk * n0
+        e1 = (1.0 if k == 1 else 0.0) - nk * n1
+        e2 = (1.0 if k == 2 else 0.0) - nk * n2
+        en = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    e0 /= en
+    e1 /= en
+    e2 /= en
+    sin_a = min(1.0, 1.0 / rho)
+    cos_a = math.sqrt(max(0.0, 1.0 - sin_a * sin_a))
+    w0 = (sin_a * e0 - cos_a * n0) * radii[0]
+    w1 = (sin_a * e1 - cos_a * n1) * radii[1]
+    w2 = (sin_a * e2 - cos_a * n2) * radii[2]
+    k = length / math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    return a0 + w0 * k, a1 + w1 * k, a2 + w2 * k, True
+
+
+@njit(**JIT)
 def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
                 ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift):
     """All substeps of guides ``lo .. hi - 1`` (serial; each guide touches only its own rows).
@@ -142,6 +205,10 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
                             break
                     if _collides(f0, f1, f2, center, inv_radii):
                         f0, f1, f2 = _project_out(f0, f1, f2, center, radii, inv_radii)
+                # 4c. the segment between the points: if it dips into the head, turn it about point i
+                #     until it only touches the collision ellipsoid (exact length, no penetration)
+                if collide:
+                    f0, f1, f2, _ = _segment_out(a0, a1, a2, f0, f1, f2, L, center, radii, inv_radii)
                 p[j, i + 1, 0] = f0
                 p[j, i + 1, 1] = f1
                 p[j, i + 1, 2] = f2
@@ -167,9 +234,191 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
         shift[b] = total
 
 
+# -- the volume term: a density / velocity grid over all guide points (couples the guides) ------
+DENSITY_FLOOR = 1.0
+"""Density (points per cell) below which the volume push fades out linearly: a trace of other hair (or
+float rounding of an isolated point's own splat) pushes in proportion to it, not as hard as a crowd."""
+
+
+@njit(**JIT)
+def grid_box(x, origin, inv_h, box):
+    """Cells of the lattice (``origin``, spacing 1 / inv_h) that the trilinear stencils of ``x`` touch.
+
+    Writes ``box`` (6,) int64 = first cell (3) and cell counts (3); returns the number of cells.
+    """
+    lo0 = lo1 = lo2 = math.inf
+    hi0 = hi1 = hi2 = -math.inf
+    for b in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            u0 = x[b, i, 0]
+            u1 = x[b, i, 1]
+            u2 = x[b, i, 2]
+            lo0 = min(lo0, u0)
+            hi0 = max(hi0, u0)
+            lo1 = min(lo1, u1)
+            hi1 = max(hi1, u1)
+            lo2 = min(lo2, u2)
+            hi2 = max(hi2, u2)
+    box[0] = int(math.floor((lo0 - origin[0]) * inv_h))
+    box[1] = int(math.floor((lo1 - origin[1]) * inv_h))
+    box[2] = int(math.floor((lo2 - origin[2]) * inv_h))
+    box[3] = int(math.floor((hi0 - origin[0]) * inv_h)) - box[0] + 2
+    box[4] = int(math.floor((hi1 - origin[1]) * inv_h)) - box[1] + 2
+    box[5] = int(math.floor((hi2 - origin[2]) * inv_h)) - box[2] + 2
+    return box[3] * box[4] * box[5]
+
+
+@njit(**JIT)
+def _stencil(x0, x1, x2, origin, inv_h, box):
+    """Flat index of the stencil's first cell, the fractions (3) and the strides (ny nz, nz) of ``box``."""
+    u0 = (x0 - origin[0]) * inv_h
+    u1 = (x1 - origin[1]) * inv_h
+    u2 = (x2 - origin[2]) * inv_h
+    f0 = math.floor(u0)
+    f1 = math.floor(u1)
+    f2 = math.floor(u2)
+    sy = box[5]
+    sx = box[4] * sy
+    cell = (int(f0) - box[0]) * sx + (int(f1) - box[1]) * sy + (int(f2) - box[2])
+    return cell, u0 - f0, u1 - f1, u2 - f2, sx, sy
+
+
+@njit(**JIT)
+def splat(x, v, origin, inv_h, box, grid, velocity):
+    """Serial trilinear splat of every point's unit mass (and, with ``velocity``, its velocity) into ``grid``
+    (cells, 4), zeroed first.
+
+    Serial on purpose: it writes shared cells, and a fixed order keeps reruns bit-identical.
+    """
+    n_cells = box[3] * box[4] * box[5]
+    for k in range(n_cells):
+        grid[k, 0] = 0.0
+        grid[k, 1] = 0.0
+        grid[k, 2] = 0.0
+        grid[k, 3] = 0.0
+    for b in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            k, t0, t1, t2, sx, sy = _stencil(x[b, i, 0], x[b, i, 1], x[b, i, 2], origin, inv_h, box)
+            s0 = 1.0 - t0
+            s1 = 1.0 - t1
+            s2 = 1.0 - t2
+            w00 = s0 * s1
+            w01 = s0 * t1
+            w10 = t0 * s1
+            w11 = t0 * t1
+            w000 = w00 * s2
+            w001 = w00 * t2
+            w010 = w01 * s2
+            w011 = w01 * t2
+            w100 = w10 * s2
+            w101 = w10 * t2
+            w110 = w11 * s2
+            w111 = w11 * t2
+            grid[k, 0] += w000
+            grid[k + 1, 0] += w001
+            grid[k + sy, 0] += w010
+            grid[k + sy + 1, 0] += w011
+            grid[k + sx, 0] += w100
+            grid[k + sx + 1, 0] += w101
+            grid[k + sx + sy, 0] += w110
+            grid[k + sx + sy + 1, 0] += w111
+            if velocity:
+                for c in range(3):
+                    vc = v[b, i, c]
+                    grid[k, 1 + c] += w000 * vc
+                    grid[k + 1, 1 + c] += w001 * vc
+                    grid[k + sy, 1 + c] += w010 * vc
+                    grid[k + sy + 1, 1 + c] += w011 * vc
+                    grid[k + sx, 1 + c] += w100 * vc
+                    grid[k + sx + 1, 1 + c] += w101 * vc
+                    grid[k + sx + sy, 1 + c] += w110 * vc
+                    grid[k + sx + sy + 1, 1 + c] += w111 * vc
+
+
+@njit(**JIT)
+def _sample(x0, x1, x2, origin, inv_h, box, grid):
+    """Density of the *other* points at x (the point's own splat removed) and its gradient (1/m):
+    (rho, g0, g1, g2); then the grid's stencil (first cell, weights s, t, strides) for the momentum."""
+    k, t0, t1, t2, sx, sy = _stencil(x0, x1, x2, origin, inv_h, box)
+    s0 = 1.0 - t0
+    s1 = 1.0 - t1
+    s2 = 1.0 - t2
+    r000 = grid[k, 0]
+    r001 = grid[k + 1, 0]
+    r010 = grid[k + sy, 0]
+    r011 = grid[k + sy + 1, 0]
+    r100 = grid[k + sx, 0]
+    r101 = grid[k + sx + 1, 0]
+    r110 = grid[k + sx + sy, 0]
+    r111 = grid[k + sx + sy + 1, 0]
+    # the point's own splat: density sum_c w_c^2 = prod over axes of (s^2 + t^2), gradient from it
+    q0 = s0 * s0 + t0 * t0
+    q1 = s1 * s1 + t1 * t1
+    q2 = s2 * s2 + t2 * t2
+    # bilinear blends along z, then y, then x, and their derivatives
+    a00 = s2 * r000 + t2 * r001
+    a01 = s2 * r010 + t2 * r011
+    a10 = s2 * r100 + t2 * r101
+    a11 = s2 * r110 + t2 * r111
+    z00 = r001 - r000
+    z01 = r011 - r010
+    z10 = r101 - r100
+    z11 = r111 - r110
+    b0 = s1 * a00 + t1 * a01
+    b1 = s1 * a10 + t1 * a11
+    rho = s0 * b0 + t0 * b1 - q0 * q1 * q2
+    g0 = (b1 - b0 - (2.0 * t0 - 1.0) * q1 * q2) * inv_h
+    g1 = (s0 * (a01 - a00) + t0 * (a11 - a10) - q0 * (2.0 * t1 - 1.0) * q2) * inv_h
+    g2 = (s0 * (s1 * z00 + t1 * z01) + t0 * (s1 * z10 + t1 * z11) - q0 * q1 * (2.0 * t2 - 1.0)) * inv_h
+    return rho, g0, g1, g2, k, s0, s1, s2, t0, t1, t2, sx, sy
+
+
+@njit(**JIT)
+def _volume_range(lo, hi, x, v, rest_density, origin, inv_h, box, grid, dt, volume, friction):
+    """The grid's response on the points of guides ``lo .. hi - 1`` (reads the grid, writes their velocities)."""
+    for b in range(lo, hi):
+        for i in range(1, x.shape[1]):
+            rho, g0, g1, g2, k, s0, s1, s2, t0, t1, t2, sx, sy = _sample(x[b, i, 0], x[b, i, 1], x[b, i, 2],
+                                                                         origin, inv_h, box, grid)
+            if friction > 0.0:  # PIC: towards the grid's velocity (mass-weighted mean of the stencil)
+                w000 = s0 * s1 * s2
+                w001 = s0 * s1 * t2
+                w010 = s0 * t1 * s2
+                w011 = s0 * t1 * t2
+                w100 = t0 * s1 * s2
+                w101 = t0 * s1 * t2
+                w110 = t0 * t1 * s2
+                w111 = t0 * t1 * t2
+                mass = 0.0
+                for c in range(4):
+                    m = (w000 * grid[k, c] + w001 * grid[k + 1, c] + w010 * grid[k + sy, c]
+                         + w011 * grid[k + sy + 1, c] + w100 * grid[k + sx, c] + w101 * grid[k + sx + 1, c]
+                         + w110 * grid[k + sx + sy, c] + w111 * grid[k + sx + sy + 1, c])
+                    if c == 0:
+                        mass = m
+                    elif mass > 0.0:
+                        v[b, i, c - 1] += friction * (m / mass - v[b, i, c - 1])
+            r0 = rest_density[b, i]
+            if rho > r0 and rho > 0.0:  # compressed: down the density gradient, in proportion to the excess
+                f = dt * volume * (1.0 - r0 / rho) / max(rho, DENSITY_FLOOR)
+                v[b, i, 0] -= f * g0
+                v[b, i, 1] -= f * g1
+                v[b, i, 2] -= f * g2
+
+
+@njit(**JIT)
+def density(x, origin, inv_h, box, grid, out):
+    """(B, P) density of the other points at every point of ``x`` (the rest density of the volume term)."""
+    splat(x, x, origin, inv_h, box, grid, False)
+    for b in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            out[b, i] = _sample(x[b, i, 0], x[b, i, 1], x[b, i, 2], origin, inv_h, box, grid)[0]
+
+
 @njit(**PARALLEL)
 def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping, decay,
-               center, radii, collide, collide_iterations, out, shift):
+               center, radii, collide, collide_iterations, out, shift, volume, friction, rest_density, origin, inv_h,
+               box, grid):
     """Advance every guide by one frame (``table.shape[0]`` substeps) in place; write the frame to ``out``.
 
     Parameters
@@ -210,12 +459,39 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
     shift : (B,) float64
         Sum over each guide's points of their distance from rest (m), written in place
         (:func:`fhm.animate.deformation` divides it by P x the guide length).
+    volume, friction : float
+        Strengths of the volume term's density push (m^2/s^2) and velocity smoothing (fraction per
+        substep); both 0: no grid, every guide on its own, all substeps in one pass.
+    rest_density : (B, P) float64
+        Density of the other points at each rest point (:func:`density`).
+    origin : (3,) float64
+        Origin of the grid's lattice; ``inv_h`` is 1 / its cell size (1/m).
+    box : (6,) int64
+        Scratch for :func:`grid_box`.
+    grid : (C, 4) float64
+        Scratch cells (mass, momentum), C at least the cells of any box the guides can reach.
     """
     inv_radii = 1.0 / radii
     n = x.shape[0]
     chunks = (n + CHUNK_GUIDES - 1) // CHUNK_GUIDES
+    if volume == 0.0 and friction == 0.0:
+        for c in prange(chunks):
+            lo = c * CHUNK_GUIDES
+            hi = min(lo + CHUNK_GUIDES, n)
+            _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
+                        ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift)
+        return
+    # with the volume term the guides are coupled: first the grid pass over all of them (once per
+    # frame, a velocity change over the frame's time), then each guide's own substeps
+    if grid_box(x, origin, inv_h, box) <= grid.shape[0]:  # always (points stay within reach of their roots)
+        splat(x, v, origin, inv_h, box, grid, friction > 0.0)
+        frame_dt = dt * table.shape[0]
+        for c in prange(chunks):
+            lo = c * CHUNK_GUIDES
+            _volume_range(lo, min(lo + CHUNK_GUIDES, n), x, v, rest_density, origin, inv_h, box, grid, frame_dt,
+                          volume, friction)
     for c in prange(chunks):
         lo = c * CHUNK_GUIDES
         hi = min(lo + CHUNK_GUIDES, n)
-        _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping,
-                    decay, center, radii, inv_radii, collide, collide_iterations, out, shift)
+        _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
+                    ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._kernels import DENSITY_FLOOR
+
 
 def _dot(a, b):
     return np.einsum("bi,bi->b", a, b)[:, None]
@@ -37,13 +39,98 @@ def _extend(parent, q, length):
         return np.where(n > 0, parent + r * (length / n), q), n
 
 
+def _segment_out(a, f, length, center, radii, inv_radii):
+    """End points ``f`` of segments ``a -> f`` that dip into the ellipsoid, turned about ``a`` onto its tangent cone."""
+    A = (a - center) * inv_radii
+    D = (f - a) * inv_radii
+    ad = _dot(A, D)
+    dd = _dot(D, D)
+    aa = _dot(A, A)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dips = (ad < 0.0) & (-ad < dd) & (aa - ad * ad / dd < 1.0)
+        if not dips.any():
+            return f
+        rho = np.sqrt(aa)
+        n = A / rho
+        u = D / np.sqrt(dd)
+        e = u - _dot(u, n) * n
+        en = np.sqrt(_dot(e, e))
+        k = np.argmin(np.abs(n), axis=1)  # the axis least aligned with n (the first on ties, as the kernel)
+        axis = np.eye(3)[k]
+        straight = axis - np.take_along_axis(n, k[:, None], axis=1) * n
+        e = np.where(en > 1e-12, e, straight)
+        e = e / np.sqrt(_dot(e, e))
+        sin_a = np.minimum(1.0, 1.0 / rho)
+        cos_a = np.sqrt(np.maximum(0.0, 1.0 - sin_a * sin_a))
+        w = (sin_a * e - cos_a * n) * radii
+        moved = a + w * (length / np.sqrt(_dot(w, w)))
+    return np.where(dips, moved, f)
+
+
+def _stencil(x, origin, inv_h, box):
+    """Per point (N, 3): the 8 flat cell indices (N, 8), weights (N, 8) and weight gradients (N, 8, 3) of its
+    trilinear stencil in ``box``."""
+    u = (x - origin) * inv_h
+    f = np.floor(u)
+    t = u - f
+    i = f.astype(np.int64) - box[:3]
+    corner = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)])  # (8, 3)
+    w3 = np.where(corner[None], t[:, None, :], 1.0 - t[:, None, :])  # (N, 8, 3)
+    dw = np.where(corner[None], inv_h, -inv_h)  # (1, 8, 3)
+    w = w3.prod(axis=2)
+    grad = np.stack([dw[..., 0] * w3[..., 1] * w3[..., 2], w3[..., 0] * dw[..., 1] * w3[..., 2],
+                     w3[..., 0] * w3[..., 1] * dw[..., 2]], axis=2)
+    ijk = i[:, None, :] + corner[None]
+    cell = (ijk[..., 0] * box[4] + ijk[..., 1]) * box[5] + ijk[..., 2]
+    return cell, w, grad
+
+
+def grid_box(x, origin, inv_h):
+    """(6,) int64 box (first cell, cell counts) of the lattice cells the stencils of ``x`` (..., 3) touch."""
+    u = (x.reshape(-1, 3) - origin) * inv_h
+    lo = np.floor(u.min(axis=0)).astype(np.int64)
+    return np.concatenate([lo, np.floor(u.max(axis=0)).astype(np.int64) - lo + 2])
+
+
+def density_sample(x, v, origin, inv_h, box):
+    """Splat the points ``x`` (N, 3) with velocities ``v`` and sample at them: the density of the *other* points,
+    its gradient (N, 3), and the grid's mass (N,) and momentum (N, 3) there."""
+    cell, w, grad = _stencil(x, origin, inv_h, box)
+    cells = int(np.prod(box[3:]))
+    mass = np.bincount(cell.ravel(), w.ravel(), minlength=cells)
+    mom = np.stack([np.bincount(cell.ravel(), (w * v[:, None, c]).ravel(), minlength=cells) for c in range(3)], 1)
+    rho = (w * mass[cell]).sum(axis=1) - (w * w).sum(axis=1)
+    g = np.einsum("nk,nkc->nc", mass[cell], grad) - np.einsum("nk,nkc->nc", w, grad)
+    return rho, g, (w * mass[cell]).sum(axis=1), np.einsum("nk,nkc->nc", w, mom[cell])
+
+
+def _volume(x, v, rest_density, origin, inv_h, dt, volume, friction):
+    """The volume term's velocity change, in place (points 1 .. P - 1 of every guide)."""
+    b, p = x.shape[:2]
+    box = grid_box(x, origin, inv_h)
+    rho, g, mass, mom = density_sample(x.reshape(-1, 3), v.reshape(-1, 3), origin, inv_h, box)
+    rho, g, mass, mom = rho.reshape(b, p), g.reshape(b, p, 3), mass.reshape(b, p), mom.reshape(b, p, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if friction > 0.0:
+            blend = np.where((mass > 0)[..., None], mom / mass[..., None] - v, 0.0)
+            v[:, 1:] += friction * blend[:, 1:]
+        push = np.where((rho > rest_density) & (rho > 0.0),
+                        dt * volume * (1.0 - rest_density / rho) / np.maximum(rho, DENSITY_FLOOR), 0.0)
+    v[:, 1:] -= push[:, 1:, None] * g[:, 1:]
+
+
 def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping, decay,
-               center, radii, collide, collide_iterations, out, shift):
-    """Advance every guide by one frame in place and write it to ``out`` (see the kernel for the arguments)."""
+               center, radii, collide, collide_iterations, out, shift, volume=0.0, friction=0.0, rest_density=None,
+               origin=None, inv_h=1.0, box=None, grid=None):
+    """Advance every guide by one frame in place and write it to ``out`` (see the kernel for the arguments;
+    ``box`` and ``grid`` are the kernel's scratch and are not used)."""
     n_pts = x.shape[1]
     n_gust = phase.shape[2] // 2
     inv_radii = 1.0 / radii
     dt2 = dt * dt
+    # 0. the volume term: the grid over all guides, once per frame (changes the velocities)
+    if volume != 0.0 or friction != 0.0:
+        _volume(x, v, rest_density, origin, inv_h, dt * table.shape[0], volume, friction)
     for s in range(table.shape[0]):
         # 1. predict under the wind, 2. pull towards the rest pose
         g = np.ones(amp.shape)
@@ -84,6 +171,7 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
                             break
                     if active.any():
                         f = np.where(active[:, None], _project_out(f, center, radii, inv_radii), f)
+                f = _segment_out(p[:, i], f, L, center, radii, inv_radii)
             p[:, i + 1] = f
         # 5. velocities, DFTL correction, damping
         vel = (p - x) / dt

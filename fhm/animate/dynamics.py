@@ -1,16 +1,34 @@
 """Guide dynamics under wind: position-based, inextensible, shape-keeping guides on an ellipsoid head.
 
 PAPER.md §4 animates the guides only ("bundles are independent, so each guide can be deformed
-by its own amount"); the branches follow because they are expanded from the moving guides. Every
-guide is simulated on its own (no hair-hair interaction), which makes the step embarrassingly
-parallel and deterministic.
+by its own amount"); the branches follow because they are expanded from the moving guides. Each
+guide's constraints are solved on its own, which makes the step parallel and deterministic; the
+guides are coupled only through the volume term (item 0 below), a grid pass over all of them.
 
 Model (metres, seconds; per unit mass)
 --------------------------------------
 State: positions ``x_i`` and velocities ``v_i`` of the P guide points, float64, root ``i = 0``
-**pinned** to its rest position ``X_0`` on the scalp (the head does not move). Per substep of
-``dt = 1 / (fps substeps)``, position-based dynamics with follow-the-leader inextensibility
-(Müller et al. 2012, "Fast simulation of inextensible hair and fur"):
+**pinned** to its rest position ``X_0`` on the scalp (the head does not move). Once per frame:
+
+0. **Volume** (Petrovic et al. 2005, "Volumetric methods for simulation and rendering of hair"),
+   when ``volume`` K or ``volume_friction`` is > 0: every guide point splats a unit mass (and its
+   velocity) trilinearly onto a grid of ``volume_cell`` (2 cm) cells over all the hair (serially, in
+   a fixed order: no shared writes from threads, bit-identical reruns). At each non-root point the
+   density of the *other* points ``rho`` (its own splat removed exactly, so a lone point feels
+   nothing) and its gradient are interpolated back; where ``rho`` exceeds the point's rest density
+   ``rho_0`` (the same quantity in the rest pose), the point is pushed down the gradient,
+   ``v -= T K (1 - rho_0 / rho) grad(rho) / max(rho, 1)`` over the frame time T (a pressure that
+   grows with the excess, continuous at ``rho = rho_0``, fading out below one point's worth of
+   density, :data:`fhm.animate._kernels.DENSITY_FLOOR`); with ``volume_friction`` s the velocity is also blended
+   towards the grid's, ``v += s (v_grid - v)`` (PIC smoothing, hair-hair friction; off by default).
+   Crowded bundles are pushed apart, so the hair keeps its volume instead of moving as one sheet
+   through itself (:func:`fhm.animate.spread` measures it). The rest pose is untouched (zero
+   velocities, ``rho = rho_0`` exactly); ``volume = volume_friction = 0`` is the independent-guide
+   model bit for bit. The pass runs once per frame, not per substep: the grid field changes slowly
+   next to the constraints, and per substep it would cost eight times as much.
+
+Then per substep of ``dt = 1 / (fps substeps)``, position-based dynamics with follow-the-leader
+inextensibility (Müller et al. 2012, "Fast simulation of inextensible hair and fur"):
 
 1. **Predict** under the wind: ``q_i = x_i + dt v_i + dt^2 a_i(t)`` with ``a`` the wind field
    of :mod:`fhm.animate.wind` (an acceleration, m/s^2).
@@ -26,8 +44,18 @@ State: positions ``x_i`` and velocities ``v_i`` of the P guide points, float64, 
    the collision ellipsoid (head radii + ``collision_margin``), it is projected out along its
    scaled radius and put back at length ``l_i`` from point i, a few times
    (:data:`COLLIDE_ITERATIONS`), so it slides over the head; if still inside, the projection
-   wins (no penetration is the hard constraint; the length then deviates by a fraction of the
-   margin).
+   wins. Then the **segment** between the two points: in the ellipsoid's normalised coordinates
+   (where it is the unit sphere) the level along the segment is a quadratic in its parameter t,
+   minimal at ``t* = -A.D / D.D`` (A = point i, D = the segment). When ``0 < t* < 1`` and that
+   minimum is below 1, the segment cuts through the head between two points that are outside it
+   (a chord: 16 mm segments on a 9 cm head dip 0.35 mm, more than the margin); its direction is
+   then turned about point i, in the plane of the direction and the radius through point i, onto
+   the cone of rays from point i that touch the ellipsoid (the tangent plane when point i lies on
+   it), and point i + 1 is put at ``l_i`` along it. A ray tangent in normalised coordinates is
+   tangent in world space, so afterwards no point of the segment is inside the collision
+   ellipsoid and its length is exact: with the sweep, **no point of any guide segment is inside
+   the head** at any frame (the hair lies on the head as a polygon circumscribing it, its points
+   lifted by at most the sagitta).
 5. **Velocities**: ``v_i = (p_i - x_i) / dt - s d_{i+1} / dt`` (dynamic follow-the-leader's
    correction, ``s = ftl_damping``, which removes FTL's artificial stiffness), then
    ``v *= exp(-damping dt)`` (air drag and internal friction), ``x = p``.
@@ -59,7 +87,9 @@ paper head, whose points are at least 0.2 mm outside) are pushed out on the firs
 
 Defaults (chosen on the paper head at 24 fps): ``substeps`` 8 (dt = 5.2 ms), ``bend_stiffness``
 0.5, ``damping`` 3 /s, ``ftl_damping`` 1, ``collision_margin`` 0.1 mm, gravity 9.81 m/s^2, wind
-:data:`~fhm.animate.wind.DEFAULT_WIND` towards +X, gust 0.35. The bending stiffness is per
+:data:`~fhm.animate.wind.DEFAULT_WIND` towards +X, the ``"gusty"`` wind model with gust 0.35,
+``volume`` 1 m^2/s^2 (on the paper groom at frame 20 it cuts the share of crowded points by a
+third in the default wind and by nearly half in a 12,0,-2 gale: :func:`fhm.animate.spread`), ``volume_friction`` 0, ``volume_cell`` 2 cm. The bending stiffness is per
 substep (PBD): changing ``substeps`` changes how stiff the hair bends, so compare runs at equal
 substeps; the restoring pull and the damping are rates and do not depend on it.
 """
@@ -75,10 +105,11 @@ from ..errors import LimitError, ValidationError
 from ..model import Animation, Groom, limits
 from . import _kernels, _reference
 from .randomness import randomness_schedule
-from .wind import DEFAULT_GUST, DEFAULT_WIND, WindField, _finite, arc_length
+from .wind import DEFAULT_GUST, DEFAULT_WIND, DEFAULT_WIND_MODEL, WindField, _finite, arc_length
 
 __all__ = ["simulate", "Dynamics", "prepare", "MIN_FPS", "MAX_FPS", "MAX_ACCELERATION", "MAX_RANDOMNESS_GAIN", "MAX_FRAMES", "MAX_SUBSTEPS", "DEFAULT_SUBSTEPS", "DEFAULT_BEND_STIFFNESS", "GRAVITY", "PENDULUM_MIN_LENGTH",
-           "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "COLLIDE_ITERATIONS"]
+           "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "COLLIDE_ITERATIONS", "DEFAULT_VOLUME",
+           "DEFAULT_VOLUME_FRICTION", "DEFAULT_VOLUME_CELL", "MAX_VOLUME", "MAX_VOLUME_CELLS"]
 
 MIN_FPS, MAX_FPS = 0.01, 1e5
 """Frame rates :func:`simulate` accepts (a subnormal fps made the time step overflow)."""
@@ -119,6 +150,21 @@ PENDULUM_MIN_LENGTH = 0.01
 COLLIDE_ITERATIONS = 3
 """Project / re-extend iterations that slide a colliding point over the head at its segment length."""
 
+DEFAULT_VOLUME = 1.0
+"""Strength K (m^2/s^2) of the volume term's density push (0: off, guides independent)."""
+
+DEFAULT_VOLUME_FRICTION = 0.0
+"""Velocity smoothing of the volume term: fraction of the way to the grid velocity per substep (0: off)."""
+
+DEFAULT_VOLUME_CELL = 0.02
+"""Cell size (m) of the volume term's grid."""
+
+MAX_VOLUME = 1e4
+"""Largest ``volume`` (m^2/s^2)."""
+
+MAX_VOLUME_CELLS = 1 << 24
+"""Most cells the volume grid may need (the guides' reach over the cell size, cubed)."""
+
 
 class Dynamics:
     """The precomputed float64 arrays of one simulation and its state; :meth:`step` advances one frame.
@@ -128,7 +174,8 @@ class Dynamics:
     """
 
     def __init__(self, groom: Groom, field: WindField, *, fps: float, substeps: int, bend_stiffness: float,
-                 damping: float, ftl_damping: float, collision_margin: float, gravity: float = GRAVITY) -> None:
+                 damping: float, ftl_damping: float, collision_margin: float, gravity: float = GRAVITY,
+                 volume: float = 0.0, volume_friction: float = 0.0, volume_cell: float = DEFAULT_VOLUME_CELL) -> None:
         rest = np.ascontiguousarray(groom.guides, np.float64)
         seglen = np.linalg.norm(np.diff(rest, axis=1), axis=-1)
         if not (seglen > 0).all():
@@ -159,10 +206,37 @@ class Dynamics:
             self.center = np.zeros(3)
             self.radii = np.ones(3)
         self.length = self.seglen.sum(axis=1)
+        self.volume = float(volume)
+        self.volume_friction = float(volume_friction)
+        self.volume_cell = float(volume_cell)
+        self._volume_grid(rest)
         self.x = rest.copy()
         self.v = np.zeros_like(rest)
         self.shift = np.zeros(len(rest))
         self.frame = 0
+
+    def _volume_grid(self, rest: np.ndarray) -> None:
+        """The volume term's lattice, its scratch (sized for every point within its guide's length of its
+        root) and the rest density of every point."""
+        self.inv_h = 1.0 / self.volume_cell
+        self.box = np.zeros(6, np.int64)
+        if self.volume == 0.0 and self.volume_friction == 0.0:
+            self.origin = np.zeros(3)
+            self.grid = np.zeros((1, 4))
+            self.rest_density = np.zeros(rest.shape[:2])
+            return
+        reach = float(self.length.max()) + 2.0 * self.volume_cell
+        lo, hi = rest[:, 0].min(axis=0) - reach, rest[:, 0].max(axis=0) + reach
+        cells = np.floor((hi - lo) * self.inv_h) + 3
+        if float(np.prod(cells)) > MAX_VOLUME_CELLS:
+            raise ValidationError(f"a grid of {self.volume_cell:g} m cells over the guides' reach needs "
+                                  f"{int(np.prod(cells)):,} cells, over the cap of {MAX_VOLUME_CELLS:,}: give a "
+                                  "larger cell", attribute="volume_cell")
+        self.origin = np.ascontiguousarray(lo)
+        self.grid = np.zeros((int(np.prod(cells)), 4))
+        self.rest_density = np.zeros(rest.shape[:2])
+        _kernels.grid_box(rest, self.origin, self.inv_h, self.box)
+        _kernels.density(rest, self.origin, self.inv_h, self.box, self.grid, self.rest_density)
 
     def table(self, frame: int) -> np.ndarray:
         """(substeps, 1 + 2 J) wind time table of the substeps that lead to ``frame`` (>= 1)."""
@@ -175,7 +249,8 @@ class Dynamics:
         mod = _reference if reference else _kernels
         mod.step_frame(self.x, self.v, self.rest, self.seglen, self.bendlen, self.restore, self.amp, self.phase,
                        self.wind, self.table(self.frame), self.dt, self.bend_stiffness, self.ftl_damping, self.decay,
-                       self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out, self.shift)
+                       self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out, self.shift, self.volume,
+                       self.volume_friction, self.rest_density, self.origin, self.inv_h, self.box, self.grid)
         return out
 
     @property
@@ -195,7 +270,9 @@ def _int(name: str, value, lo: int, hi: int) -> int:
 def prepare(groom: Groom, wind=None, *, fps: float = 24.0, substeps: int = DEFAULT_SUBSTEPS,
             gust: float = DEFAULT_GUST, seed: int | None = None, bend_stiffness: float = DEFAULT_BEND_STIFFNESS,
             damping: float = DEFAULT_DAMPING, ftl_damping: float = DEFAULT_FTL_DAMPING,
-            collision_margin: float = DEFAULT_COLLISION_MARGIN, gravity: float = GRAVITY) -> Dynamics:
+            collision_margin: float = DEFAULT_COLLISION_MARGIN, gravity: float = GRAVITY,
+            volume: float = DEFAULT_VOLUME, volume_friction: float = DEFAULT_VOLUME_FRICTION,
+            volume_cell: float = DEFAULT_VOLUME_CELL, wind_model: str | None = None) -> Dynamics:
     """Validate the parameters of :func:`simulate` and build its :class:`Dynamics` (at rest, frame 0)."""
     if not isinstance(groom, Groom):
         raise ValidationError(f"must be a fhm.Groom, got {type(groom).__name__}", attribute="groom")
@@ -211,13 +288,20 @@ def prepare(groom: Groom, wind=None, *, fps: float = 24.0, substeps: int = DEFAU
     margin = _finite("collision_margin", collision_margin, minimum=0.0)
     gravity = _finite("gravity", gravity, minimum=0.0, maximum=MAX_ACCELERATION)
     damping = min(damping, 1e9)  # exp(-damping dt) is 0 long before: no overflow in damping * dt
+    volume = _finite("volume", volume, minimum=0.0, maximum=MAX_VOLUME)
+    volume_friction = _finite("volume_friction", volume_friction, minimum=0.0, maximum=1.0)
+    volume_cell = _finite("volume_cell", volume_cell, minimum=1e-4, maximum=10.0)
     if isinstance(wind, WindField):
+        if wind_model is not None:
+            raise ValidationError("names a model for a wind vector; the WindField given as wind sets every term "
+                                  "itself", attribute="wind_model")
         field = wind
     else:
-        field = WindField(DEFAULT_WIND if wind is None else wind, gust=gust,
-                          seed=groom.seed if seed is None else seed)
+        field = WindField.named(DEFAULT_WIND_MODEL if wind_model is None else wind_model, DEFAULT_WIND if wind is None else wind,
+                                gust=gust, seed=groom.seed if seed is None else seed)
     return Dynamics(groom, field, fps=fps, substeps=substeps, bend_stiffness=bend_stiffness, damping=damping,
-                    ftl_damping=ftl_damping, collision_margin=margin, gravity=gravity)
+                    ftl_damping=ftl_damping, collision_margin=margin, gravity=gravity, volume=volume,
+                    volume_friction=volume_friction, volume_cell=volume_cell)
 
 
 def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: float = 0.0, fps: float = 24.0,
@@ -225,7 +309,9 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
              progress: Callable[[int], object] | None = None, bend_stiffness: float = DEFAULT_BEND_STIFFNESS,
              damping: float = DEFAULT_DAMPING, ftl_damping: float = DEFAULT_FTL_DAMPING,
              collision_margin: float = DEFAULT_COLLISION_MARGIN, gravity: float = GRAVITY,
-             start_frame: float = 1.0) -> Animation:
+             start_frame: float = 1.0, volume: float = DEFAULT_VOLUME,
+             volume_friction: float = DEFAULT_VOLUME_FRICTION, volume_cell: float = DEFAULT_VOLUME_CELL,
+             wind_model: str | None = None) -> Animation:
     """Animate a groom's guides under wind (PAPER.md §4, Fig. 7-9).
 
     Parameters
@@ -257,6 +343,14 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
         (1 after the rest frame, ``frames`` at the end), e.g. to drive a tqdm bar.
     bend_stiffness, damping, ftl_damping, collision_margin, gravity : float
         See the module docstring.
+    volume, volume_friction, volume_cell : float
+        The volume term (model item 0): density push strength K (m^2/s^2, in [0, :data:`MAX_VOLUME`];
+        0 turns it off), velocity smoothing per frame (in [0, 1]) and grid cell size (m).
+    wind_model : {"constant", "gusty"} or None
+        Named wind model (:meth:`WindField.named <fhm.animate.wind.WindField.named>`): ``"constant"``
+        is the paper's Fig. 7 wind (constant direction and strength; ``gust`` is ignored),
+        ``"gusty"`` fhm's field; None: :data:`~fhm.animate.wind.DEFAULT_WIND_MODEL` (gusty). Not with
+        a WindField as ``wind``.
     start_frame : float
         USD time code of frame 0.
 
@@ -285,7 +379,8 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
         raise ValidationError(f"must be callable or None, got {type(progress).__name__}", attribute="progress")
     start_frame = _finite("start_frame", start_frame)
     dyn = prepare(groom, wind, fps=fps, substeps=substeps, gust=gust, seed=seed, bend_stiffness=bend_stiffness,
-                  damping=damping, ftl_damping=ftl_damping, collision_margin=collision_margin, gravity=gravity)
+                  damping=damping, ftl_damping=ftl_damping, collision_margin=collision_margin, gravity=gravity,
+                  volume=volume, volume_friction=volume_friction, volume_cell=volume_cell, wind_model=wind_model)
     points = np.empty((frames, b, p, 3), np.float32)
     deform = np.zeros((frames, b))
     points[0] = groom.guides

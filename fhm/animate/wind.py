@@ -28,6 +28,16 @@ the size varies. The acceleration of guide point ``i`` of bundle ``b`` at time `
   3 m/s), so the windward side is hit first. ``gust`` (default 0.35) is their relative amplitude;
   ``gust=0`` is a steady wind.
 
+**Named models** (:meth:`WindField.named`, ``fhm animate --wind-model``):
+
+- ``"constant"`` - the paper's Fig. 7 wind, "a force of constant direction": ``W`` at every point of
+  every guide and at every time (no gusts, no variation across the head, no ramp along the guide;
+  only the onset, which switches the wind on over ``onset`` seconds so the first frame is not an
+  impulse; ``onset=0`` makes it a step);
+- ``"gusty"`` - the field above with its defaults (gusts 0.35, variation 0.3, ramp 8 cm): fhm's
+  variant, and the default (:data:`DEFAULT_WIND_MODEL`) of :func:`fhm.animate.simulate`, of
+  ``fhm animate`` and of fhm's own figures.
+
 The spatial terms are evaluated at each point's *rest* position ``X`` (a field attached to the
 hair): the guides move a few centimetres, much less than the field's 30 cm wavelength, and the
 terms can then be precomputed once so that a substep costs a few multiply-adds per point. All
@@ -44,7 +54,20 @@ import numpy as np
 from ..errors import ValidationError
 from ..model import limits
 
-__all__ = ["WindField", "DEFAULT_WIND", "DEFAULT_GUST", "MAX_WIND", "GUST_WEIGHTS", "smoothstep", "arc_length"]
+__all__ = ["WindField", "DEFAULT_WIND", "DEFAULT_GUST", "MAX_WIND", "GUST_WEIGHTS", "smoothstep", "arc_length",
+           "CONSTANT", "GUSTY", "WIND_MODELS", "DEFAULT_WIND_MODEL"]
+
+CONSTANT = "constant"
+"""The paper's Fig. 7 wind: constant direction and strength (no gusts, no spatial variation)."""
+
+GUSTY = "gusty"
+"""fhm's wind: gusts travelling over the head, strength varying across it and ramping in along each guide."""
+
+WIND_MODELS = (CONSTANT, GUSTY)
+"""The names :meth:`WindField.named` accepts."""
+
+DEFAULT_WIND_MODEL = GUSTY
+"""The model of :func:`fhm.animate.simulate` and ``fhm animate`` when none is named."""
 
 DEFAULT_WIND = (4.0, 0.0, 0.0)
 """Default wind acceleration (m/s^2): from the left of the paper's screen towards +X. The hair
@@ -155,6 +178,22 @@ class WindField:
                 or not 0 <= int(seed) <= limits.MAX_SEED:
             raise ValidationError(f"must be an integer in [0, {limits.MAX_SEED}], got {seed!r}", attribute="seed")
         set_(self, "seed", int(seed))
+
+    @classmethod
+    def named(cls, model: str, wind=DEFAULT_WIND, *, gust: float = DEFAULT_GUST, seed: int = 0) -> WindField:
+        """The field of a named wind model (module docstring): ``"constant"`` (the paper's Fig. 7; ``gust``
+        is ignored) or ``"gusty"`` (fhm's default field, with relative gust amplitude ``gust``)."""
+        if model == CONSTANT:
+            return cls(wind, gust=0.0, seed=seed, variation=0.0, ramp=0.0)
+        if model == GUSTY:
+            return cls(wind, gust=gust, seed=seed)
+        raise ValidationError(f"must be one of {', '.join(WIND_MODELS)}, got {model!r}", attribute="wind_model")
+
+    @property
+    def model(self) -> str:
+        """``"constant"`` when the strength is the same everywhere and at every time after the onset (no gusts,
+        variation or ramp), else ``"gusty"``."""
+        return CONSTANT if self.gust == 0.0 and self.variation == 0.0 and self.ramp == 0.0 else GUSTY
 
     # -- the seeded constants -------------------------------------------------------------------
     def _constants(self):

@@ -120,6 +120,69 @@ def truncated_normal(state, stream):
     return truncated_uniform_to_normal(stream_uniform(state, stream))
 
 
+@njit(**JIT)
+def _segment_out(a0, a1, a2, f0, f1, f2, center, scaled_radii, inv_scaled_radii):
+    """End point f of segment a -> f turned about a onto the tangent cone of the ellipsoid ``scaled_radii``.
+
+    The same construction as :func:`fhm.animate._kernels._segment_out` (see there), keeping the
+    segment's length: in normalised coordinates the level along the segment is a quadratic in
+    t; when its minimum lies strictly inside the segment and below 1, the segment's direction is
+    rotated about a, in the plane of it and the radius through a, onto the cone of rays from a
+    that touch the ellipsoid (the tangent plane at a when a is on it). Returns the end point and
+    whether it moved.
+    """
+    A0 = (a0 - center[0]) * inv_scaled_radii[0]
+    A1 = (a1 - center[1]) * inv_scaled_radii[1]
+    A2 = (a2 - center[2]) * inv_scaled_radii[2]
+    D0 = (f0 - a0) * inv_scaled_radii[0]
+    D1 = (f1 - a1) * inv_scaled_radii[1]
+    D2 = (f2 - a2) * inv_scaled_radii[2]
+    ad = A0 * D0 + A1 * D1 + A2 * D2
+    dd = D0 * D0 + D1 * D1 + D2 * D2
+    if not (ad < 0.0 and -ad < dd):
+        return f0, f1, f2, False
+    aa = A0 * A0 + A1 * A1 + A2 * A2
+    if aa - ad * ad / dd >= 1.0:
+        return f0, f1, f2, False
+    rho = math.sqrt(aa)
+    n0 = A0 / rho
+    n1 = A1 / rho
+    n2 = A2 / rho
+    dn = math.sqrt(dd)
+    u0 = D0 / dn
+    u1 = D1 / dn
+    u2 = D2 / dn
+    c = -(u0 * n0 + u1 * n1 + u2 * n2)
+    e0 = u0 + c * n0
+    e1 = u1 + c * n1
+    e2 = u2 + c * n2
+    en = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    if en <= 1e-12:  # straight into the head: turn towards the axis least aligned with the radius
+        k = 0
+        if abs(n1) < abs(n0):
+            k = 1
+        if abs(n2) < min(abs(n0), abs(n1)):
+            k = 2
+        nk = n0 if k == 0 else (n1 if k == 1 else n2)
+        e0 = (1.0 if k == 0 else 0.0) - nk * n0
+        e1 = (1.0 if k == 1 else 0.0) - nk * n1
+        e2 = (1.0 if k == 2 else 0.0) - nk * n2
+        en = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    e0 /= en
+    e1 /= en
+    e2 /= en
+    sin_a = min(1.0, 1.0 / rho)
+    cos_a = math.sqrt(max(0.0, 1.0 - sin_a * sin_a))
+    w0 = (sin_a * e0 - cos_a * n0) * scaled_radii[0]
+    w1 = (sin_a * e1 - cos_a * n1) * scaled_radii[1]
+    w2 = (sin_a * e2 - cos_a * n2) * scaled_radii[2]
+    r0 = f0 - a0
+    r1 = f1 - a1
+    r2 = f2 - a2
+    k = math.sqrt((r0 * r0 + r1 * r1 + r2 * r2) / (w0 * w0 + w1 * w1 + w2 * w2))
+    return a0 + w0 * k, a1 + w1 * k, a2 + w2 * k, True
+
+
 # -- work split -------------------------------------------------------------------------------
 CHUNK_BUNDLES = 32
 """Bundles per parallel work item. The prange runs over chunks, each expanded by a plain serial
@@ -191,6 +254,10 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
     x2 = np.empty(p_count)
     gap = np.empty(p_count)
     dn = np.empty(p_count)
+    seg_gap = np.empty(p_count)
+    moved = np.empty(p_count, np.bool_)
+    sr = np.empty(3)
+    isr = np.empty(3)
     for j in range(lo, hi):
         b = bundles[j]
         o = hair_offsets[j]
@@ -223,6 +290,25 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
                 q2 = (guides[b, i, 2] - center[2]) * ic2
                 gap[i] = (math.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - sq0) * r_min
                 dn[i] = math.sqrt(d0[i] * d0[i] + d1[i] * d1[i] + d2[i] * d2[i])
+            # the same for guide segment i -> i + 1, from its deepest point (a quadratic in t)
+            for i in range(p_count - 1):
+                a0 = (guides[b, i, 0] - center[0]) * ic0
+                a1 = (guides[b, i, 1] - center[1]) * ic1
+                a2 = (guides[b, i, 2] - center[2]) * ic2
+                e0 = (guides[b, i + 1, 0] - guides[b, i, 0]) * ic0
+                e1 = (guides[b, i + 1, 1] - guides[b, i, 1]) * ic1
+                e2 = (guides[b, i + 1, 2] - guides[b, i, 2]) * ic2
+                ee = e0 * e0 + e1 * e1 + e2 * e2
+                t = 0.0
+                if ee > 0.0:
+                    t = min(1.0, max(0.0, -(a0 * e0 + a1 * e1 + a2 * e2) / ee))
+                a0 += t * e0
+                a1 += t * e1
+                a2 += t * e2
+                seg_gap[i] = (math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) - sq0) * r_min
+            for c in range(3):
+                sr[c] = radii[c] * sq0
+                isr[c] = 1.0 / sr[c]
         sigma = randomness[b]
         for k in range(branch_count[b]):
             state = branch_state(seed, b, k)
@@ -283,7 +369,9 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
                 e1 = s1 - r1
                 e2 = s2 - r2
                 reach = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                moved[0] = False
                 for i in range(1, p_count):
+                    moved[i] = False
                     if gap[i] > (reach + theta * dn[i]) * 1.000001 + 1e-12:
                         continue
                     q0 = (x0[i] - center[0]) * ic0
@@ -295,6 +383,23 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
                         x0[i] = center[0] + q0 * scale * radii[0]
                         x1[i] = center[1] + q1 * scale * radii[1]
                         x2[i] = center[2] + q2 * scale * radii[2]
+                        moved[i] = True
+                # ... and so are the segments between the points, root -> tip: a segment that dips
+                # into the scalp's level surface is turned about its root-side point until it
+                # touches it (a segment of the rigidly moved guide lies within reach + theta x
+                # max(dn) of the guide's segment, so only those near the scalp or next to a moved
+                # point need the exact test)
+                for i in range(p_count - 1):
+                    if not (moved[i] or moved[i + 1]) and \
+                            seg_gap[i] > (reach + theta * max(dn[i], dn[i + 1])) * 1.000001 + 1e-12:
+                        continue
+                    f0, f1, f2, turned = _segment_out(x0[i], x1[i], x2[i], x0[i + 1], x1[i + 1], x2[i + 1],
+                                                      center, sr, isr)
+                    if turned:
+                        x0[i + 1] = f0
+                        x1[i + 1] = f1
+                        x2[i + 1] = f2
+                        moved[i + 1] = True
             h = o + 1 + k
             for i in range(p_count):
                 out[h, i, 0] = x0[i]
@@ -431,3 +536,357 @@ def farthest_point_sampling(points, n, start, chosen, nearest):
             if d < dist[i]:
                 dist[i] = d
                 nearest[i] = j
+
+
+# -- signed distance field of a head mesh (fhm.generate.sdf) --------------------------------------
+# Bridson's construction (makelevelset3): exact distances in a band of cells around every triangle,
+# propagated to the rest of the grid by fast sweeping of each cell's closest triangle, and the sign by
+# the parity of crossings of grid lines along x. Every parallel loop runs over z-planes of the grid
+# and writes only its own plane (each plane has its own list of triangles), so no two threads write
+# the same cell: no atomics, and the result does not depend on the number of threads.
+@njit(**JIT)
+def _segment_closest(px, py, pz, ax, ay, az, bx, by, bz):
+    ex, ey, ez = bx - ax, by - ay, bz - az
+    ll = ex * ex + ey * ey + ez * ez
+    t = 0.0
+    if ll > 0.0:
+        t = min(max(((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / ll, 0.0), 1.0)
+    return ax + t * ex, ay + t * ey, az + t * ez
+
+
+@njit(**JIT)
+def point_triangle_closest(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """The point of triangle abc closest to p (Ericson, Real-Time Collision Detection 5.1.5)."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        qx, qy, qz = ax, ay, az
+    else:
+        bpx, bpy, bpz = px - bx, py - by, pz - bz
+        d3 = abx * bpx + aby * bpy + abz * bpz
+        d4 = acx * bpx + acy * bpy + acz * bpz
+        vc = d1 * d4 - d3 * d2
+        if d3 >= 0.0 and d4 <= d3:
+            qx, qy, qz = bx, by, bz
+        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+            t = d1 / (d1 - d3)
+            qx, qy, qz = ax + t * abx, ay + t * aby, az + t * abz
+        else:
+            cpx, cpy, cpz = px - cx, py - cy, pz - cz
+            d5 = abx * cpx + aby * cpy + abz * cpz
+            d6 = acx * cpx + acy * cpy + acz * cpz
+            vb = d5 * d2 - d1 * d6
+            va = d3 * d6 - d5 * d4
+            if d6 >= 0.0 and d5 <= d6:
+                qx, qy, qz = cx, cy, cz
+            elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+                t = d2 / (d2 - d6)
+                qx, qy, qz = ax + t * acx, ay + t * acy, az + t * acz
+            elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+                t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+                qx, qy, qz = bx + t * (cx - bx), by + t * (cy - by), bz + t * (cz - bz)
+            elif va + vb + vc <= 0.0:  # a degenerate (zero-area) triangle: the nearest of its edges
+                qx, qy, qz = _segment_closest(px, py, pz, ax, ay, az, bx, by, bz)
+                best = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+                for e in range(2):
+                    if e == 0:
+                        sx, sy, sz = _segment_closest(px, py, pz, bx, by, bz, cx, cy, cz)
+                    else:
+                        sx, sy, sz = _segment_closest(px, py, pz, cx, cy, cz, ax, ay, az)
+                    dd = (px - sx) ** 2 + (py - sy) ** 2 + (pz - sz) ** 2
+                    if dd < best:
+                        best = dd
+                        qx, qy, qz = sx, sy, sz
+            else:
+                den = 1.0 / (va + vb + vc)
+                v = vb * den
+                w = vc * den
+                qx = ax + abx * v + acx * w
+                qy = ay + aby * v + acy * w
+                qz = az + abz * v + acz * w
+    return qx, qy, qz
+
+
+@njit(**JIT)
+def _tri_closest(vertices, faces, t, px, py, pz):
+    a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+    return point_triangle_closest(px, py, pz, vertices[a, 0], vertices[a, 1], vertices[a, 2],
+                                  vertices[b, 0], vertices[b, 1], vertices[b, 2],
+                                  vertices[c, 0], vertices[c, 1], vertices[c, 2])
+
+
+@njit(**JIT)
+def _orientation(x1, y1, x2, y2):
+    """Sign of the 2D cross product (x1, y1) x (x2, y2) with Bridson's tie-breaking (never 0 unless equal)."""
+    area = y1 * x2 - x1 * y2
+    if area > 0.0:
+        return 1, area
+    if area < 0.0:
+        return -1, area
+    if y2 > y1:
+        return 1, area
+    if y2 < y1:
+        return -1, area
+    if x1 > x2:
+        return 1, area
+    if x1 < x2:
+        return -1, area
+    return 0, area
+
+
+@njit(**JIT)
+def _line_crossing(y0, z0, ay, az, by, bz, cy, cz):
+    """Barycentrics (a, b, c) of the point (y0, z0) in the 2D triangle, and whether it is inside.
+
+    Consistent on shared edges and vertices: a line through an edge of a closed mesh is counted by
+    exactly one of the two triangles that share it.
+    """
+    ay -= y0
+    by -= y0
+    cy -= y0
+    az -= z0
+    bz -= z0
+    cz -= z0
+    sa, wa = _orientation(by, bz, cy, cz)
+    if sa == 0:
+        return False, 0.0, 0.0, 0.0
+    sb, wb = _orientation(cy, cz, ay, az)
+    if sb != sa:
+        return False, 0.0, 0.0, 0.0
+    sc, wc = _orientation(ay, az, by, bz)
+    if sc != sa:
+        return False, 0.0, 0.0, 0.0
+    s = wa + wb + wc
+    if s == 0.0:
+        return False, 0.0, 0.0, 0.0
+    return True, wa / s, wb / s, wc / s
+
+
+@njit(**JIT)
+def sdf_plane_lists(vertices, faces, origin, spacing, nk, band):
+    """CSR lists of the triangles each z-plane k must visit: those whose z-extent, grown by ``band``
+    cells, covers the plane. Returns (start (nk + 1,), tris)."""
+    nf = faces.shape[0]
+    k0 = np.empty(nf, np.int64)
+    k1 = np.empty(nf, np.int64)
+    count = np.zeros(nk + 1, np.int64)
+    for t in range(nf):
+        lo = min(vertices[faces[t, 0], 2], vertices[faces[t, 1], 2], vertices[faces[t, 2], 2])
+        hi = max(vertices[faces[t, 0], 2], vertices[faces[t, 1], 2], vertices[faces[t, 2], 2])
+        a = max(int(math.floor((lo - origin[2]) / spacing)) - band, 0)
+        b = min(int(math.ceil((hi - origin[2]) / spacing)) + band, nk - 1)
+        k0[t] = a
+        k1[t] = b
+        for k in range(a, b + 1):
+            count[k + 1] += 1
+    for k in range(nk):
+        count[k + 1] += count[k]
+    tris = np.empty(count[nk], np.int64)
+    fill = count[:nk].copy()
+    for t in range(nf):
+        for k in range(k0[t], k1[t] + 1):
+            tris[fill[k]] = t
+            fill[k] += 1
+    return count, tris
+
+
+@njit(**PARALLEL)
+def sdf_band(vertices, faces, origin, spacing, band, start, tris, phi, closest):
+    """Exact unsigned distance ``phi``, and the closest surface point ``closest`` (NI, NJ, NK, 3), at
+    every cell within ``band`` cells of a triangle's bounding box. One z-plane per work item; a plane
+    visits its triangles in index order (ties keep the lower index), so the result is independent of
+    the thread count."""
+    ni, nj, nk = phi.shape
+    for k in prange(nk):
+        pz = origin[2] + k * spacing
+        for s in range(start[k], start[k + 1]):
+            t = tris[s]
+            a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+            xlo = min(vertices[a, 0], vertices[b, 0], vertices[c, 0])
+            xhi = max(vertices[a, 0], vertices[b, 0], vertices[c, 0])
+            ylo = min(vertices[a, 1], vertices[b, 1], vertices[c, 1])
+            yhi = max(vertices[a, 1], vertices[b, 1], vertices[c, 1])
+            i0 = max(int(math.floor((xlo - origin[0]) / spacing)) - band, 0)
+            i1 = min(int(math.ceil((xhi - origin[0]) / spacing)) + band, ni - 1)
+            j0 = max(int(math.floor((ylo - origin[1]) / spacing)) - band, 0)
+            j1 = min(int(math.ceil((yhi - origin[1]) / spacing)) + band, nj - 1)
+            for i in range(i0, i1 + 1):
+                px = origin[0] + i * spacing
+                for j in range(j0, j1 + 1):
+                    py = origin[1] + j * spacing
+                    qx, qy, qz = _tri_closest(vertices, faces, t, px, py, pz)
+                    d = math.sqrt((px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2)
+                    if d < phi[i, j, k]:
+                        phi[i, j, k] = d
+                        closest[i, j, k, 0] = qx
+                        closest[i, j, k, 1] = qy
+                        closest[i, j, k, 2] = qz
+
+
+@njit(**PARALLEL)
+def sdf_crossings(vertices, faces, origin, spacing, start, tris, crossings):
+    """``crossings[i, j, k]``: how many triangles the line (y_j, z_k) along +x crosses between x_{i-1}
+    and x_i (crossings before x_0 count at i = 0). One z-plane per work item."""
+    ni, nj, nk = crossings.shape
+    for k in prange(nk):
+        pz = origin[2] + k * spacing
+        for s in range(start[k], start[k + 1]):
+            t = tris[s]
+            a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+            ylo = min(vertices[a, 1], vertices[b, 1], vertices[c, 1])
+            yhi = max(vertices[a, 1], vertices[b, 1], vertices[c, 1])
+            j0 = max(int(math.ceil((ylo - origin[1]) / spacing)), 0)
+            j1 = min(int(math.floor((yhi - origin[1]) / spacing)), nj - 1)
+            for j in range(j0, j1 + 1):
+                py = origin[1] + j * spacing
+                inside, wa, wb, wc = _line_crossing(py, pz, vertices[a, 1], vertices[a, 2], vertices[b, 1],
+                                                    vertices[b, 2], vertices[c, 1], vertices[c, 2])
+                if inside:
+                    x = wa * vertices[a, 0] + wb * vertices[b, 0] + wc * vertices[c, 0]
+                    i = int(math.ceil((x - origin[0]) / spacing))
+                    if i < 0:
+                        i = 0
+                    if i < ni:
+                        crossings[i, j, k] += 1
+
+
+@njit(**JIT)
+def _sweep_direction(origin, spacing, shape, phi, closest, di, dj, dk):
+    """One Gauss-Seidel sweep in the order (di, dj, dk) over the flat C-ordered ``phi`` (N,) and
+    ``closest`` (N, 3)."""
+    ni, nj, nk = shape
+    ia, ib = (1, ni) if di > 0 else (ni - 2, -1)
+    ja, jb = (1, nj) if dj > 0 else (nj - 2, -1)
+    ka, kb = (1, nk) if dk > 0 else (nk - 2, -1)
+    reach = math.sqrt(3.0) * spacing
+    offsets = np.empty(7, np.int64)  # flat offsets of the 7 neighbours behind the sweep front
+    for n in range(1, 8):
+        offsets[n - 1] = (di * nj * nk if n & 1 else 0) + (dj * nk if n & 2 else 0) + (dk if n & 4 else 0)
+    for i in range(ia, ib, di):  # k innermost: the grid is C-ordered
+        px = origin[0] + i * spacing
+        for j in range(ja, jb, dj):
+            py = origin[1] + j * spacing
+            row = (i * nj + j) * nk
+            for k in range(ka, kb, dk):
+                pz = origin[2] + k * spacing
+                c = row + k
+                best = phi[c]
+                limit = best + reach
+                best2 = best * best
+                src = c
+                for n in range(7):
+                    m = c - offsets[n]
+                    if phi[m] < limit:  # else |p - q_m| >= phi_m - |p - p_m| >= best
+                        ex = px - closest[m, 0]
+                        ey = py - closest[m, 1]
+                        ez = pz - closest[m, 2]
+                        d2 = ex * ex + ey * ey + ez * ez
+                        if d2 < best2:
+                            best2 = d2
+                            src = m
+                if src != c:
+                    phi[c] = math.sqrt(best2)
+                    closest[c, 0] = closest[src, 0]
+                    closest[c, 1] = closest[src, 1]
+                    closest[c, 2] = closest[src, 2]
+
+
+@njit(**JIT)
+def sdf_sweep(origin, spacing, phi, closest, passes):
+    """Fast sweeping of closest points: each cell takes a neighbour's closest surface point when that is
+    nearer (Gauss-Seidel in the 8 diagonal orders, ``passes`` times), so cells beyond the band get the
+    distance to a surface point close to their own nearest one (an upper bound, off by a fraction of a
+    cell at most)."""
+    shape = phi.shape
+    flat_phi = phi.reshape(-1)
+    flat_closest = closest.reshape(-1, 3)
+    for _ in range(passes):
+        for n in range(8):
+            _sweep_direction(origin, spacing, shape, flat_phi, flat_closest, 1 - 2 * (n & 1), 1 - (n & 2),
+                             1 - ((n & 4) >> 1))
+
+
+@njit(**PARALLEL)
+def sdf_sign(phi, crossings, out):
+    """``out`` (float32) = phi, negative where the number of crossings before the cell along x is odd."""
+    ni, nj, nk = phi.shape
+    for k in prange(nk):
+        for j in range(nj):
+            total = 0
+            for i in range(ni):
+                total += crossings[i, j, k]
+                out[i, j, k] = -phi[i, j, k] if total % 2 == 1 else phi[i, j, k]
+
+
+@njit(**JIT)
+def sdf_lookup_xyz(grid, origin, spacing, x, y, z):
+    """Trilinear signed distance at (x, y, z) and its gradient: ``(d, gx, gy, gz)``.
+
+    ``grid[i, j, k]`` is the signed distance (m, < 0 inside) at ``origin + spacing * (i, j, k)``. The
+    gradient is the exact derivative of the trilinear interpolant (constant along each axis within a
+    cell's edges, so it jumps across cell faces; its length is close to 1 near the surface). Outside the
+    grid the point is clamped to its box: the distance grows by the distance to the box and the
+    gradient points away from it (the grid's padding keeps such points far from the head).
+    Allocation-free and serial: call it from other numba kernels.
+    """
+    ni, nj, nk = grid.shape
+    fx = (x - origin[0]) / spacing
+    fy = (y - origin[1]) / spacing
+    fz = (z - origin[2]) / spacing
+    cx = min(max(fx, 0.0), ni - 1.0)
+    cy = min(max(fy, 0.0), nj - 1.0)
+    cz = min(max(fz, 0.0), nk - 1.0)
+    i = min(int(cx), ni - 2)
+    j = min(int(cy), nj - 2)
+    k = min(int(cz), nk - 2)
+    tx, ty, tz = cx - i, cy - j, cz - k
+    c000 = grid[i, j, k]
+    c100 = grid[i + 1, j, k]
+    c010 = grid[i, j + 1, k]
+    c110 = grid[i + 1, j + 1, k]
+    c001 = grid[i, j, k + 1]
+    c101 = grid[i + 1, j, k + 1]
+    c011 = grid[i, j + 1, k + 1]
+    c111 = grid[i + 1, j + 1, k + 1]
+    c00 = c000 + tx * (c100 - c000)
+    c10 = c010 + tx * (c110 - c010)
+    c01 = c001 + tx * (c101 - c001)
+    c11 = c011 + tx * (c111 - c011)
+    c0 = c00 + ty * (c10 - c00)
+    c1 = c01 + ty * (c11 - c01)
+    d = c0 + tz * (c1 - c0)
+    # partial derivatives of the interpolant
+    dx0 = (c100 - c000) + ty * ((c110 - c010) - (c100 - c000))
+    dx1 = (c101 - c001) + ty * ((c111 - c011) - (c101 - c001))
+    gx = (dx0 + tz * (dx1 - dx0)) / spacing
+    dy0 = c10 - c00
+    dy1 = c11 - c01
+    gy = (dy0 + tz * (dy1 - dy0)) / spacing
+    gz = (c1 - c0) / spacing
+    ox, oy, oz = (fx - cx) * spacing, (fy - cy) * spacing, (fz - cz) * spacing
+    if ox != 0.0 or oy != 0.0 or oz != 0.0:
+        extra = math.sqrt(ox * ox + oy * oy + oz * oz)
+        return d + extra, ox / extra, oy / extra, oz / extra
+    return d, gx, gy, gz
+
+
+@njit(**JIT)
+def sdf_lookup(grid, origin, spacing, p):
+    """``(distance, (gx, gy, gz))`` of the trilinear signed distance field at point ``p`` (3 floats);
+    see :func:`sdf_lookup_xyz`."""
+    d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, p[0], p[1], p[2])
+    return d, (gx, gy, gz)
+
+
+@njit(**PARALLEL)
+def sdf_lookup_many(grid, origin, spacing, points, distance, gradient):
+    """:func:`sdf_lookup_xyz` at each row of ``points`` (N, 3) into ``distance`` (N,) and ``gradient`` (N, 3)."""
+    for n in prange(points.shape[0]):
+        d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, points[n, 0], points[n, 1], points[n, 2])
+        distance[n] = d
+        gradient[n, 0] = gx
+        gradient[n, 1] = gy
+        gradient[n, 2] = gz

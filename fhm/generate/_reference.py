@@ -110,6 +110,37 @@ def _branch_chunks(guides, branch_count, bundles, hair_offsets, seed, out):
             yield base, b, local, branch_state(seed, b, k)
 
 
+def segment_out(a, f, center, scaled_radii):
+    """(M, 3) end points of segments ``a -> f`` that dip into the ellipsoids ``center``, ``scaled_radii``
+    (M, 3), turned about ``a`` onto their tangent cones at the same length; the others unchanged.
+
+    NumPy twin of :func:`fhm.generate._kernels._segment_out` (see there for the construction).
+    """
+    def dot(u, v):
+        return np.einsum("mi,mi->m", u, v)[:, None]
+
+    A = (a - center) / scaled_radii
+    D = (f - a) / scaled_radii
+    ad, dd, aa = dot(A, D), dot(D, D), dot(A, A)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dips = (ad < 0.0) & (-ad < dd) & (aa - ad * ad / dd < 1.0)
+        if not dips.any():
+            return f
+        n = A / np.sqrt(aa)
+        u = D / np.sqrt(dd)
+        e = u - dot(u, n) * n
+        en = np.sqrt(dot(e, e))
+        k = np.argmin(np.abs(n), axis=1)
+        straight = np.eye(3)[k] - np.take_along_axis(n, k[:, None], axis=1) * n
+        e = np.where(en > 1e-12, e, straight)
+        e = e / np.sqrt(dot(e, e))
+        sin_a = np.minimum(1.0, 1.0 / np.sqrt(aa))
+        cos_a = np.sqrt(np.maximum(0.0, 1.0 - sin_a * sin_a))
+        w = (sin_a * e - cos_a * n) * scaled_radii
+        moved = a + w * np.sqrt(dot(f - a, f - a) / dot(w, w))
+    return np.where(dips, moved, f)
+
+
 def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, hair_offsets, seed,
                   ellipsoid, center, radii, collide, out):
     """NumPy twin of :func:`fhm.generate._kernels.expand_object` (same arguments, fills ``out``)."""
@@ -136,6 +167,10 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
             inside[:, 0] = False
             scale = np.where(inside, np.sqrt(level0[:, None] / np.where(inside, lv, 1.0)), 1.0)
             pts = np.where(inside[..., None], center + q * scale[..., None] * radii, pts)
+            # segments, root -> tip: one that dips below the level surface is turned about its first point
+            sr = radii * np.sqrt(level0)[:, None]  # (M, 3): the level surface of each branch's root
+            for i in range(pts.shape[1] - 1):
+                pts[:, i + 1] = segment_out(pts[:, i], pts[:, i + 1], center, sr)
         out[base + local] = pts
 
 

@@ -274,7 +274,11 @@ def expand(groom: Groom, space: Space = "object", camera=None, bundles=None, *, 
         offset spreads over both directions.
     collide : bool
         Object space on an ellipsoid head: push branch points that would lie inside the scalp's
-        level surface radially back onto it (the guide itself is never changed). Default True.
+        level surface (the guide root's) radially back onto it, then, root -> tip, turn every
+        segment that still cuts through it between its points about its root-side point until it
+        only touches it (the segment's deepest point is the minimum of a quadratic; its direction
+        goes onto the tangent cone, length kept), so no point of any branch segment is inside the
+        head. The guide itself is never changed. Default True.
 
     Returns
     -------

@@ -20,3 +20,12 @@ alone are a Python list, read before any frame's points (a corrupt or hostile fi
 
 MAX_SEED = 2**31 - 1
 """Largest seed: seeds are stored as a USD ``int`` (32-bit) primvar."""
+
+MAX_HEAD_VERTICES = 5_000_000
+"""Most vertices of a head mesh (:func:`fhm.model.load_head`): 100 times a dense 50k-triangle scan."""
+
+MAX_HEAD_FACES = 10_000_000
+"""Most triangles of a head mesh."""
+
+MAX_HEAD_FILE_BYTES = 2 << 30
+"""Largest head mesh file (2 GiB) read at all."""

@@ -65,18 +65,19 @@ def _head(*, guides_only=False, aa=True, space="screen", randomness_scale=1.0, c
     return make
 
 
-@lru_cache(maxsize=2)
-def _wind(randomness_gain: float):
+@lru_cache(maxsize=3)
+def _wind(randomness_gain: float, wind_model: str = "gusty"):
     from .. import animate
 
-    return animate.simulate(_paper(), frames=21, randomness_gain=randomness_gain, start_frame=0.0)
+    return animate.simulate(_paper(), frames=21, randomness_gain=randomness_gain, start_frame=0.0,
+                            wind_model=wind_model)
 
 
-def _windy(frame: int, *, gain: float = 0.0, guides_only: bool = False, aa: bool = True):
+def _windy(frame: int, *, gain: float = 0.0, guides_only: bool = False, aa: bool = True, wind_model: str = "gusty"):
     def make():
         from .. import render
 
-        groom = _wind(gain).frame_at_time(frame)
+        groom = _wind(gain, wind_model).frame_at_time(frame)
         return render.render(groom, camera=render.Camera.paper(), width=SIZE, height=SIZE, aa=aa,
                              guides_only=guides_only)
     return make
@@ -132,10 +133,18 @@ FIGURES: tuple[Figure, ...] = (
            "fhm render fig6.usdc -o fig6-object.png --space object", _head(randomness_scale=5.0, space="object")),
     *(Figure(f"fig7-{f}", f"Fig. 7 (frame {f}): guides only, deformed by wind from the left of the screen "
              "(no anti-aliasing).",
-             "Real dynamics (fhm.animate: position-based, roots pinned, inextensible, bending, head collision, "
-             "gusts), 24 fps, frame 0 is the rest pose.",
+             "Real dynamics (fhm.animate: position-based, roots pinned, inextensible, bending, head collision "
+             "along whole segments, a volume term keeping bundles apart), fhm's gusty wind (--wind-model gusty, "
+             "the default; the paper's constant wind is the next figure), 24 fps, frame 0 is the rest pose.",
              f"fhm animate paper.usdc -o wind.usdc && fhm render wind.usdc -o fig7-{f}.png --frame {f} "
              "--guides-only --no-aa", _windy(f, guides_only=True, aa=False)) for f in (10, 20)),
+    *(Figure(f"fig7-constant-{f}", f"Fig. 7 (frame {f}) as the paper has it: a wind of constant direction and "
+             "strength (no anti-aliasing).",
+             "The same dynamics under the paper's wind (--wind-model constant: no gusts, the same strength over "
+             "the whole head); fhm's figures 7-9 above use its gusty wind.",
+             f"fhm animate paper.usdc -o wind-constant.usdc --wind-model constant && fhm render wind-constant.usdc "
+             f"-o fig7-constant-{f}.png --frame {f} --guides-only --no-aa",
+             _windy(f, guides_only=True, aa=False, wind_model="constant")) for f in (10, 20)),
     *(Figure(f"fig8-{f}", f"Fig. 8 (frame {f}): branch hairs generated from the guides of Fig. 7, attributes as "
              "in Fig. 5 (anti-aliased).", "Constant randomness (gain K = 0).",
              f"fhm render wind.usdc -o fig8-{f}.png --frame {f}", _windy(f)) for f in (10, 20)),
