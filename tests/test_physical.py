@@ -1,6 +1,8 @@
 """The physical shading mode (issue 18): fibre scattering under a light and an environment,
 hair shadowing hair and the head, the head's anti-aliased silhouette, and hair that is not one colour."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -119,26 +121,34 @@ def test_the_physical_mode_is_near_the_path_traced_reference(small):
 
 
 def test_the_report_section_measures_against_the_stored_reference(tmp_path):
-    """reproduce's physical section, with a stand-in reference (the physical mode itself): its numbers
-    come from its JSON, its prose from those numbers, and without a reference it says how to make one."""
+    """reproduce's physical section, with stand-in references (the physical mode itself, for the paper
+    head and the real imported groom): its numbers come from its JSON, its prose from those numbers,
+    and without the references it says how to make them."""
     import json
 
+    from fhm.render.options import RenderOptions
     from fhm.study import reproduce as R
 
-    assert R._physical(tmp_path, True).endswith(f"--size {R.PHYSICAL_SIZE}`.")  # skipped, with the command
-    g = fhm.generate.paper(seed=0)
-    ref = fhm.render.render(g, camera=fhm.camera.Camera.paper(R.PHYSICAL_SIZE, R.PHYSICAL_SIZE),
-                            shading=PhysicalShading(), space="object")
+    skipped = R._physical(tmp_path, True)
+    assert skipped.count("--renderer mitsuba --spp 1024") == 2 and "--units mm" in skipped  # both, with commands
+    n = R.PHYSICAL_SIZE
+    physical = RenderOptions(size=n, shading="physical", space="object")
     (tmp_path / "physical").mkdir()
-    fhm.render.write_image(ref, tmp_path / R.PHYSICAL_REFERENCE)
+    fhm.render.write_image(physical.render(fhm.generate.paper(seed=0), fhm.camera.Camera.paper(n, n)),
+                           tmp_path / R.PHYSICAL_REFERENCE)
+    real = fhm.io.load(Path(__file__).parents[1] / R.PHYSICAL_REAL, units="mm")
+    fhm.render.write_image(physical.render(real), tmp_path / R.PHYSICAL_REAL_REFERENCE)
     text = R._physical(tmp_path, True)
     doc = json.loads((tmp_path / "physical.json").read_text())
-    rows = {r["name"]: r for r in doc["rows"]}
-    assert rows["physical"]["flip"] < 0.05 < rows["paper"]["flip"]  # the reference is the physical mode (EXR half)
-    assert f"| physical | {rows['physical']['flip']:.3f} |" in text and "within the target" in text
-    assert read_image(tmp_path / "figures" / "physical.png").shape == (R.PHYSICAL_SIZE, 3 * R.PHYSICAL_SIZE, 4)
-    ratio = rows["physical"]["median_s"] / rows["paper"]["median_s"]
-    assert f"It takes {ratio:.1f}x the paper shading's time" in text
+    assert {r["subject"] for r in doc["rows"]} == {"paper head", "TressFX TestHair1 (imported)"}
+    for subject in ("paper head", "TressFX TestHair1 (imported)"):
+        rows = {r["name"]: r for r in doc["rows"] if r["subject"] == subject}
+        assert rows["physical"]["flip"] < 0.05 < rows["paper"]["flip"]  # the reference is the physical mode (EXR half)
+        assert f"| {subject} | physical | {rows['physical']['flip']:.3f} |" in text
+        ratio = rows["physical"]["median_s"] / rows["paper"]["median_s"]
+        assert f"It takes {ratio:.1f}x the paper shading's time" in text
+    assert text.count("within the target") == 2
+    assert read_image(tmp_path / "figures" / "physical.png").shape == (2 * n, 3 * n, 4)
     assert doc["fig5_top_colour_share"]["physical"] < 0.05 < doc["fig5_top_colour_share"]["paper"]
 
 
@@ -179,3 +189,14 @@ def test_bad_lights_name_the_light(small, tmp_path, capsys):
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and __import__("re").search(why, err), err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_branches_take_their_guides_fibre_response_and_keep_their_own_shadows(small):
+    by_guide, own = _render(small, size=64), _render(small, size=64, response_by_guide=False)
+    assert not np.array_equal(by_guide, own)
+    rel = np.abs(by_guide[..., :3] - own[..., :3]).mean() / own[..., :3].mean()
+    assert rel < 0.02, rel  # randomness 0.02 rad against lobes ~0.3 rad wide: the response barely changes
+    loose = fhm.Strands(fhm.generate.expand(small, "object").points[:3000])  # no bundles: each hair its own
+    a = fhm.render.render(loose, width=48, height=48, shading=PhysicalShading())
+    b = fhm.render.render(loose, width=48, height=48, shading=PhysicalShading(response_by_guide=False))
+    np.testing.assert_array_equal(a, b)

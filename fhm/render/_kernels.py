@@ -1132,9 +1132,59 @@ def head_visibility_kernel(points, light, center, radii, band, out):
         out[q] = _head_vis(points[q, 0], points[q, 1], points[q, 2], light, center, radii, band)
 
 
+@numba.njit(**INLINE)
+def _segment_frame(points, a, eye):
+    """Midpoint, unit tangent and unit direction to ``eye`` of segment ``points[a] -> points[a + 1]``
+    (a zero-length segment gets the tangent (0, 1, 0))."""
+    tx = points[a + 1, 0] - points[a, 0]
+    ty = points[a + 1, 1] - points[a, 1]
+    tz = points[a + 1, 2] - points[a, 2]
+    ln = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if ln > 0.0:
+        tx, ty, tz = tx / ln, ty / ln, tz / ln
+    else:
+        tx, ty, tz = 0.0, 1.0, 0.0
+    mx = 0.5 * (points[a, 0] + points[a + 1, 0])
+    my = 0.5 * (points[a, 1] + points[a + 1, 1])
+    mz = 0.5 * (points[a, 2] + points[a + 1, 2])
+    vx, vy, vz = eye[0] - mx, eye[1] - my, eye[2] - mz
+    vl = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if vl > 0.0:
+        vx, vy, vz = vx / vl, vy / vl, vz / vl
+    return mx, my, mz, tx, ty, tz, vx, vy, vz
+
+
 @numba.njit(**FAST)
-def physical_shade(points, seg_a, eye, lights, irradiance, frames, origins, inv_texels, fronts, cumulatives,
-                   layer_depths, biases, head, center, radii, bands, tables, group, index, volume, environment,
+def fiber_responses(points, seg_a, eye, lights, tables, group, index, out):
+    """``out[s, l]`` (S, L, 3): the fibre's response to the unit light ``lights[l]`` of segment
+    ``seg_a[s]`` seen from ``eye``, from ``tables[group[index[s]]]`` ((K, Ti, To, P, 3) over theta_i,
+    theta_o in [-pi/2, pi/2] and |phi| in [0, pi], trilinear)."""
+    ni, no, nphi = tables.shape[1], tables.shape[2], tables.shape[3]
+    for s in numba.prange(seg_a.shape[0]):
+        _, _, _, tx, ty, tz, vx, vy, vz = _segment_frame(points, seg_a[s], eye)
+        table = tables[group[index[s]]]
+        for li in range(lights.shape[0]):
+            ti, to, ph = _fiber_angles(tx, ty, tz, vx, vy, vz, lights[li, 0], lights[li, 1], lights[li, 2])
+            ui = (ti / math.pi + 0.5) * (ni - 1)
+            uo = (to / math.pi + 0.5) * (no - 1)
+            up = ph / math.pi * (nphi - 1)
+            i0, o0, p0 = min(int(ui), ni - 2), min(int(uo), no - 2), min(int(up), nphi - 2)
+            fi, fo, fp = ui - i0, uo - o0, up - p0
+            for c in range(3):
+                acc = 0.0
+                for di in range(2):
+                    wi = fi if di else 1.0 - fi
+                    for do in range(2):
+                        wo = fo if do else 1.0 - fo
+                        for dp in range(2):
+                            wp = fp if dp else 1.0 - fp
+                            acc += wi * wo * wp * table[i0 + di, o0 + do, p0 + dp, c]
+                out[s, li, c] = acc
+
+
+@numba.njit(**FAST)
+def physical_shade(points, seg_a, response, response_row, lights, irradiance, frames, origins, inv_texels, fronts,
+                   cumulatives, layer_depths, biases, head, center, radii, bands, index, volume, environment,
                    multiple, diffusion, out):
     """The physical model's radiance of each segment ``points[a] -> points[a + 1]``, ``a = seg_a[s]``
     (see :class:`fhm.render.shading.PhysicalShading`), at the segment's midpoint, summed over the
@@ -1145,30 +1195,17 @@ def physical_shade(points, seg_a, eye, lights, irradiance, frames, origins, inv_
     with ``tau_l`` the optical depth of light l's deep opacity map (stacked: ``frames`` (L, 3, 3) ...
     ``biases`` (L,); an empty stack, ``fronts.shape[0] == 0``, is no shadow), ``v_l`` the light the
     ellipsoid head lets through (when ``head``; ``bands`` (L,) its soft edge), ``response_l`` the
-    fibre's response from ``tables[group[index[s]]]`` (trilinear over theta_i, theta_o, |phi|) and
-    ``volume[index[s]]`` the segment's hair volume colour."""
-    ni, no, nphi = tables.shape[1], tables.shape[2], tables.shape[3]
+    fibre's response ``response[response_row[s], l]`` (:func:`fiber_responses`: the segment's own,
+    or its bundle guide's) and ``volume[index[s]]`` the segment's hair volume colour."""
     shadowed = fronts.shape[0] > 0
     inv_pi = 1.0 / math.pi
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
-        tx = points[a + 1, 0] - points[a, 0]
-        ty = points[a + 1, 1] - points[a, 1]
-        tz = points[a + 1, 2] - points[a, 2]
-        ln = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if ln > 0.0:
-            tx, ty, tz = tx / ln, ty / ln, tz / ln
-        else:
-            tx, ty, tz = 0.0, 1.0, 0.0
         mx = 0.5 * (points[a, 0] + points[a + 1, 0])
         my = 0.5 * (points[a, 1] + points[a + 1, 1])
         mz = 0.5 * (points[a, 2] + points[a + 1, 2])
-        vx, vy, vz = eye[0] - mx, eye[1] - my, eye[2] - mz
-        vl = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if vl > 0.0:
-            vx, vy, vz = vx / vl, vy / vl, vz / vl
         row = index[s]
-        table = tables[group[row]]
+        rr = response_row[s]
         r0 = r1 = r2 = 0.0
         d0 = 0.0  # the diffused light, grey before the volume colour
         for li in range(lights.shape[0]):
@@ -1181,31 +1218,11 @@ def physical_shade(points, seg_a, eye, lights, irradiance, frames, origins, inv_
             if shadowed:
                 tau = _dom_bilinear(mx, my, mz, frames[li], origins[li], inv_texels[li], fronts[li],
                                     cumulatives[li], layer_depths[li], biases[li])
-            ti, to, ph = _fiber_angles(tx, ty, tz, vx, vy, vz, lights[li, 0], lights[li, 1], lights[li, 2])
-            ui = (ti / math.pi + 0.5) * (ni - 1)
-            uo = (to / math.pi + 0.5) * (no - 1)
-            up = ph / math.pi * (nphi - 1)
-            i0, o0, p0 = min(int(ui), ni - 2), min(int(uo), no - 2), min(int(up), nphi - 2)
-            fi, fo, fp = ui - i0, uo - o0, up - p0
             direct = v * math.exp(-tau)
-            for c in range(3):
-                acc = 0.0
-                for di in range(2):
-                    wi = fi if di else 1.0 - fi
-                    for do in range(2):
-                        wo = fo if do else 1.0 - fo
-                        for dp in range(2):
-                            wp = fp if dp else 1.0 - fp
-                            acc += wi * wo * wp * table[i0 + di, o0 + do, p0 + dp, c]
-                if c == 0:
-                    r0 += direct * acc
-                elif c == 1:
-                    r1 += direct * acc
-                else:
-                    r2 += direct * acc
+            r0 += direct * response[rr, li, 0]
+            r1 += direct * response[rr, li, 1]
+            r2 += direct * response[rr, li, 2]
             d0 += multiple * inv_pi * v * math.exp(-diffusion * tau)
         out[s, 0] = r0 + volume[row, 0] * (environment[0] * multiple + d0)
         out[s, 1] = r1 + volume[row, 1] * (environment[1] * multiple + d0)
         out[s, 2] = r2 + volume[row, 2] * (environment[2] * multiple + d0)
-
-

@@ -267,7 +267,7 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
         hair = np.repeat(np.arange(strands.n_strands), strands.counts)
         color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
     values = _channels(shading, Segments(strands.flat_points, shaded, strands.offsets, strands.bundle_id, camera,
-                                         bundle_color, head=occluder, context=context))
+                                         bundle_color, head=occluder, context=context, is_guide=strands.is_guide))
     base, value_rgb = _basis(shading)
     return _raster(proj, bins, color_index, values, camera.width, camera.height, background, head_depth, aa, base,
                    value_rgb, head_cover)

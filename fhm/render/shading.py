@@ -61,14 +61,16 @@ class Segments:
         The ellipsoid head drawn with the hair (an occluder of the light), if any.
     context : object or None
         What the model's :meth:`ShadingModel.context` made for this frame (the physical model's
-        deep opacity map), or None.
+        deep opacity maps), or None.
+    is_guide : (N,) bool or None
+        Which hairs are their bundle's guide (None: not known; a model then shades every hair alone).
     """
 
     def __init__(self, points, seg_a, offsets, bundle_id, camera: Camera, bundle_color=None, *, head=None,
-                 context=None) -> None:
+                 context=None, is_guide=None) -> None:
         self.points, self.seg_a, self.offsets = points, seg_a, offsets
         self.bundle_id, self.camera, self.bundle_color = bundle_id, camera, bundle_color
-        self.head, self.context = head, context
+        self.head, self.context, self.is_guide = head, context, is_guide
 
     def __len__(self) -> int:
         return len(self.seg_a)
@@ -244,6 +246,10 @@ class PhysicalShading(ShadingModel):
     shadow_size, shadow_layers : the deep opacity map's resolution and layer count.
     multiple_scattering : weight of the multiple-scattering term (0: single scattering only).
     fiber_samples : quadrature points across each fibre (the offset h in [-1, 1]).
+    response_by_guide : a branch hair takes its bundle guide's fibre response, segment by segment
+        (the paper's §4 economy, for the scattering lobes only: its shadows, head shadow and volume
+        colour stay its own). Branches leave the guide by the bundle's randomness, 0.02 rad on the
+        paper head, against lobes about 0.3 rad wide; False looks every segment's own up.
     """
 
     eumelanin: float = 1.3
@@ -263,6 +269,7 @@ class PhysicalShading(ShadingModel):
     shadow_layers: int = 16
     multiple_scattering: float = 1.0
     fiber_samples: int = 8
+    response_by_guide: bool = True
     shade_branches_by_guide: bool = False
 
     channels: ClassVar[int] = 3
@@ -358,6 +365,21 @@ class PhysicalShading(ShadingModel):
         group, centres = _groups(sigma)
         tables = _fiber_tables(tuple(map(tuple, centres)), *params)
         dirs, power = self.directional_lights()
+        eye = np.asarray(segments.camera.eye, np.float64)
+        points = segments.points
+        if self.response_by_guide and segments.is_guide is not None and n:
+            counts = np.diff(np.asarray(segments.offsets, np.int64))
+            looked, row_of_point = K.guide_colors(counts, np.asarray(segments.offsets, np.int64),
+                                                  np.asarray(segments.bundle_id, np.int32),
+                                                  np.asarray(segments.is_guide, np.bool_))
+            response_row = np.ascontiguousarray(row_of_point[seg_a])
+            looked_index = np.zeros(len(looked), np.int32)  # the looked-up segments' absorption rows
+            looked_index[response_row] = index
+        else:
+            looked, response_row, looked_index = seg_a, np.arange(n, dtype=np.int32), index
+        response = np.empty((len(looked), len(dirs), 3), np.float32)
+        K.fiber_responses(points, np.ascontiguousarray(looked, np.int64), eye, dirs, tables,
+                          group.astype(np.int32), looked_index, response)
         maps = segments.context or ()
         head = segments.head is not None and segments.head.is_ellipsoid
         center = segments.head.ellipsoid_center.astype(np.float64) if head else np.zeros(3)
@@ -369,9 +391,8 @@ class PhysicalShading(ShadingModel):
         # single scattering of each light, shadowed; the environment scattered by the volume as a whole
         # (its colour, Chiang et al.'s fit, which includes what each fibre scatters once); and each
         # light diffused through the volume, its colour fading with the depth into it
-        K.physical_shade(segments.points, seg_a, np.asarray(segments.camera.eye, np.float64), dirs, power,
-                         *stack(maps), head, center, radii, bands, tables, group.astype(np.int32), index,
-                         volume_color(sigma, self.beta_n), np.asarray(self.environment, np.float64),
+        K.physical_shade(points, seg_a, response, response_row, dirs, power, *stack(maps), head, center, radii,
+                         bands, index, volume_color(sigma, self.beta_n), np.asarray(self.environment, np.float64),
                          float(self.multiple_scattering), float(self.DIFFUSION), out)
         return out
 
