@@ -88,7 +88,8 @@ def _entry(name: str, description: str, *options: str) -> tuple[str, Benchmark]:
 REGISTRY: dict[str, Benchmark] = dict((
     _entry("storage", "values and file bytes: the fractional groom against per-strand hair (Fig. 1(f))"),
     _entry("generate", "branch expansion against the memory floor and the NumPy reference", "quick"),
-    _entry("render", "the numba renderer against VTK drawing the same polylines", "quick"),
+    _entry("render", "the numba renderer against VTK drawing the same polylines; the physical mode against Mitsuba at equal FLIP",
+           "quick"),
     _entry("animate", "one simulation frame against the NumPy step; 100 frames to USD", "quick"),
     _entry("io", "USD write and read of the groom against the per-strand baseline file", "quick"),
     _entry("scale", "10^3 to 10^6 hairs: generation, render time and bytes, log-log slopes",

@@ -33,12 +33,17 @@ def machine() -> dict:
             info[mod] = getattr(m, "__version__", None) or getattr(m, "VERSION_STRING", None) or "present"
         except Exception:  # a missing optional package is not an error here
             continue
-    try:
-        from pxr import Usd
+    try:  # the package's own version (26.11); Usd.GetVersion() is (0, 26, 11), which reads as "0.26.11"
+        from importlib.metadata import version
 
-        info["pxr"] = ".".join(str(v) for v in Usd.GetVersion())
+        info["pxr"] = version("usd-core")
     except Exception:
-        pass
+        try:
+            from pxr import Usd
+
+            info["pxr"] = ".".join(str(v) for v in Usd.GetVersion()[1:])
+        except Exception:
+            pass
     return info
 
 
