@@ -15,6 +15,12 @@ This module does not import numba; the ``_kernels.py`` modules do, and pass thes
 
 from __future__ import annotations
 
+import warnings
+
+# pymeshlab (the head-mesh loader) brings an older TBB than numba's TBB threading layer accepts;
+# numba then says so once, at its first parallel kernel, and uses another layer: not the user's concern
+warnings.filterwarnings("ignore", message="The TBB threading layer requires TBB version")
+
 JIT: dict = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 """Serial kernels (and small helpers called from other kernels)."""
 
