@@ -323,11 +323,15 @@ def _render_frames(args, options) -> int:
         if bad:
             raise FhmError(f"frame {bad[0]:g} is not in the animation (time codes {obj.time_codes[0]:g}-"
                            f"{obj.time_codes[-1]:g})", file=args.input)
+    kept = 0 if args.overwrite else sum(farm.frame_problem(farm.frame_path(args.output, f)) is None for f in frames)
     with _dask_run(args), tqdm(total=len(frames), desc="frames", unit="frame", disable=args.quiet or None) as bar:
         outs = farm.render_frames(args.input, frames, args.output, workers=args.workers, scheduler=args.scheduler,
                                   overwrite=args.overwrite, progress=lambda done, total: bar.update(done - bar.n),
                                   options=options)
-    _say(args, f"wrote {len(outs)} frames: {outs[0]} .. {outs[-1]}")
+    done = f"wrote {_n(len(outs) - kept, 'frame')}"
+    if kept:
+        done += f", kept {_n(kept, 'frame')} already there (--overwrite renders them again)"
+    _say(args, f"{done}: {outs[0]} .. {outs[-1]}")
     return 0
 
 

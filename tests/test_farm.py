@@ -159,3 +159,12 @@ def test_every_render_option_reaches_frames_and_tiles(tmp_path):
     assert main(["-q", "render", str(bundle), "--size", "64", "-o", str(plain)]) == 0
     moved = np.abs(read_image(plain) - read_image(tmp_path / "fig1c.png")).max(axis=-1) > 1.5 / 255
     assert moved.sum() > 10, moved.sum()
+
+
+def test_a_rerun_says_it_kept_the_frames_already_there(anim_file, tmp_path, capsys):
+    for f in (0, 1):  # frames made one by one, as a finished earlier run leaves them
+        assert main(["render", str(anim_file), "--frame", str(f), "--size", "24", "-o", str(tmp_path / f"h.{f:04d}.png")]) == 0
+    capsys.readouterr()
+    assert main(["render", str(anim_file), "--frames", "0-1", "--size", "24", "-o", str(tmp_path / "h.####.png")]) == 0
+    said = capsys.readouterr().out
+    assert "wrote 0 frames, kept 2 frames already there (--overwrite renders them again)" in said, said

@@ -345,6 +345,8 @@ def test_cli_screenshot_of_native_groom_and_baseline(tmp_path, groom, baseline_f
     out2 = tmp_path / "s.png"
     assert run_cli(baseline_file, "--screenshot", out2, "--size", "320x240", "--no-branches", "--groom", src) == 0
     assert foreground(read_png(out2)).mean() > 0.01
+    said = capsys.readouterr().out  # the hairs drawn, of the hairs in the file
+    assert f"{groom.n_bundles:,} of {groom.total_hairs:,} hairs" in said, said
     with pytest.raises(FhmError, match="thickness"):  # explicit hair has no thickness without --groom
         run_cli(baseline_file, "--screenshot", out2, "--color-by", "thickness")
 

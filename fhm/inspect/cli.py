@@ -172,7 +172,9 @@ def run(args) -> int:
         finally:
             ins.close()
         if not getattr(args, "quiet", False):
-            print(f"wrote {args.screenshot}: {ins.arrays.n_hairs:,} hairs, {size[0]}x{size[1]}, "  # noqa: T201 (CLI output)
+            shown = ins.shown_hairs
+            hairs = f"{shown:,} hairs" if shown == ins.arrays.n_hairs else f"{shown:,} of {ins.arrays.n_hairs:,} hairs"
+            print(f"wrote {args.screenshot}: {hairs}, {size[0]}x{size[1]}, "  # noqa: T201 (CLI output)
                   f"{time.perf_counter() - start:.2f} s")
         return 0
     ins = Inspector(obj, off_screen=False, **options)

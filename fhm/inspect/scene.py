@@ -188,6 +188,11 @@ class Inspector:
         if isinstance(current, Groom) and (self.visible["envelopes"] or "envelopes" in self.actors):
             self.envelopes = self._mesh(None, TINT["envelopes"], envelopes_polydata(current, bundles=self.bundles))
 
+    @property
+    def shown_hairs(self) -> int:
+        """Hairs drawn now: those of the visible layers (guides, branches)."""
+        return sum(int(mesh.n_cells) for name, mesh in self.hair.items() if self.visible.get(name))
+
     @staticmethod
     def _mesh(arrays: HairArrays, tint: tuple[float, float] = (0.0, 1.0), kind=None):
         mesh = _lines(arrays) if kind is None else kind
