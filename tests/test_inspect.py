@@ -455,3 +455,12 @@ def test_frame_slider_on_a_real_animation_file(tmp_path):
         assert not np.allclose(before, np.array(ins.hair["guides"].points))
     finally:
         ins.close()
+
+
+def test_cli_says_when_the_attribute_coloured_by_is_one_value(tmp_path, capsys):
+    groom = fhm.generate.paper(bundles=40, hairs=400)  # the paper's randomness: 0.02 in every bundle
+    src = fhm.io.save(groom, tmp_path / "p.usdc")
+    assert run_cli(src, "--screenshot", tmp_path / "r.png", "--size", "160,120", "--color-by", "randomness") == 0
+    assert "note: --color-by randomness: every bundle drawn has 0.02, so the hair is one colour" in capsys.readouterr().err
+    assert run_cli(src, "--screenshot", tmp_path / "t.png", "--size", "160,120", "--color-by", "branchCount") == 0
+    assert "note:" not in capsys.readouterr().err  # branch counts differ from bundle to bundle

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 import time
 
 from ..errors import FhmError
@@ -167,6 +168,10 @@ def run(args) -> int:
     if args.screenshot is not None:
         start = time.perf_counter()
         ins = Inspector(obj, off_screen=True, **options)
+        one = ins.constant(args.color_by)
+        if one is not None and not getattr(args, "quiet", False):
+            note = f"note: --color-by {args.color_by}: every bundle drawn has {one:.3g}, so the hair is one colour"
+            print(note, file=sys.stderr)  # noqa: T201 (CLI output)
         try:
             ins.screenshot(args.screenshot)
         finally:

@@ -209,6 +209,16 @@ class Inspector:
             raise FhmError(f"cannot colour by {mode}: explicit hair (strands) does not store the bundles' {mode}; "
                            "use --color-by bundle or branchCount, or give the groom it came from (--groom)")
 
+    def constant(self, mode: str) -> float | None:
+        """The one value of attribute ``mode`` when every drawn bundle has the same (so its colour map
+        shows one colour), else None."""
+        mode = color_mode(mode)
+        if mode == "bundle":
+            return None
+        v = self.arrays.cells[mode].astype(np.float64)
+        v = v[np.isfinite(v) & (v >= 0)] if mode == "branch_count" else v[np.isfinite(v)]
+        return float(v[0]) if len(v) and v.min() == v.max() else None
+
     def _clim(self, mode: str) -> tuple[float, float]:
         v = self.arrays.cells[mode].astype(np.float64)
         v = v[np.isfinite(v) & (v >= 0)] if mode == "branch_count" else v[np.isfinite(v)]
@@ -224,8 +234,10 @@ class Inspector:
     def _style(self, mode: str) -> dict:
         if mode == "bundle":
             return dict(scalars="bundle_color", rgb=True, preference="cell")
+        one = self.constant(mode)
+        title = COLOR_BY[mode] if one is None else f"{COLOR_BY[mode]}: {one:.3g} in every bundle"
         return dict(scalars=mode, cmap="viridis", clim=self._clim(mode), nan_color=NAN_COLOR, preference="cell",
-                    scalar_bar_args=dict(title=COLOR_BY[mode], color="white", vertical=False, position_x=0.25,
+                    scalar_bar_args=dict(title=title, color="white", vertical=False, position_x=0.25,
                                          position_y=0.02, width=0.5, height=0.14, fmt="%.3g", n_labels=3,
                                          title_font_size=max(10, self.size[1] // 40),
                                          label_font_size=max(9, self.size[1] // 48)))
