@@ -405,8 +405,8 @@ def test_screen_kernel_matches_numpy_reference():
     for trial in range(4):
         g = random_groom(np.random.default_rng(200 + trial))
         axis = None if trial % 2 == 0 else (0.3, 1.0, 0.1)
-        got = G.expand(g, space="screen", camera=cam, translate_axis=axis).points
-        ref = G.expand_numpy(g, space="screen", camera=cam, translate_axis=axis).points
+        got = G.expand(g, space="screen", camera=cam, translate_axis=axis, collide=False).points
+        ref = G.expand_numpy(g, space="screen", camera=cam, translate_axis=axis, collide=False).points
         scale = np.abs(g.guides).max()
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6 * scale)
         off = G.hair_offsets(g)
@@ -414,6 +414,127 @@ def test_screen_kernel_matches_numpy_reference():
             for k in range(min(int(g.branch_count[b]), 3)):
                 want = naive.screen_branch(g, cam, b, k, translate_axis=axis)
                 np.testing.assert_allclose(got[off[b] + 1 + k], want, rtol=0, atol=1e-6 * scale)
+
+
+# -- screen-space collision --------------------------------------------------------------------------
+def segment_min_levels(points, center, radii):
+    """(N, P - 1) exact minimum of the ellipsoid level along every segment (vectorised
+    naive.segment_min_level); ``radii`` (3,) or (N, 1, 3)."""
+    p = points.astype(np.float64)
+    a = (p[:, :-1] - center) / radii
+    d = (p[:, 1:] - p[:, :-1]) / radii
+    dd = (d * d).sum(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dd > 0.0, np.clip(-(a * d).sum(-1) / dd, 0.0, 1.0), 0.0)
+    m = a + t[..., None] * d
+    return (m * m).sum(-1)
+
+
+def check_screen_collision(groom, cam):
+    """Collided vs free screen-space expansion of ``groom``: no branch segment inside the guide root's
+    level surface, moved points keep their pixels, unmoved ones are bit-identical; returns the numbers
+    of segments inside the head (level < 1) before and after."""
+    free = G.expand_points(groom, space="screen", camera=cam, collide=False)
+    kept = G.expand_points(groom, space="screen", camera=cam)
+    head = groom.head
+    c, r = head.ellipsoid_center.astype(np.float64), head.ellipsoid_radii.astype(np.float64)
+    guide = np.zeros(len(free), bool)
+    guide[G.hair_offsets(groom)[:-1]] = True
+    assert kept[guide].tobytes() == free[guide].tobytes()  # guides never change
+    before = int((segment_min_levels(free, c, r) < 1.0).sum())
+    after = int((segment_min_levels(kept, c, r) < 1.0).sum())
+    # the collision surface: each bundle's guide-root level (a 0.2 mm lift on the paper head)
+    lv0 = np.repeat(head.ellipsoid_level(groom.guides[:, 0]), groom.branch_count + 1)
+    sr = r * np.sqrt(lv0)[:, None, None]
+    low = segment_min_levels(kept[~guide], c, sr[~guide])
+    assert low.min() >= 1.0 - 2e-6  # float32 rounding of points on the surface
+    # only depths change: moved points keep their pixels; the others are untouched, bit for bit
+    changed = (kept != free).any(axis=2)
+    px_free, z_free = cam.project(free[changed].astype(np.float64))
+    px_kept, z_kept = cam.project(kept[changed].astype(np.float64))
+    assert np.abs(px_kept - px_free).max() < 1e-4
+    # a point moves only if it was inside, or the segment to it dipped, or its root-side neighbour moved
+    # (1e-6: the kernel tests float64 points, these are rounded to float32)
+    inside = (((free.astype(np.float64) - c) / sr) ** 2).sum(-1) < 1.0 + 1e-6
+    dipped = np.zeros_like(changed)
+    dipped[:, 1:] = segment_min_levels(free, c, sr) < 1.0 + 1e-6
+    prev = np.zeros_like(changed)
+    prev[:, 1:] = changed[:, :-1]
+    assert not (changed & ~(inside | dipped | prev)).any()
+    assert changed.any() and (~changed & ~guide[:, None]).sum() > 0.8 * changed.size  # most points stay put
+    return before, after
+
+
+@pytest.mark.slow
+def test_screen_collision_paper_groom_at_rest_and_in_the_wind():
+    """Issue 19 item 1: no segment of any screen-space hair inside the head, at rest and under both wind
+    models (Figs. 7-9), with the paper's camera."""
+    from fhm.animate import simulate
+
+    g = G.paper(seed=0)
+    cam = Camera.paper()
+    before, after = check_screen_collision(g, cam)
+    assert before > 10_000 and after == 0
+    for model in ("gusty", "constant"):
+        anim = simulate(g, frames=21, start_frame=0.0, wind_model=model)
+        for f in (10, 20):
+            before, after = check_screen_collision(anim.frame(f), cam)
+            assert before > 50_000 and after == 0, (model, f, before, after)
+
+
+def test_screen_collision_kernel_matches_numpy_reference():
+    cam = Camera.paper()
+    moved = 0
+    for trial in range(4):
+        g = random_groom(np.random.default_rng(300 + trial), bundles=12)
+        axis = None if trial % 2 == 0 else (0.3, 1.0, 0.1)
+        got = G.expand(g, space="screen", camera=cam, translate_axis=axis).points
+        ref = G.expand_numpy(g, space="screen", camera=cam, translate_axis=axis).points
+        free = G.expand(g, space="screen", camera=cam, translate_axis=axis, collide=False).points
+        scale = np.abs(g.guides).max()
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-6 * scale)
+        moved += int((got != free).any(axis=2).sum())
+        lv0 = np.repeat(g.head.ellipsoid_level(g.guides[:, 0]), g.branch_count + 1)
+        sr = np.asarray(G.PAPER_HEAD_RADII) * np.sqrt(lv0)[:, None, None]
+        branch = ~np.isin(np.arange(len(got)), G.hair_offsets(g)[:-1])
+        assert segment_min_levels(got[branch], np.zeros(3), sr[branch]).min() >= 1.0 - 2e-6
+    assert moved > 100  # the random grooms do collide
+
+
+def test_ray_depth_clearing_segment_is_the_nearest_clearing_depth():
+    """The kernel's and the NumPy twin's depth for a segment's end point on its ray: they agree, the
+    segment clears there, and no depth on a fine grid nearer to the old one clears it."""
+    from fhm.generate import _reference
+
+    rng = np.random.default_rng(5)
+    n = 300
+    eye = rng.normal(size=(n, 3))
+    eye *= (2.0 + 3.0 * rng.random(n) / np.linalg.norm(eye, axis=1))[:, None]
+    a = rng.normal(size=(n, 3))
+    a *= (1.0 + 0.3 * rng.random(n) ** 2)[:, None] / np.linalg.norm(a, axis=1, keepdims=True)
+    target = rng.normal(scale=0.6, size=(n, 3))  # the end point's ray passes near the sphere
+    depth = np.linalg.norm(target - eye, axis=1)
+    ray = (target - eye) / depth[:, None]
+    z = depth * rng.uniform(0.6, 1.4, n)
+    want_z, want_found = _reference.ray_depth_clearing_segment(a, eye, ray, z)
+    grid = np.linspace(0.0, 8.0, 16001)[1:]
+    dipping = 0
+    for m in range(n):
+        lv = _reference.segment_min_level(a[m], eye[m] + z[m] * ray[m])
+        got, found = _kernels._ray_depth_clearing_segment(*a[m], *eye[m], *ray[m], z[m])
+        assert found == want_found[m]
+        if lv >= 1.0 - _kernels.SCREEN_SLACK:
+            continue  # (only called for dipping segments)
+        dipping += 1
+        clear = _reference.segment_min_level(a[m][None], eye[m] + grid[:, None] * ray[m]) >= 1.0
+        if not found:
+            assert not clear.any()
+            continue
+        assert got == pytest.approx(want_z[m], rel=1e-9, abs=1e-12)
+        assert _reference.segment_min_level(a[m], eye[m] + got * ray[m]) >= 1.0 - _kernels.SCREEN_SLACK
+        if clear.any():
+            assert abs(got - z[m]) <= np.abs(grid[clear] - z[m]).min() + 1e-3
+    assert dipping > 50
 
 
 # -- statistics over many branches -----------------------------------------------------------------

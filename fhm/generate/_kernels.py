@@ -408,14 +408,101 @@ def _expand_object_range(guides, branch_count, randomness, trans_a, trans_b, bun
 
 
 # -- screen space -----------------------------------------------------------------------------
+SCREEN_SLACK = 1e-9
+"""Tolerance of the screen-space collision tests in the normalised level (the collision surface is
+level 1): a point is inside, or a segment dips, when its level is below ``1 - SCREEN_SLACK``."""
+
+
+@njit(**JIT)
+def _quadratic_roots(a, h, c):
+    """Real roots of ``a z^2 + 2 h z + c`` (numerically stable); the vertex ``-h / a`` when there are none.
+
+    Returns (count, r0, r1). Callers only use the roots as candidates that they verify.
+    """
+    if a == 0.0:
+        if h == 0.0:
+            return 0, 0.0, 0.0
+        return 1, -0.5 * c / h, 0.0
+    disc = h * h - a * c
+    if disc < 0.0:
+        return 1, -h / a, 0.0
+    q = -(h + math.copysign(math.sqrt(disc), h))
+    if q == 0.0:
+        return 1, 0.0, 0.0
+    return 2, q / a, c / q
+
+
+@njit(**JIT)
+def _segment_min_level(a0, a1, a2, p0, p1, p2):
+    """Minimum over t in [0, 1] of |a + t (p - a)|^2 (normalised coordinates)."""
+    d0 = p0 - a0
+    d1 = p1 - a1
+    d2 = p2 - a2
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    t = 0.0
+    if dd > 0.0:
+        t = min(1.0, max(0.0, -(a0 * d0 + a1 * d1 + a2 * d2) / dd))
+    m0 = a0 + t * d0
+    m1 = a1 + t * d1
+    m2 = a2 + t * d2
+    return m0 * m0 + m1 * m1 + m2 * m2
+
+
+@njit(**JIT)
+def _ray_depth_clearing_segment(a0, a1, a2, o0, o1, o2, r0, r1, r2, z):
+    """Depth of the end point ``o + z r`` (on its camera ray) nearest to ``z`` at which segment a -> it
+    does not dip into the unit sphere (normalised coordinates; ``o`` the eye, ``r`` the ray per
+    unit depth, ``a`` outside the sphere). Returns (depth, found).
+
+    Segment a -> p clears the sphere iff |p| >= 1 and (t* <= 0 or t* >= 1 or the line misses it),
+    t* = -a.d / d.d, d = p - a: each of these is a polynomial of degree <= 2 in the depth, so the
+    boundaries of the set of clearing depths are among their roots. The candidates are all the
+    positive roots (and vertices, when a discriminant is negative by rounding); each is verified by
+    the exact segment minimum, and the verified one nearest to ``z`` wins.
+    """
+    u0 = o0 - a0
+    u1 = o1 - a1
+    u2 = o2 - a2
+    rr = r0 * r0 + r1 * r1 + r2 * r2
+    orr = o0 * r0 + o1 * r1 + o2 * r2
+    oo = o0 * o0 + o1 * o1 + o2 * o2
+    ar = a0 * r0 + a1 * r1 + a2 * r2
+    au = a0 * u0 + a1 * u1 + a2 * u2
+    ur = u0 * r0 + u1 * r1 + u2 * r2
+    uu = u0 * u0 + u1 * u1 + u2 * u2
+    ou = o0 * u0 + o1 * u1 + o2 * u2
+    k = a0 * a0 + a1 * a1 + a2 * a2 - 1.0
+    best = z
+    best_d = math.inf
+    for q in range(4):
+        if q == 0:  # the end point on the sphere: |o + z r|^2 = 1
+            n, c0, c1 = _quadratic_roots(rr, orr, oo - 1.0)
+        elif q == 1:  # t* = 0: a.d = 0 (linear)
+            n, c0, c1 = _quadratic_roots(0.0, 0.5 * ar, au)
+        elif q == 2:  # t* = 1: p.d = 0
+            n, c0, c1 = _quadratic_roots(rr, 0.5 * (orr + ur), ou)
+        else:  # the line tangent: (a.d)^2 = k d.d
+            n, c0, c1 = _quadratic_roots(k * rr - ar * ar, k * ur - au * ar, k * uu - au * au)
+        for m in range(n):
+            c = c0 if m == 0 else c1
+            if not (c > 0.0) or abs(c - z) >= best_d:
+                continue
+            if _segment_min_level(a0, a1, a2, o0 + c * r0, o1 + c * r1, o2 + c * r2) >= 1.0 - SCREEN_SLACK:
+                best = c
+                best_d = abs(c - z)
+    return best, best_d < math.inf
+
+
 @njit(**PARALLEL)
 def expand_screen_parallel(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
-                  hair_offsets, seed, basis, focal, cx, cy, out):
+                  hair_offsets, seed, basis, focal, cx, cy, center, radii, collide, out):
     """Fill ``out`` with the hairs of ``bundles``, branches made in screen space (the paper, §2.3).
 
     Each branch is the projected guide rotated about its projected root by ``randomness * z0``
     and translated by ``z3 * trans_u + z4 * trans_w`` pixels; each point keeps the guide
-    point's depth and is unprojected back to world space.
+    point's depth and is unprojected back to world space. With ``collide``, points and segments
+    are then kept out of the ellipsoid by changing depths only, along each point's camera ray
+    (:func:`_expand_screen_range`).
 
     Parameters
     ----------
@@ -436,20 +523,51 @@ def expand_screen_parallel(guides, guide_px, guide_depth, branch_count, randomne
         Camera rows eye, right, up, forward.
     focal, cx, cy : float
         Focal length and principal point, pixels.
+    center, radii : (3,) float64
+        The head ellipsoid (used only with ``collide``).
+    collide : bool
     out : (N, P, 3) float32
     """
     for c in prange(chunk_count(bundles.shape[0])):
         lo, hi = chunk_bounds(bundles.shape[0], c)
         _expand_screen_range(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
-                             hair_offsets, seed, basis, focal, cx, cy, out, lo, hi)
+                             hair_offsets, seed, basis, focal, cx, cy, center, radii, collide, out, lo, hi)
 
 
 @njit(**JIT)
 def _expand_screen_range(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
-                         hair_offsets, seed, basis, focal, cx, cy, out, lo, hi):
-    """Bundles ``bundles[lo:hi]`` of :func:`expand_screen` (serial)."""
+                         hair_offsets, seed, basis, focal, cx, cy, center, radii, collide, out, lo, hi):
+    """Bundles ``bundles[lo:hi]`` of :func:`expand_screen` (serial; each writes only its own hairs).
+
+    Collision (``collide``), per bundle against the guide root's level surface of the ellipsoid
+    (normalised coordinates: the unit sphere), skipped when the eye is inside it. A point is
+    ``eye + z ray``; only z changes. (1) Every branch point inside is moved along its ray to the
+    nearer of the two crossings of the ray with the surface. (2) Root -> tip, a segment that still
+    dips has its tip-side point moved along its ray to the nearest depth at which the segment
+    clears (:func:`_ray_depth_clearing_segment`); left as is if there is none.
+
+    Pre-tests as in object space skip points and segments that cannot reach the surface: branch
+    point i lies within ``delta_i = (|root shift| + |theta| |d_i|) z_i / f`` of guide point i
+    (pixel offset x depth / f), a branch segment within ``max(delta_i, delta_i+1)`` of the
+    guide's; a branch whose largest delta is below the bundle's smallest gap past the root skips
+    the per-point bounds too. Every branch is first written as without collision; the float64
+    points the tests need are recomputed by the same arithmetic, and only moved points rewritten.
+    """
     p_count = guides.shape[1]
     inv_f = 1.0 / focal
+    r_min = min(radii[0], min(radii[1], radii[2]))
+    qx = np.empty(p_count)
+    qy = np.empty(p_count)
+    zz = np.empty(p_count)
+    x0 = np.empty(p_count)
+    x1 = np.empty(p_count)
+    x2 = np.empty(p_count)
+    gap = np.empty(p_count)  # guide point i / segment i -> collision surface, lower bounds (slack folded in)
+    seg_gap = np.empty(p_count)
+    zf = np.empty(p_count)  # depth / f and |d_i| depth / f: delta_i = reach zf_i + |theta| dnz_i
+    dnz = np.empty(p_count)
+    moved = np.empty(p_count, np.bool_)
+    isr = np.empty(3)
     for j in range(lo, hi):
         b = bundles[j]
         o = hair_offsets[j]
@@ -459,6 +577,49 @@ def _expand_screen_range(guides, guide_px, guide_depth, branch_count, randomness
         rx = guide_px[b, 0, 0]
         ry = guide_px[b, 0, 1]
         sigma = randomness[b]
+        on = False
+        o0 = 0.0
+        o1 = 0.0
+        o2 = 0.0
+        gap1 = math.inf  # smallest gap past the root (points 1.., segments 1..)
+        zf_max = 0.0
+        dnz_max = 0.0
+        if collide:
+            q0 = (guides[b, 0, 0] - center[0]) / radii[0]
+            q1 = (guides[b, 0, 1] - center[1]) / radii[1]
+            q2 = (guides[b, 0, 2] - center[2]) / radii[2]
+            sq0 = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            for c in range(3):
+                isr[c] = 1.0 / (radii[c] * sq0)
+            o0 = (basis[0, 0] - center[0]) * isr[0]
+            o1 = (basis[0, 1] - center[1]) * isr[1]
+            o2 = (basis[0, 2] - center[2]) * isr[2]
+            on = o0 * o0 + o1 * o1 + o2 * o2 > 1.0
+        if on:  # distance bounds of the guide's points and segments to the collision surface
+            for i in range(p_count):
+                q0 = (guides[b, i, 0] - center[0]) / radii[0]
+                q1 = (guides[b, i, 1] - center[1]) / radii[1]
+                q2 = (guides[b, i, 2] - center[2]) / radii[2]
+                gap[i] = ((math.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - sq0) * r_min - 1e-12) / 1.000001
+                dx = guide_px[b, i, 0] - rx
+                dy = guide_px[b, i, 1] - ry
+                zf[i] = guide_depth[b, i] * inv_f
+                dnz[i] = math.sqrt(dx * dx + dy * dy) * zf[i]
+                zf_max = max(zf_max, zf[i])
+                dnz_max = max(dnz_max, dnz[i])
+                if i > 0:
+                    gap1 = min(gap1, gap[i])
+            for i in range(p_count - 1):
+                a0 = (guides[b, i, 0] - center[0]) / radii[0]
+                a1 = (guides[b, i, 1] - center[1]) / radii[1]
+                a2 = (guides[b, i, 2] - center[2]) / radii[2]
+                f0 = (guides[b, i + 1, 0] - center[0]) / radii[0]
+                f1 = (guides[b, i + 1, 1] - center[1]) / radii[1]
+                f2 = (guides[b, i + 1, 2] - center[2]) / radii[2]
+                seg_gap[i] = ((math.sqrt(_segment_min_level(a0, a1, a2, f0, f1, f2)) - sq0) * r_min
+                              - 1e-12) / 1.000001
+                if i > 0:
+                    gap1 = min(gap1, seg_gap[i])
         for k in range(branch_count[b]):
             state = branch_state(seed, b, k)
             theta = sigma * truncated_normal(state, STREAM_ROTATION)
@@ -469,16 +630,122 @@ def _expand_screen_range(guides, guide_px, guide_depth, branch_count, randomness
             tx = rx + za * trans_u[b, 0] + zb * trans_w[b, 0]
             ty = ry + za * trans_u[b, 1] + zb * trans_w[b, 1]
             h = o + 1 + k
-            for i in range(p_count):
+            for i in range(p_count):  # the paper's construction
                 dx = guide_px[b, i, 0] - rx
                 dy = guide_px[b, i, 1] - ry
-                qx = tx + ct * dx - st * dy
-                qy = ty + st * dx + ct * dy
+                qxi = tx + ct * dx - st * dy
+                qyi = ty + st * dx + ct * dy
                 z = guide_depth[b, i]
-                cxw = (qx - cx) * z * inv_f
-                cyw = -(qy - cy) * z * inv_f
+                cxw = (qxi - cx) * z * inv_f
+                cyw = -(qyi - cy) * z * inv_f
                 for c in range(3):
                     out[h, i, c] = basis[0, c] + cxw * basis[1, c] + cyw * basis[2, c] + z * basis[3, c]
+            if not on:
+                continue
+            reach = math.sqrt((tx - rx) * (tx - rx) + (ty - ry) * (ty - ry))
+            ath = abs(theta)
+            # past the root, may any point or segment reach the surface?
+            near = reach * zf_max + ath * dnz_max > gap1
+            if near:
+                near = False
+                for i in range(1, p_count):
+                    if gap[i] <= reach * zf[i] + ath * dnz[i] or (
+                            i < p_count - 1 and seg_gap[i] <= max(reach * zf[i] + ath * dnz[i],
+                                                                  reach * zf[i + 1] + ath * dnz[i + 1])):
+                        near = True
+                        break
+            # float64 points 0 .. filled - 1 (as written), filled on demand
+            filled = 0
+            last = p_count if near else 2
+            while filled < last:
+                dx = guide_px[b, filled, 0] - rx
+                dy = guide_px[b, filled, 1] - ry
+                qx[filled] = tx + ct * dx - st * dy
+                qy[filled] = ty + st * dx + ct * dy
+                zz[filled] = guide_depth[b, filled]
+                x0[filled], x1[filled], x2[filled] = _unproject(qx[filled], qy[filled], zz[filled], basis, inv_f,
+                                                                cx, cy)
+                moved[filled] = False
+                filled += 1
+            # (1) points inside: along the ray onto the nearer crossing of the surface
+            any_moved = False
+            for i in range(p_count if near else 1):
+                if gap[i] > reach * zf[i] + ath * dnz[i]:
+                    continue
+                p0 = (x0[i] - center[0]) * isr[0]
+                p1 = (x1[i] - center[1]) * isr[1]
+                p2 = (x2[i] - center[2]) * isr[2]
+                if p0 * p0 + p1 * p1 + p2 * p2 >= 1.0 - SCREEN_SLACK:
+                    continue
+                w0, w1, w2 = _ray(qx[i], qy[i], basis, inv_f, cx, cy, isr)
+                n, c_a, c_b = _quadratic_roots(w0 * w0 + w1 * w1 + w2 * w2, o0 * w0 + o1 * w1 + o2 * w2,
+                                               o0 * o0 + o1 * o1 + o2 * o2 - 1.0)
+                if n != 2:
+                    continue
+                z_near = min(c_a, c_b)
+                z_far = max(c_a, c_b)
+                zz[i] = z_near if zz[i] - z_near <= z_far - zz[i] else z_far
+                x0[i], x1[i], x2[i] = _unproject(qx[i], qy[i], zz[i], basis, inv_f, cx, cy)
+                moved[i] = True
+                any_moved = True
+            # (2) segments, root -> tip: the tip-side point along its ray until the segment clears
+            for i in range(p_count - 1):
+                if not (moved[i] or (i + 1 < filled and moved[i + 1])):
+                    if i > 0 and not near:
+                        break  # nothing past here can reach the surface
+                    if seg_gap[i] > max(reach * zf[i] + ath * dnz[i], reach * zf[i + 1] + ath * dnz[i + 1]):
+                        continue
+                if filled < i + 2:  # (not near: point i + 1 is needed only now)
+                    dx = guide_px[b, filled, 0] - rx
+                    dy = guide_px[b, filled, 1] - ry
+                    qx[filled] = tx + ct * dx - st * dy
+                    qy[filled] = ty + st * dx + ct * dy
+                    zz[filled] = guide_depth[b, filled]
+                    x0[filled], x1[filled], x2[filled] = _unproject(qx[filled], qy[filled], zz[filled], basis,
+                                                                    inv_f, cx, cy)
+                    moved[filled] = False
+                    filled += 1
+                a0 = (x0[i] - center[0]) * isr[0]
+                a1 = (x1[i] - center[1]) * isr[1]
+                a2 = (x2[i] - center[2]) * isr[2]
+                p0 = (x0[i + 1] - center[0]) * isr[0]
+                p1 = (x1[i + 1] - center[1]) * isr[1]
+                p2 = (x2[i + 1] - center[2]) * isr[2]
+                if _segment_min_level(a0, a1, a2, p0, p1, p2) >= 1.0 - SCREEN_SLACK:
+                    continue
+                w0, w1, w2 = _ray(qx[i + 1], qy[i + 1], basis, inv_f, cx, cy, isr)
+                z_new, found = _ray_depth_clearing_segment(a0, a1, a2, o0, o1, o2, w0, w1, w2, zz[i + 1])
+                if found:
+                    zz[i + 1] = z_new
+                    x0[i + 1], x1[i + 1], x2[i + 1] = _unproject(qx[i + 1], qy[i + 1], z_new, basis, inv_f, cx, cy)
+                    moved[i + 1] = True
+                    any_moved = True
+            if any_moved:
+                for i in range(filled):
+                    if moved[i]:
+                        out[h, i, 0] = x0[i]
+                        out[h, i, 1] = x1[i]
+                        out[h, i, 2] = x2[i]
+
+
+@njit(**JIT)
+def _unproject(qx, qy, z, basis, inv_f, cx, cy):
+    """World point at pixel (qx, qy) and depth z (the arithmetic of the uncollided expansion)."""
+    cxw = (qx - cx) * z * inv_f
+    cyw = -(qy - cy) * z * inv_f
+    return (basis[0, 0] + cxw * basis[1, 0] + cyw * basis[2, 0] + z * basis[3, 0],
+            basis[0, 1] + cxw * basis[1, 1] + cyw * basis[2, 1] + z * basis[3, 1],
+            basis[0, 2] + cxw * basis[1, 2] + cyw * basis[2, 2] + z * basis[3, 2])
+
+
+@njit(**JIT)
+def _ray(qx, qy, basis, inv_f, cx, cy, isr):
+    """The camera ray of pixel (qx, qy) per unit depth, in the collision surface's normalised coordinates."""
+    u = (qx - cx) * inv_f
+    v = -(qy - cy) * inv_f
+    return ((u * basis[1, 0] + v * basis[2, 0] + basis[3, 0]) * isr[0],
+            (u * basis[1, 1] + v * basis[2, 1] + basis[3, 1]) * isr[1],
+            (u * basis[1, 2] + v * basis[2, 2] + basis[3, 2]) * isr[2])
 
 
 # -- serial twins (same code, no threads): the determinism tests compare them -----------------

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import NDTRI_DZ, NDTRI_Z, STREAM_ROTATION, STREAM_TRANSLATION, TABLE_INTERVALS, TRUNCATION
+from ._kernels import NDTRI_DZ, NDTRI_Z, SCREEN_SLACK, STREAM_ROTATION, STREAM_TRANSLATION, TABLE_INTERVALS, TRUNCATION
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -174,8 +174,57 @@ def expand_object(guides, branch_count, randomness, trans_a, trans_b, bundles, h
         out[base + local] = pts
 
 
+def _dot(u, v):
+    return np.einsum("...i,...i->...", u, v)
+
+
+def segment_min_level(a, p):
+    """(...) minimum over t in [0, 1] of |a + t (p - a)|^2 for (..., 3) arrays (normalised coordinates)."""
+    d = p - a
+    dd = _dot(d, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dd > 0.0, np.clip(-_dot(a, d) / dd, 0.0, 1.0), 0.0)
+    m = a + t[..., None] * d
+    return _dot(m, m)
+
+
+def _roots(a, h, c):
+    """(M, 2) candidate roots of a z^2 + 2 h z + c (NaN where absent; the vertex when the discriminant is
+    negative), as in :func:`fhm.generate._kernels._quadratic_roots`."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = h * h - a * c
+        q = -(h + np.copysign(np.sqrt(np.maximum(disc, 0.0)), h))
+        r0 = np.where(disc < 0.0, -h / a, q / a)
+        r1 = np.where(disc < 0.0, np.nan, c / q)
+        linear = a == 0.0
+        r0 = np.where(linear, -0.5 * c / h, r0)
+        r1 = np.where(linear, np.nan, r1)
+    return np.stack([r0, r1], axis=-1)
+
+
+def ray_depth_clearing_segment(a, o, r, z):
+    """Per row: the depth of ``o + depth r`` nearest to ``z`` at which segment a -> it clears the unit sphere,
+    and whether there is one (NumPy twin of :func:`fhm.generate._kernels._ray_depth_clearing_segment`)."""
+    u = o - a
+    rr, orr, oo, ar = _dot(r, r), _dot(o, r), _dot(o, o), _dot(a, r)
+    au, ur, uu, ou = _dot(a, u), _dot(u, r), _dot(u, u), _dot(o, u)
+    k = _dot(a, a) - 1.0
+    cand = np.concatenate([_roots(rr, orr, oo - 1.0), _roots(np.zeros_like(ar), 0.5 * ar, au),
+                           _roots(rr, 0.5 * (orr + ur), ou),
+                           _roots(k * rr - ar * ar, k * ur - au * ar, k * uu - au * au)], axis=1)  # (M, 8)
+    with np.errstate(invalid="ignore"):
+        ok = cand > 0.0
+    safe = np.where(ok, cand, 0.0)
+    lv = segment_min_level(a[:, None, :], o[:, None, :] + safe[..., None] * r[:, None, :])
+    ok &= lv >= 1.0 - SCREEN_SLACK
+    dist = np.where(ok, np.abs(safe - z[:, None]), np.inf)
+    best = np.argmin(dist, axis=1)
+    found = np.isfinite(dist[np.arange(len(z)), best])
+    return np.where(found, safe[np.arange(len(z)), best], z), found
+
+
 def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans_u, trans_w, bundles,
-                  hair_offsets, seed, basis, focal, cx, cy, out):
+                  hair_offsets, seed, basis, focal, cx, cy, center, radii, collide, out):
     """NumPy twin of :func:`fhm.generate._kernels.expand_screen` (same arguments, fills ``out``)."""
     for base, b, local, state in _branch_chunks(guides, branch_count, bundles, hair_offsets, seed, out):
         theta = randomness[b] * truncated_normal(state, STREAM_ROTATION)
@@ -187,8 +236,44 @@ def expand_screen(guides, guide_px, guide_depth, branch_count, randomness, trans
         d = guide_px[b] - root[:, None, :]
         qx = t[:, 0:1] + ct * d[..., 0] - st * d[..., 1]
         qy = t[:, 1:2] + st * d[..., 0] + ct * d[..., 1]
-        z = guide_depth[b]
-        x = (qx - cx) * z / focal
-        y = -(qy - cy) * z / focal
-        pts = basis[0] + x[..., None] * basis[1] + y[..., None] * basis[2] + z[..., None] * basis[3]
+        z = guide_depth[b].copy()
+
+        def unproject(qx, qy, z):
+            x = (qx - cx) * z / focal
+            y = -(qy - cy) * z / focal
+            return basis[0] + x[..., None] * basis[1] + y[..., None] * basis[2] + z[..., None] * basis[3]
+
+        pts = unproject(qx, qy, z)
+        if collide:
+            # the collision surface: the guide root's level surface (normalised: the unit sphere)
+            sr = radii * np.sqrt((((guides[b, 0].astype(np.float64) - center) / radii) ** 2).sum(axis=1))[:, None]
+            o = (basis[0] - center) / sr  # (M, 3) the eye
+            on = _dot(o, o) > 1.0  # (no collision when the eye is inside it)
+            ray = ((qx - cx) / focal)[..., None] * basis[1] - ((qy - cy) / focal)[..., None] * basis[2] + basis[3]
+            ray = ray / sr[:, None, :]  # (M, P, 3) per unit depth
+            # (1) points inside: along the ray onto the nearer crossing of the surface
+            x = (pts - center) / sr[:, None, :]
+            inside = (_dot(x, x) < 1.0 - SCREEN_SLACK) & on[:, None]
+            if inside.any():
+                m, i = np.nonzero(inside)
+                w, om = ray[m, i], o[m]
+                r = _roots(_dot(w, w), _dot(om, w), _dot(om, om) - 1.0)
+                two = np.isfinite(r).all(axis=1)
+                m, i, r = m[two], i[two], r[two]
+                near, far = r.min(axis=1), r.max(axis=1)
+                zi = z[m, i]
+                z[m, i] = np.where(zi - near <= far - zi, near, far)
+                pts[m, i] = unproject(qx[m, i], qy[m, i], z[m, i])
+            # (2) segments, root -> tip: the tip-side point along its ray until the segment clears
+            for i in range(pts.shape[1] - 1):
+                a = (pts[:, i] - center) / sr
+                p = (pts[:, i + 1] - center) / sr
+                dips = on & (segment_min_level(a, p) < 1.0 - SCREEN_SLACK)
+                if not dips.any():
+                    continue
+                m = np.flatnonzero(dips)
+                zn, found = ray_depth_clearing_segment(a[m], o[m], ray[m, i + 1], z[m, i + 1])
+                m, zn = m[found], zn[found]
+                z[m, i + 1] = zn
+                pts[m, i + 1] = unproject(qx[m, i + 1], qy[m, i + 1], zn)
         out[base + local] = pts

@@ -24,6 +24,33 @@ What the bundle attributes mean here (both spaces read the same four):
     Number of branches; branch k (0-based) of bundle b depends only on (groom.seed, b, k).
 
 The guide is always hair 0 of its bundle, bit-identical to ``groom.guides[b]``.
+
+Collision (``collide``, default on, ellipsoid heads only) keeps every branch point and every branch
+segment out of the *collision surface*: the level surface of the head ellipsoid through the guide's
+root (``Head.ellipsoid_level``; on the paper head the roots sit 0.2 mm off the skin, so that is the
+margin over the head). Object space turns points and segments in 3-D (see :func:`expand`). Screen
+space keeps the paper's construction - every branch point keeps its pixel - and changes depths
+only, along each point's camera ray ``eye + z ray``:
+
+1. a point inside the surface moves along its ray to the nearer of the ray's two crossings with it
+   (towards the camera on the side of the head facing it, away on the far side, so hair behind the
+   head stays behind it);
+2. then, root -> tip, a segment whose deepest point (the exact minimum of the quadratic level along
+   it) is still inside moves its tip-side point along that point's ray to the nearest depth at
+   which the segment clears the surface (the boundaries of the clearing depths are roots of
+   quadratics in z: end point on the surface, deepest point at either end, line tangent).
+
+Guaranteed (the sweep never moves a point already behind it): every branch point and segment is
+outside the surface up to a slack of 1e-9 in the level (``_kernels.SCREEN_SLACK``) before float32 rounding (about 1e-7
+after it), and moved points keep their pixels to rounding (~1e-5 px for the paper camera); points
+are never moved otherwise, so a branch with nothing inside is bit-identical to ``collide=False``.
+Not guaranteed, and then left as it is: a segment for which no depth of its tip-side point clears
+(never seen on the paper head), a camera inside the surface (collision is skipped for that
+bundle), and the deviations of the fractional-shape extension (``groom.shape``), added after the
+collision in both spaces. A consequence of the screen-space construction: where a branch's image
+crosses the head's outline (a segment from the near side to the far side always cuts through the
+head), its later points follow the side of the earlier ones, which can change depths by several
+centimetres (about 3% of the branches at frames 10-20 of the paper groom in the default wind).
 """
 
 from __future__ import annotations
@@ -193,12 +220,12 @@ def _run(groom, space, camera, bundles, translate_axis, collide, out, impl):
         return out
     count = groom.branch_count
     rand = groom.randomness.astype(np.float64)
+    head = groom.head
+    ell = head is not None and head.is_ellipsoid
+    center = head.ellipsoid_center.astype(np.float64) if ell else np.zeros(3)
+    radii = head.ellipsoid_radii.astype(np.float64) if ell else np.ones(3)
     if space == "object":
         ta, tb = _object_frames(groom, translate_axis)
-        head = groom.head
-        ell = head is not None and head.is_ellipsoid
-        center = head.ellipsoid_center.astype(np.float64) if ell else np.zeros(3)
-        radii = head.ellipsoid_radii.astype(np.float64) if ell else np.ones(3)
         impl.expand_object(groom.guides, count, rand, ta, tb, sel, off, np.int64(groom.seed), ell, center, radii,
                            bool(collide and ell), out)
     elif space == "screen":
@@ -208,7 +235,8 @@ def _run(groom, space, camera, bundles, translate_axis, collide, out, impl):
             camera = Camera.paper()
         px, depth, tu, tw = _screen_frames(groom, camera, translate_axis)
         impl.expand_screen(groom.guides, px, depth, count, rand, tu, tw, sel, off, np.int64(groom.seed),
-                           camera.basis, float(camera.focal_px), float(camera.cx), float(camera.cy), out)
+                           camera.basis, float(camera.focal_px), float(camera.cx), float(camera.cy), center, radii,
+                           bool(collide and ell), out)
     else:
         raise ValidationError(f"must be 'object' or 'screen', got {space!r}", attribute="space")
     if groom.shape is not None:  # the fractional-shape extension: branch deviations along the length
@@ -273,12 +301,15 @@ def expand(groom: Groom, space: Space = "object", camera=None, bundles=None, *, 
         radius (see module notes) of the thickness disk in that direction. Default None: the
         offset spreads over both directions.
     collide : bool
-        Object space on an ellipsoid head: push branch points that would lie inside the scalp's
-        level surface (the guide root's) radially back onto it, then, root -> tip, turn every
-        segment that still cuts through it between its points about its root-side point until it
-        only touches it (the segment's deepest point is the minimum of a quadratic; its direction
-        goes onto the tangent cone, length kept), so no point of any branch segment is inside the
-        head. The guide itself is never changed. Default True.
+        On an ellipsoid head, keep branch points and segments out of the scalp's level surface
+        (the guide root's). Object space: push points that would lie inside it radially back
+        onto it, then, root -> tip, turn every segment that still cuts through it between its
+        points about its root-side point until it only touches it (the segment's deepest point is
+        the minimum of a quadratic; its direction goes onto the tangent cone, length kept).
+        Screen space: the same surface, but only depths change, along each point's camera ray,
+        so the image positions of the paper's construction are kept (module notes). Either way no
+        point of any branch segment is inside the head. The guide itself is never changed; False
+        gives the uncollided hairs bit for bit. Default True.
 
     Returns
     -------
