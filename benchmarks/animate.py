@@ -1,35 +1,92 @@
-"""Animation: one simulation frame of the paper head against the NumPy step, and 100 frames to USD.
+"""Animation: one simulation frame (ellipsoid head, 50k-triangle mesh head) against the NumPy step, and 100
+frames to USD.
 
 What is compared, in one process:
 
 - ``Dynamics.step`` - one frame of the guide dynamics of :mod:`fhm.animate` (1722 guides x 20
-  points, all substeps: predict, restoring pull, bending, follow-the-leader, head collision,
-  velocities) with the numba kernel - against the **NumPy reference** of the same step
+  points, all substeps: volume term, predict, restoring pull, bending, follow-the-leader, head
+  collision, velocities) with the numba kernel - against the **NumPy reference** of the same step
   (:mod:`fhm.animate._reference`, whole-array NumPy over the guides), on the same state: both
   start from the paper head a few frames into the default wind, so the collision code runs.
-  Goal: a frame in under 5 ms; ratio = NumPy time / kernel time.
+  Two heads: the paper's analytic ellipsoid (goal: under 5 ms), and a **mesh head of 50,240
+  triangles** - ``Head.ellipsoid`` of the paper's radii at 158 rings x 160 segments, given *without*
+  its ellipsoid attributes, so the collision goes through its signed distance field (goal: under
+  10 ms). The field is built once, in ``prepare``; its build time is its own case, not part of the
+  frame. Ours and the peer are timed **alternately** (ours, peer, ours, peer, ...) so that noise
+  from other processes hits both; every case reports min / median / max and the runs.
 - ``simulate(paper, frames=100)`` - the public call (validation, wind field, 99 stepped frames,
   randomness schedule, the :class:`fhm.model.Animation`), then ``fhm.io.save`` of it to a
   time-sampled .usdc, and the two together.
 
 JIT warm-up (the first frame, which loads the cached machine code or compiles it) is timed once
-and reported as its own case; all other cases are medians of repeated warm runs (other
-processes may share the machine, so the medians are what to read).
+and reported as its own case.
 
 Run: ``python -m benchmarks.animate [--quick] [--json OUT]`` or ``fhm bench animate``.
 """
 
 from __future__ import annotations
 
+import statistics
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
-from ._common import bench_main, fresh_process_seconds, result, timed_case
+from ._common import bench_main, fresh_process_seconds, result, timeit
 
 GOAL_FRAME_S = 0.005
 """Goal: one frame of the paper head in under 5 ms."""
+
+GOAL_MESH_FRAME_S = 0.010
+"""Goal: one frame with a 50k-triangle mesh head in under 10 ms."""
+
+MESH_RINGS, MESH_SEGMENTS = 158, 160
+"""The mesh head's UV sphere: (158 - 2) x 160 x 2 + 2 x 160 = 50,240 triangles."""
+
+
+def _stats(times: list[float], prefix: str = "") -> dict:
+    return {f"{prefix}min_s": min(times), f"{prefix}median_s": statistics.median(times),
+            f"{prefix}max_s": max(times), f"{prefix}runs": len(times)}
+
+
+def _case(name: str, times: list[float], **extra) -> dict:
+    return {"name": name, **_stats(times), **extra}
+
+
+def alternating(fn, peer_fn, *, runs: int, warmup: int = 1) -> tuple[list[float], list[float]]:
+    """Wall times of ``fn`` and ``peer_fn``, called in turn (fn, peer, fn, peer, ...) ``runs`` times each."""
+    for _ in range(warmup):
+        fn()
+        peer_fn()
+    ours, peer = [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        t1 = time.perf_counter()
+        peer_fn()
+        t2 = time.perf_counter()
+        ours.append(t1 - t0)
+        peer.append(t2 - t1)
+    return ours, peer
+
+
+def _frame_case(name: str, groom, *, runs: int, goal: float, **kw) -> tuple[dict, object]:
+    """One frame of ``groom`` a few frames into the default wind: the kernel against the NumPy step."""
+    from fhm.animate import prepare
+
+    dyn = prepare(groom, **kw)
+    out = np.empty(groom.guides.shape, np.float32)
+    for _ in range(6):
+        dyn.step(out)
+    ref = prepare(groom, **kw)  # the same field when kw gives it
+    ref.x[:], ref.v[:], ref.frame = dyn.x, dyn.v, dyn.frame
+    out_ref = np.empty_like(out)
+    ours, peer = alternating(lambda: dyn.step(out), lambda: ref.step(out_ref, reference=True), runs=runs)
+    case = _case(name, ours, peer="NumPy reference step", **_stats(peer, "peer_"))
+    case["ratio"] = case["peer_median_s"] / case["median_s"] if case["median_s"] > 0 else float("inf")
+    case.update(goal_s=goal, meets_goal=case["median_s"] < goal, points=int(groom.guides.shape[0] * groom.guides.shape[1]))
+    return case, dyn
 
 
 def run(quick: bool = False) -> dict:
@@ -40,7 +97,8 @@ def run(quick: bool = False) -> dict:
     import numba
 
     import fhm
-    from fhm.animate import DEFAULT_SUBSTEPS, prepare, simulate
+    from fhm.animate import DEFAULT_SUBSTEPS, simulate
+    from fhm.generate import signed_distance_field
 
     groom = fhm.generate.paper()
     b, p = groom.n_bundles, groom.points_per_guide
@@ -50,33 +108,38 @@ def run(quick: bool = False) -> dict:
     warm = fresh_process_seconds(
         "import numpy as np, fhm\nfrom fhm.animate import prepare\ng = fhm.generate.fig1('f')\n"
         "d = prepare(g)\no = np.empty(g.guides.shape, np.float32)", "d.step(o)")
-    cases.append({"name": "JIT warm-up (first frame, fresh process)", "median_s": warm, "runs": 1})
-    dyn = prepare(groom)
-    out = np.empty((b, p, 3), np.float32)
-    dyn.step(out)
+    cases.append({"name": "JIT warm-up (first frame, fresh process)", "median_s": warm, "min_s": warm, "max_s": warm,
+                  "runs": 1})
 
-    # one frame, kernel vs NumPy, from the same state (a few frames into the wind)
-    for _ in range(5):
-        dyn.step(out)
-    ref = prepare(groom)
-    ref.x[:], ref.v[:], ref.frame = dyn.x, dyn.v, dyn.frame
-    out_ref = np.empty_like(out)
+    # one frame, kernel vs NumPy, from the same state (a few frames into the wind), ellipsoid then mesh head
     runs = 7 if quick else 21
-    case = timed_case(f"one frame: {b} guides x {p} points, {DEFAULT_SUBSTEPS} substeps (numba, "
-                      f"{numba.get_num_threads()} threads)", lambda: dyn.step(out), runs=runs, warmup=2,
-                      peer="NumPy reference step", peer_fn=lambda: ref.step(out_ref, reference=True))
-    case["peer_runs"] = case["runs"]  # timed_case runs the peer as often as ours
-    case["goal_s"] = GOAL_FRAME_S
-    case["meets_goal"] = case["median_s"] < GOAL_FRAME_S
-    case["points"] = b * p
+    threads = numba.get_num_threads()
+    case, _ = _frame_case(f"one frame: {b} guides x {p} points, {DEFAULT_SUBSTEPS} substeps, ellipsoid head (numba, "
+                          f"{threads} threads)", groom, runs=runs, goal=GOAL_FRAME_S)
+    cases.append(case)
+    ell = fhm.model.Head.ellipsoid(groom.head.ellipsoid_radii, groom.head.ellipsoid_center, rings=MESH_RINGS,
+                                   segments=MESH_SEGMENTS)
+    mesh = fhm.model.Head(ell.vertices, ell.faces)  # no ellipsoid attributes: the distance-field path
+    tri = len(mesh.faces)
+    build = []
+    for _ in range(1 if quick else 3):
+        t0 = time.perf_counter()
+        sdf = signed_distance_field(mesh)
+        build.append(time.perf_counter() - t0)
+    cases.append(_case(f"signed distance field of the {tri:,}-triangle mesh head ({' x '.join(map(str, sdf.shape))}, "
+                       "built once per simulation, not in the frame)", build, triangles=tri))
+    case, dyn = _frame_case(f"one frame: {b} guides x {p} points, {DEFAULT_SUBSTEPS} substeps, {tri:,}-triangle mesh "
+                            f"head (numba, {threads} threads)", groom.with_(head=mesh), runs=runs,
+                            goal=GOAL_MESH_FRAME_S, sdf=sdf)
+    case["triangles"] = tri
     cases.append(case)
 
     # 100 frames: simulate, save to .usdc, both
     frames = 100
     heavy = 1 if quick else 3
     anim = simulate(groom, frames=frames)
-    cases.append(timed_case(f"simulate({frames} frames)", lambda: simulate(groom, frames=frames), runs=heavy,
-                            warmup=0, frames=frames))
+    _, t = timeit(lambda: simulate(groom, frames=frames), runs=heavy, warmup=0)
+    cases.append(_case(f"simulate({frames} frames)", t, frames=frames))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "anim.usdc"
         try:
@@ -85,34 +148,37 @@ def run(quick: bool = False) -> dict:
             cases.append({"name": f"fhm.io.save({frames}-frame Animation, .usdc)", "median_s": None, "runs": 0,
                           "skipped": f"fhm.io.save cannot write an Animation yet: {exc}"})
         else:
-            case = timed_case(f"fhm.io.save({frames}-frame Animation, .usdc)", lambda: fhm.io.save(anim, path),
-                              runs=heavy, warmup=0, bytes=path.stat().st_size)
-            cases.append(case)
+            _, t = timeit(lambda: fhm.io.save(anim, path), runs=heavy, warmup=0)
+            cases.append(_case(f"fhm.io.save({frames}-frame Animation, .usdc)", t, bytes=path.stat().st_size))
 
             def both():
                 fhm.io.save(simulate(groom, frames=frames), path)
 
-            cases.append(timed_case(f"simulate({frames} frames) + save .usdc", both, runs=heavy, warmup=0,
-                                    frames=frames))
-    return result("animate", cases, goal=f"one frame of the paper head in under {GOAL_FRAME_S * 1e3:g} ms")
+            _, t = timeit(both, runs=heavy, warmup=0)
+            cases.append(_case(f"simulate({frames} frames) + save .usdc", t, frames=frames))
+    return result("animate", cases, goal=f"one frame of the paper head in under {GOAL_FRAME_S * 1e3:g} ms, with a "
+                  f"50k-triangle mesh head in under {GOAL_MESH_FRAME_S * 1e3:g} ms")
 
 
 def table(doc: dict) -> str:
-    """A Markdown table of an animation result."""
-    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |",
-            "|---|---:|---:|---|---:|---:|"]
+    """A Markdown table of an animation result (min / median / max of every case, alternating with the peer)."""
+    rows = ["| case | min (s) | median (s) | max (s) | runs | peer | peer min / median / max (s) | ratio (peer / ours, "
+            "medians) |", "|---|---:|---:|---:|---:|---|---:|---:|"]
     for c in doc["cases"]:
         if c.get("median_s") is None:
-            rows.append(f"| {c['name']} | skipped | 0 | {c.get('skipped', '')} | | |")
+            rows.append(f"| {c['name']} | | skipped | | 0 | {c.get('skipped', '')} | | |")
             continue
         peer = c.get("peer", "")
-        pm = f"{c['peer_median_s']:.4f}" if "peer_median_s" in c else ""
+        pm = (f"{c['peer_min_s']:.4f} / {c['peer_median_s']:.4f} / {c['peer_max_s']:.4f}"
+              if "peer_median_s" in c else "")
         ratio = f"{c['ratio']:.3g}" if "ratio" in c else ""
-        rows.append(f"| {c['name']} | {c['median_s']:.4f} | {c['runs']} | {peer} | {pm} | {ratio} |")
+        lo, hi = c.get("min_s", c["median_s"]), c.get("max_s", c["median_s"])
+        rows.append(f"| {c['name']} | {lo:.4f} | {c['median_s']:.4f} | {hi:.4f} | {c['runs']} | {peer} | {pm} | {ratio} |")
     for c in doc["cases"]:
         if "goal_s" in c:
             rows.append("")
-            rows.append(f"Goal: a frame in under {c['goal_s'] * 1e3:g} ms; measured {c['median_s'] * 1e3:.2f} ms "
+            rows.append(f"Goal ({c['name']}): under {c['goal_s'] * 1e3:g} ms; measured {c['median_s'] * 1e3:.2f} ms "
+                        f"median, {c['min_s'] * 1e3:.2f} min, {c['max_s'] * 1e3:.2f} max "
                         f"({'met' if c['meets_goal'] else 'not met'}).")
     return "\n".join(rows)
 

@@ -379,3 +379,52 @@ def signed_mesh_distance(points, vertices, faces) -> np.ndarray:
     """(P,) brute-force signed distance: negative where the winding number is above 1/2."""
     d = mesh_distance(points, vertices, faces)
     return np.where(winding_number(points, vertices, faces) > 0.5, -d, d)
+
+
+def inside_mesh(points, vertices, faces, cell: float = 0.005) -> np.ndarray:
+    """(P,) bool: inside a closed mesh, by the parity of the triangles a ray from each point along +x crosses.
+
+    Exact for a closed mesh (up to a ray grazing an edge, of probability 0 for float data); the same
+    answer as ``winding_number > 0.5`` at a fraction of the cost: only the triangles whose (y, z) box
+    holds the point are tested (buckets of ``cell`` metres in y and z).
+    """
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    v = np.asarray(vertices, np.float64)
+    tri = v[np.asarray(faces, np.int64)]  # (F, 3, 3)
+    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    base = lo[:, 1:].min(axis=0)
+    c_lo = np.floor((lo[:, 1:] - base) / cell).astype(np.int64)
+    c_hi = np.floor((hi[:, 1:] - base) / cell).astype(np.int64)
+    ny = int(c_hi[:, 0].max()) + 1
+    nz = int(c_hi[:, 1].max()) + 1
+    cells, owners = [], []
+    for t in range(len(tri)):  # every (y, z) bucket a triangle's box covers
+        yy, zz = np.meshgrid(np.arange(c_lo[t, 0], c_hi[t, 0] + 1), np.arange(c_lo[t, 1], c_hi[t, 1] + 1))
+        cells.append((yy * nz + zz).ravel())
+        owners.append(np.full(yy.size, t))
+    cells, owners = np.concatenate(cells), np.concatenate(owners)
+    order = np.argsort(cells, kind="stable")
+    cells, owners = cells[order], owners[order]
+    start = np.searchsorted(cells, np.arange(ny * nz + 1))
+    q = np.floor((p[:, 1:] - base) / cell).astype(np.int64)
+    ok = (q >= 0).all(axis=1) & (q[:, 0] < ny) & (q[:, 1] < nz)
+    key = np.where(ok, q[:, 0] * nz + q[:, 1], 0)
+    count = np.where(ok, start[key + 1] - start[key], 0)
+    pt = np.repeat(np.arange(len(p)), count)
+    first = np.repeat(np.where(ok, start[key], 0), count)
+    rank = np.arange(len(pt)) - np.repeat(np.cumsum(count) - count, count)
+    t = owners[first + rank]
+    a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+    y, z = p[pt, 1], p[pt, 2]
+
+    def edge(u, w):  # 2D cross product of (w - u) and (point - u) in the (y, z) plane
+        return (w[:, 1] - u[:, 1]) * (z - u[:, 2]) - (w[:, 2] - u[:, 2]) * (y - u[:, 1])
+
+    e0, e1, e2 = edge(a, b), edge(b, c), edge(c, a)
+    hit = ((e0 > 0) & (e1 > 0) & (e2 > 0)) | ((e0 < 0) & (e1 < 0) & (e2 < 0))
+    area = e0 + e1 + e2  # twice the signed area of the projected triangle
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (e1 * a[:, 0] + e2 * b[:, 0] + e0 * c[:, 0]) / area  # the crossing's x (barycentric)
+    hit &= x > p[pt, 0]
+    crossings = np.bincount(pt[hit], minlength=len(p))
+    return (crossings % 2 == 1).reshape(np.shape(points)[:-1])

@@ -8,6 +8,7 @@ import pytest
 
 import fhm
 from fhm.animate import (
+    DEFAULT_COLLISION_MARGIN,
     DEFAULT_VOLUME,
     DEFAULT_WIND,
     FIG9_RANDOMNESS_GAIN,
@@ -20,6 +21,7 @@ from fhm.animate import (
     simulate,
     spread,
 )
+from fhm.animate.dynamics import SEGMENT_SAMPLE_SPACING
 from fhm.errors import LimitError, ValidationError
 
 import naive
@@ -466,3 +468,118 @@ def test_cli_wind_model(small, tmp_path, capfd):
     assert "the paper's Fig. 7 wind" in capfd.readouterr().out
     assert main(["animate", str(src), "-o", str(tmp_path / "x.usdc"), "--volume", "-1"]) == 2
     assert "--volume must be in" in capfd.readouterr().err
+
+
+# -- collision against a mesh head, through its signed distance field ------------------------------------
+HEAD_MESH = __import__("pathlib").Path(__file__).parent / "data" / "heads" / "head.ply"
+
+
+@pytest.fixture(scope="module")
+def mesh_head():
+    return fhm.model.load_head(HEAD_MESH)
+
+
+@pytest.fixture(scope="module")
+def mesh_sdf(mesh_head):
+    return fhm.generate.signed_distance_field(mesh_head)
+
+
+@pytest.fixture(scope="module")
+def mesh_groom(mesh_head, mesh_sdf):
+    return fhm.generate.mesh_groom(mesh_head, seed=3, bundles=300, hairs=3000, sdf=mesh_sdf)
+
+
+def _kernel_samples(points, spacing=None):
+    """The interior segment samples the mesh collision tests (t = k / (n + 1), n from the segment length), or
+    ``spacing`` evenly spaced ones per segment, of (..., P, 3) polylines, as (M, 3)."""
+    pts = np.asarray(points, np.float64)
+    a, b = pts[..., :-1, :], pts[..., 1:, :]
+    length = np.linalg.norm(b - a, axis=-1)
+    if spacing is None:
+        n = np.clip(np.ceil(length / SEGMENT_SAMPLE_SPACING).astype(np.int64) - 1, 1, _kernels.MAX_SEGMENT_SAMPLES)
+    else:
+        n = np.full(length.shape, spacing)
+    out = [(a + (k / (n + 1.0))[..., None] * (b - a))[k <= n] for k in range(1, int(n.max()) + 1)]
+    return np.concatenate(out)
+
+
+def test_mesh_collision_field_is_conservative_on_the_surface(mesh_head, mesh_sdf, mesh_groom):
+    dyn = prepare(mesh_groom, sdf=mesh_sdf)
+    assert dyn.sdf_collide and not dyn.collide and dyn.sdf is mesh_sdf
+    v = mesh_head.vertices.astype(np.float64)
+    field = fhm.generate.SignedDistanceField(dyn.sdf_grid, mesh_sdf.origin, mesh_sdf.spacing)
+    assert mesh_sdf.distance(v).max() > 3e-4  # the plain field over-estimates at the ears' sharp vertices
+    assert field.distance(v).max() <= 1e-7  # the collision field does not
+    assert (dyn.sdf_grid <= mesh_sdf.grid).all()
+    far = np.abs(mesh_sdf.grid) > 2 * mesh_sdf.spacing  # only the cells at the surface change, and by little
+    np.testing.assert_array_equal(dyn.sdf_grid[far], mesh_sdf.grid[far])
+    assert (mesh_sdf.grid - dyn.sdf_grid).max() < 1e-3
+    assert prepare(mesh_groom).sdf_seconds > 0  # built when not given
+
+
+def test_mesh_head_rest_is_an_equilibrium(mesh_groom, mesh_sdf):
+    anim = simulate(mesh_groom, frames=6, wind=(0.0, 0.0, 0.0), sdf=mesh_sdf)
+    np.testing.assert_array_equal(anim.points, np.broadcast_to(mesh_groom.guides, anim.points.shape))
+
+
+def test_mesh_kernel_matches_numpy_reference(mesh_head, mesh_sdf, mesh_groom):
+    """Random walks from the mesh roots, many crossing the head at rest, thrown about by wind and random
+    velocities: the numba step and its NumPy twin agree, and both push everything out."""
+    rng = np.random.default_rng(17)
+    idx = rng.choice(mesh_groom.n_bundles, 48, replace=False)
+    root = mesh_groom.guides[idx, 0].astype(np.float64)
+    normal = mesh_groom.scalp_direction[idx].astype(np.float64)
+    steps = rng.normal(scale=0.012, size=(48, 11, 3)) + 0.002 * normal[:, None]
+    guides = np.concatenate([root[:, None], root[:, None] + np.cumsum(steps, axis=1)], axis=1)
+    groom = fhm.Groom(guides, np.full(48, 3), np.full(48, 0.002), np.full(48, 0.05), normal, seed=7, head=mesh_head)
+    assert naive.inside_mesh(guides, mesh_head.vertices, mesh_head.faces).sum() > 20  # crossing at rest
+    kw = dict(wind=(6.0, -12.0, -3.0), substeps=4, bend_stiffness=0.5, sdf=mesh_sdf)
+    fast, slow = prepare(groom, **kw), prepare(groom, **kw)
+    fast.v[:, 1:] = slow.v[:, 1:] = rng.normal(scale=0.3, size=fast.v[:, 1:].shape)
+    a = np.empty(groom.guides.shape, np.float32)
+    b = np.empty_like(a)
+    for _ in range(5):
+        fast.step(a)
+        slow.step(b, reference=True)
+        np.testing.assert_allclose(a, b, rtol=0, atol=2e-6)
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fast.v, slow.v, rtol=0, atol=1e-3)
+    assert np.abs(a - guides).max() > 1e-2  # they did move
+    assert np.isfinite(fast.sdf_bound[:, 1:]).all()  # the look-up cache is in use (not for the pinned roots)
+    field = fhm.generate.SignedDistanceField(fast.sdf_grid, mesh_sdf.origin, mesh_sdf.spacing)
+    assert field.distance(fast.x).min() >= DEFAULT_COLLISION_MARGIN - 1e-6
+    assert field.distance(_kernel_samples(fast.x)).min() >= DEFAULT_COLLISION_MARGIN - 1e-6
+    assert naive.inside_mesh(_kernel_samples(fast.x[None]), mesh_head.vertices, mesh_head.faces).sum() == 0
+
+
+@pytest.mark.parametrize("wind", [None, (12.0, 0.0, -2.0)], ids=["default", "gale"])
+def test_no_guide_point_or_segment_sample_inside_the_mesh_head(wind, mesh_head, mesh_sdf, mesh_groom):
+    """Issue 19 on a real mesh (5120 triangles): 40 frames in the default wind and in a gale. Counted with the
+    exact inside test of tests/naive.py (ray parity, checked against the winding number): no guide point at
+    any frame and no segment sample the collision tests at every other frame is inside the head; without the
+    head the same hair goes through it."""
+    v, f = mesh_head.vertices, mesh_head.faces
+    anim = simulate(mesh_groom, frames=40, wind=wind, sdf=mesh_sdf)
+    pts = anim.points.astype(np.float64)
+    assert naive.inside_mesh(pts, v, f).sum() == 0
+    samples = _kernel_samples(pts[1::2])
+    assert naive.inside_mesh(samples, v, f).sum() == 0
+    near = mesh_sdf.distance(samples)
+    assert near.min() < 3e-4  # the hair does lie on the head
+    # the parity oracle agrees with the winding number where it matters, next to the surface
+    close = samples[np.argsort(near)[:150]]
+    np.testing.assert_array_equal(naive.inside_mesh(close, v, f), naive.winding_number(close, v, f) > 0.5)
+    seg = _segments(anim.points)
+    assert np.abs(seg / seg[0] - 1.0).max() < 2e-3  # lengths kept (the push wins over them rarely)
+    free = simulate(fhm.Groom(mesh_groom.guides, mesh_groom.branch_count, mesh_groom.thickness, mesh_groom.randomness,
+                              mesh_groom.scalp_direction, seed=mesh_groom.seed), frames=40, wind=wind)
+    assert naive.inside_mesh(free.points, v, f).sum() > 1000
+
+
+def test_mesh_head_sdf_argument(small, mesh_groom, mesh_sdf):
+    with pytest.raises(ValidationError) as info:
+        simulate(mesh_groom, frames=2, sdf=mesh_sdf.grid)
+    assert info.value.attribute == "sdf"
+    with pytest.raises(ValidationError) as info:
+        simulate(small, frames=2, sdf=mesh_sdf)  # an ellipsoid head collides analytically
+    assert info.value.attribute == "sdf"

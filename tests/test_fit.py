@@ -19,7 +19,7 @@ from fhm.errors import FhmError
 from fhm.fit import _kernels
 from fhm.model import Groom, Strands
 
-from naive import kmeans_assign, nearest_strand_brute, resample_strand, ssim_loops
+from naive import kmeans_assign, mesh_distance, nearest_strand_brute, resample_strand, ssim_loops
 
 B, HAIRS, P = 6, 60, 20
 THICK = np.array([0.002, 0.004, 0.003, 0.005, 0.002, 0.004], np.float32)
@@ -91,6 +91,54 @@ def test_single_bundle_with_head():
     n = (root - head.ellipsoid_center) / head.ellipsoid_radii ** 2
     assert np.allclose(g.scalp_direction[0], n / np.linalg.norm(n), atol=1e-5)
     assert g.head is head
+
+
+def _angles(a, b):
+    return np.degrees(np.arccos(np.clip((a * b).sum(1), -1.0, 1.0)))
+
+
+def test_mesh_head_normals_interpolate_at_the_closest_point():
+    """On a coarse mesh of the paper's ellipsoid, given without its analytic ellipsoid, the fitted scalp
+    direction (vertex normals interpolated at the closest point) is much nearer the ellipsoid's true normal
+    than the nearest vertex's normal was; the closest point is the brute-force one."""
+    from fhm.fit.fitting import _head_normals
+
+    ell = fhm.Head.ellipsoid((0.075, 0.095, 0.09), rings=16, segments=32)
+    mesh = fhm.Head(ell.vertices, ell.faces)
+    c, r = ell.ellipsoid_center.astype(np.float64), ell.ellipsoid_radii.astype(np.float64)
+    rng = np.random.default_rng(5)
+    u = rng.normal(size=(400, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    on = c + u * r
+    exact = (on - c) / r ** 2
+    exact /= np.linalg.norm(exact, axis=1, keepdims=True)
+    roots = on + rng.uniform(-2e-3, 2e-3, (400, 1)) * exact  # near the surface, either side
+    got = _head_normals(mesh, roots)
+    v, f = mesh.vertices.astype(np.float64), mesh.faces.astype(np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # before: the nearest vertex's normal
+    vn = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(vn, f[:, k], fn)
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    before = vn[((roots[:, None] - v[None]) ** 2).sum(-1).argmin(1)]
+    new, old = _angles(got, exact), _angles(before, exact)
+    assert new.max() < 1.0 and np.median(new) < 0.5  # degrees, on 11-degree facets (measured: 0.43, 0.16)
+    assert np.median(new) < 0.25 * np.median(old) and new.max() < 0.5 * old.max()
+    face = np.empty(len(roots), np.int64)
+    bary = np.empty((len(roots), 3))
+    corners = v[f]
+    centre = corners.mean(axis=1)
+    _kernels.closest_on_mesh(v, f, centre, np.linalg.norm(corners - centre[:, None], axis=-1).max(1), roots, face,
+                             bary)
+    assert (bary >= 0).all() and np.allclose(bary.sum(1), 1.0)
+    closest = np.einsum("nc,ncx->nx", bary, corners[face])
+    np.testing.assert_allclose(np.linalg.norm(closest - roots, axis=1), mesh_distance(roots, v, f), rtol=0, atol=1e-9)
+    # through fit(): a Fig. 1(f) bundle on the mesh-only head
+    groom = fhm.generate.fig1("f")
+    g = fhm.fit.fit(fhm.generate.expand(groom), bundles=1, head=mesh)
+    root = g.guides[0, 0].astype(np.float64)
+    n = (root - c) / r ** 2
+    assert _angles(g.scalp_direction.astype(np.float64), (n / np.linalg.norm(n))[None])[0] < 3.0
 
 
 def test_deterministic(truth):

@@ -18,9 +18,25 @@ import numpy as np
 from numba import njit, prange
 
 from .._numba import JIT, PARALLEL
+from ..generate._kernels import sdf_lookup_xyz
 
 CHUNK_GUIDES = 16
 """Guides per parallel work item (each chunk is stepped by a plain serial function)."""
+
+SDF_PUSH_ITERATIONS = 3
+"""Gradient pushes that finally lift a point still inside the mesh's collision surface after its slide
+(the push wins over the segment length, as the projection does on an ellipsoid)."""
+
+SEGMENT_ITERATIONS = 4
+"""Turns of a segment about its root-side point towards clearing all its samples (mesh heads)."""
+
+MAX_SEGMENT_SAMPLES = 15
+"""Most interior samples of one segment (mesh heads)."""
+
+SDF_LIPSCHITZ = 2.0
+"""Bound on how fast the collision field changes (per metre moved) used to skip its look-ups far from the
+head: a distance changes at rate 1, its trilinear interpolant at most sqrt(3) (and the conservative
+correction a little more); 2 is safe."""
 
 @njit(**JIT)
 def _collides(q0, q1, q2, center, inv_radii):
@@ -119,9 +135,87 @@ def _segment_out(a0, a1, a2, f0, f1, f2, length, center, radii, inv_radii):
     return a0 + w0 * k, a1 + w1 * k, a2 + w2 * k, True
 
 
+# -- collision against a mesh head, through its signed distance field (model steps 4b', 4c') -------------
+@njit(**JIT)
+def segment_samples(length, sample_spacing):
+    """Interior samples of a segment of ``length`` (m): ``ceil(length / sample_spacing) - 1``, at least 1
+    and at most :data:`MAX_SEGMENT_SAMPLES`; they sit at ``t = k / (n + 1)``, k = 1 .. n."""
+    n = int(math.ceil(length / sample_spacing)) - 1
+    return min(max(n, 1), MAX_SEGMENT_SAMPLES)
+
+
+@njit(**JIT)
+def _sdf_push(f0, f1, f2, d, gx, gy, gz, margin):
+    """The point moved by ``margin - d`` along the normalised gradient (unchanged if the gradient is 0)."""
+    g = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if g <= 0.0:
+        return f0, f1, f2
+    k = (margin - d) / g
+    return f0 + k * gx, f1 + k * gy, f2 + k * gz
+
+
+@njit(**JIT)
+def mesh_collide(a0, a1, a2, da, f0, f1, f2, length, grid, origin, spacing, margin, iterations, sample_spacing):
+    """Point i + 1 (``f``, at ``length`` from point i = ``a``) pushed out of a mesh head's collision surface
+    ``sdf = margin`` and its segment turned about ``a`` until its samples clear it (model steps 4b', 4c').
+
+    ``da`` is the field's distance at ``a``. Returns the new point and the field's distance there.
+    """
+    d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, f0, f1, f2)
+    # 4b'. the point: slide along the gradient, back at the segment length, a few times; then the push wins
+    if d < margin:
+        for _ in range(iterations):
+            f0, f1, f2 = _sdf_push(f0, f1, f2, d, gx, gy, gz, margin)
+            f0, f1, f2, _ = _at_length(a0, a1, a2, f0, f1, f2, length)
+            d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, f0, f1, f2)
+            if d >= margin:
+                break
+        for _ in range(SDF_PUSH_ITERATIONS):
+            if d >= margin:
+                break
+            f0, f1, f2 = _sdf_push(f0, f1, f2, d, gx, gy, gz, margin)
+            d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, f0, f1, f2)
+    # 4c'. the segment's interior samples, unless the distances at its ends rule out any contact
+    #      (a distance is 1-Lipschitz: nowhere on the segment below (da + d - length) / 2)
+    if da + d - length >= 2.0 * margin:
+        return f0, f1, f2, d
+    n = segment_samples(length, sample_spacing)
+    turned = False
+    for _ in range(SEGMENT_ITERATIONS):
+        worst = margin
+        wt = 0.0
+        wx = wy = wz = 0.0
+        for k in range(1, n + 1):
+            t = k / (n + 1.0)
+            ds, sx, sy, sz = sdf_lookup_xyz(grid, origin, spacing, a0 + t * (f0 - a0), a1 + t * (f1 - a1),
+                                            a2 + t * (f2 - a2))
+            if ds < worst:
+                worst = ds
+                wt = t
+                wx, wy, wz = sx, sy, sz
+        if worst >= margin:
+            break
+        g = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if g <= 0.0:
+            break
+        # lift the deepest sample by its shortfall: the end point moves 1 / t as far (a turn about a)
+        k = (margin - worst) / (wt * g)
+        f0, f1, f2, _ = _at_length(a0, a1, a2, f0 + k * wx, f1 + k * wy, f2 + k * wz, length)
+        turned = True
+    if turned:
+        d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, f0, f1, f2)
+        for _ in range(SDF_PUSH_ITERATIONS):
+            if d >= margin:
+                break
+            f0, f1, f2 = _sdf_push(f0, f1, f2, d, gx, gy, gz, margin)
+            d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, f0, f1, f2)
+    return f0, f1, f2, d
+
+
 @njit(**JIT)
 def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
-                ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift):
+                ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift, sdf_grid,
+                sdf_origin, sdf_spacing, sdf_collide, margin, sample_spacing, sdf_bound):
     """All substeps of guides ``lo .. hi - 1`` (serial; each guide touches only its own rows).
 
     The loops over points run outside the loop over the chunk's guides, so the sequential
@@ -133,6 +227,7 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
     m_count = hi - lo
     p = np.empty((m_count, n_pts, 3))
     d = np.zeros((m_count, n_pts, 3))
+    dist = np.empty(m_count)  # mesh heads: the field's distance at each guide's point i
     dt2 = dt * dt
     inv_dt = 1.0 / dt
     for s in range(table.shape[0]):
@@ -176,6 +271,9 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
                             p[j, i + 2, 1] -= k * r1
                             p[j, i + 2, 2] -= k * r2
         # 4. one sweep root -> tip: inextensibility and collision of point i + 1 given the final point i
+        if sdf_collide:
+            for j in range(m_count):
+                dist[j] = sdf_lookup_xyz(sdf_grid, sdf_origin, sdf_spacing, p[j, 0, 0], p[j, 0, 1], p[j, 0, 2])[0]
         for i in range(n_pts - 1):
             for j in range(m_count):
                 b = lo + j
@@ -209,6 +307,20 @@ def _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, 
                 #     until it only touches the collision ellipsoid (exact length, no penetration)
                 if collide:
                     f0, f1, f2, _ = _segment_out(a0, a1, a2, f0, f1, f2, L, center, radii, inv_radii)
+                # 4b', 4c'. a mesh head: the same through its signed distance field. The field's value at the
+                #     point's previous position, less SDF_LIPSCHITZ x the distance moved, bounds it from
+                #     below: when that rules out any contact of the point and of the segment, no look-up
+                #     (the result is the same, the bound is carried on)
+                if sdf_collide:
+                    r0 = f0 - x[b, i + 1, 0]
+                    r1 = f1 - x[b, i + 1, 1]
+                    r2 = f2 - x[b, i + 1, 2]
+                    df = sdf_bound[b, i + 1] - SDF_LIPSCHITZ * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+                    if not (df >= margin + sdf_spacing and dist[j] + df - L >= 2.0 * margin):
+                        f0, f1, f2, df = mesh_collide(a0, a1, a2, dist[j], f0, f1, f2, L, sdf_grid, sdf_origin,
+                                                      sdf_spacing, margin, collide_iterations, sample_spacing)
+                    dist[j] = df
+                    sdf_bound[b, i + 1] = df
                 p[j, i + 1, 0] = f0
                 p[j, i + 1, 1] = f1
                 p[j, i + 1, 2] = f2
@@ -418,7 +530,7 @@ def density(x, origin, inv_h, box, grid, out):
 @njit(**PARALLEL)
 def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping, decay,
                center, radii, collide, collide_iterations, out, shift, volume, friction, rest_density, origin, inv_h,
-               box, grid):
+               box, grid, sdf_grid, sdf_origin, sdf_spacing, sdf_collide, margin, sample_spacing, sdf_bound):
     """Advance every guide by one frame (``table.shape[0]`` substeps) in place; write the frame to ``out``.
 
     Parameters
@@ -470,6 +582,18 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
         Scratch for :func:`grid_box`.
     grid : (C, 4) float64
         Scratch cells (mass, momentum), C at least the cells of any box the guides can reach.
+    sdf_grid, sdf_origin, sdf_spacing : (NI, NJ, NK) float32, (3,) float64, float
+        A mesh head's signed distance field (:func:`fhm.generate.signed_distance_field`; any small
+        grid when ``sdf_collide`` is False).
+    sdf_collide : bool
+        Collide with the mesh through the field (model steps 4b', 4c'; ``collide`` is then False).
+    margin : float
+        Collision margin (m): the mesh's collision surface is the field's level ``margin``.
+    sample_spacing : float
+        Largest spacing (m) of a segment's interior samples (:func:`segment_samples`).
+    sdf_bound : (B, P) float64
+        State of the mesh collision: a lower bound of the field at each point (-inf: unknown), updated
+        in place; it only saves look-ups, the result does not depend on it.
     """
     inv_radii = 1.0 / radii
     n = x.shape[0]
@@ -479,7 +603,8 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
             lo = c * CHUNK_GUIDES
             hi = min(lo + CHUNK_GUIDES, n)
             _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
-                        ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift)
+                        ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift, sdf_grid,
+                        sdf_origin, sdf_spacing, sdf_collide, margin, sample_spacing, sdf_bound)
         return
     # with the volume term the guides are coupled: first the grid pass over all of them (once per
     # frame, a velocity change over the frame's time), then each guide's own substeps
@@ -494,4 +619,5 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
         lo = c * CHUNK_GUIDES
         hi = min(lo + CHUNK_GUIDES, n)
         _step_range(lo, hi, x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness,
-                    ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift)
+                    ftl_damping, decay, center, radii, inv_radii, collide, collide_iterations, out, shift, sdf_grid,
+                        sdf_origin, sdf_spacing, sdf_collide, margin, sample_spacing, sdf_bound)

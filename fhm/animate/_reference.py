@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import DENSITY_FLOOR
+from ._kernels import DENSITY_FLOOR, MAX_SEGMENT_SAMPLES, SDF_PUSH_ITERATIONS, SEGMENT_ITERATIONS
 
 
 def _dot(a, b):
@@ -65,6 +65,105 @@ def _segment_out(a, f, length, center, radii, inv_radii):
         w = (sin_a * e - cos_a * n) * radii
         moved = a + w * (length / np.sqrt(_dot(w, w)))
     return np.where(dips, moved, f)
+
+
+def sdf_lookup(grid, origin, spacing, q):
+    """Trilinear signed distance (N,) and its gradient (N, 3) at the points ``q`` (N, 3), as
+    :func:`fhm.generate._kernels.sdf_lookup_xyz` (clamped to the grid's box, the distance to the box added)."""
+    n = np.asarray(grid.shape)
+    f = (q - origin) / spacing
+    c = np.minimum(np.maximum(f, 0.0), n - 1.0)
+    i = np.minimum(c.astype(np.int64), n - 2)
+    t = c - i
+    x, y, z = i[:, 0], i[:, 1], i[:, 2]
+    c000, c100, c010, c110 = grid[x, y, z], grid[x + 1, y, z], grid[x, y + 1, z], grid[x + 1, y + 1, z]
+    c001, c101, c011, c111 = grid[x, y, z + 1], grid[x + 1, y, z + 1], grid[x, y + 1, z + 1], grid[x + 1, y + 1, z + 1]
+    tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
+    c00 = c000 + tx * (c100 - c000)
+    c10 = c010 + tx * (c110 - c010)
+    c01 = c001 + tx * (c101 - c001)
+    c11 = c011 + tx * (c111 - c011)
+    c0 = c00 + ty * (c10 - c00)
+    c1 = c01 + ty * (c11 - c01)
+    d = c0 + tz * (c1 - c0)
+    dx0 = (c100 - c000) + ty * ((c110 - c010) - (c100 - c000))
+    dx1 = (c101 - c001) + ty * ((c111 - c011) - (c101 - c001))
+    dy0, dy1 = c10 - c00, c11 - c01
+    g = np.stack([(dx0 + tz * (dx1 - dx0)) / spacing, (dy0 + tz * (dy1 - dy0)) / spacing, (c1 - c0) / spacing], 1)
+    o = (f - c) * spacing
+    extra = np.sqrt(_dot(o, o))[:, 0]
+    out = extra > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(out, d + extra, d)
+        g = np.where(out[:, None], o / extra[:, None], g)
+    return d, g
+
+
+def _sdf_push(f, d, g, margin):
+    gn = np.sqrt(_dot(g, g))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(gn > 0, f + (margin - d)[:, None] / gn * g, f)
+
+
+def _mesh_collide(a, da, f, length, grid, origin, spacing, margin, iterations, sample_spacing):
+    """:func:`fhm.animate._kernels.mesh_collide` on every guide's segment a -> f at once: (new f, its distance)."""
+    d, g = sdf_lookup(grid, origin, spacing, f)
+    # 4b'. slide the points inside the collision surface, then the push wins
+    active = d < margin
+    for _ in range(iterations):
+        if not active.any():
+            break
+        moved, _n = _extend(a, _sdf_push(f, d, g, margin), length)
+        f = np.where(active[:, None], moved, f)
+        d2, g2 = sdf_lookup(grid, origin, spacing, f)
+        d, g = np.where(active, d2, d), np.where(active[:, None], g2, g)
+        active &= d < margin
+    for _ in range(SDF_PUSH_ITERATIONS):
+        if not active.any():
+            break
+        f = np.where(active[:, None], _sdf_push(f, d, g, margin), f)
+        d2, g2 = sdf_lookup(grid, origin, spacing, f)
+        d, g = np.where(active, d2, d), np.where(active[:, None], g2, g)
+        active &= d < margin
+    # 4c'. the segments the end distances do not rule out: sample, turn about a, re-extend
+    near = da + d - length[:, 0] < 2.0 * margin
+    if not near.any():
+        return f, d
+    n = np.clip(np.ceil(length[:, 0] / sample_spacing).astype(np.int64) - 1, 1, MAX_SEGMENT_SAMPLES)
+    active = near.copy()
+    turned = np.zeros_like(near)
+    for _ in range(SEGMENT_ITERATIONS):
+        worst = np.full(len(f), margin)
+        wt = np.zeros(len(f))
+        wg = np.zeros_like(f)
+        for k in range(1, int(n[active].max(initial=0)) + 1):
+            t = k / (n + 1.0)
+            ds, gs = sdf_lookup(grid, origin, spacing, a + t[:, None] * (f - a))
+            better = active & (k <= n) & (ds < worst)
+            worst = np.where(better, ds, worst)
+            wt = np.where(better, t, wt)
+            wg = np.where(better[:, None], gs, wg)
+        gn = np.sqrt(_dot(wg, wg))[:, 0]
+        active &= (worst < margin) & (gn > 0)
+        if not active.any():
+            break
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = ((margin - worst) / (wt * gn))[:, None]
+        moved, _n = _extend(a, f + k * wg, length)
+        f = np.where(active[:, None], moved, f)
+        turned |= active
+    if turned.any():
+        d2, g2 = sdf_lookup(grid, origin, spacing, f)
+        d, g = np.where(turned, d2, d), np.where(turned[:, None], g2, g)
+        active = turned & (d < margin)
+        for _ in range(SDF_PUSH_ITERATIONS):
+            if not active.any():
+                break
+            f = np.where(active[:, None], _sdf_push(f, d, g, margin), f)
+            d2, g2 = sdf_lookup(grid, origin, spacing, f)
+            d, g = np.where(active, d2, d), np.where(active[:, None], g2, g)
+            active &= d < margin
+    return f, d
 
 
 def _stencil(x, origin, inv_h, box):
@@ -121,9 +220,10 @@ def _volume(x, v, rest_density, origin, inv_h, dt, volume, friction):
 
 def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt, bend_stiffness, ftl_damping, decay,
                center, radii, collide, collide_iterations, out, shift, volume=0.0, friction=0.0, rest_density=None,
-               origin=None, inv_h=1.0, box=None, grid=None):
+               origin=None, inv_h=1.0, box=None, grid=None, sdf_grid=None, sdf_origin=None, sdf_spacing=1.0,
+               sdf_collide=False, margin=0.0, sample_spacing=1.0, sdf_bound=None):
     """Advance every guide by one frame in place and write it to ``out`` (see the kernel for the arguments;
-    ``box`` and ``grid`` are the kernel's scratch and are not used)."""
+    ``box`` and ``grid`` are the kernel's scratch and ``sdf_bound`` its look-up cache, not used)."""
     n_pts = x.shape[1]
     n_gust = phase.shape[2] // 2
     inv_radii = 1.0 / radii
@@ -154,6 +254,8 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
                     p[:, i] += 0.5 * k * r
                     p[:, i + 2] -= 0.5 * k * r
         # 4. follow the leader and collision, root -> tip
+        if sdf_collide:
+            dist = sdf_lookup(sdf_grid, sdf_origin, sdf_spacing, p[:, 0])[0]
         for i in range(n_pts - 1):
             L = seglen[:, i, None]
             q = p[:, i + 1].copy()
@@ -172,6 +274,9 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
                     if active.any():
                         f = np.where(active[:, None], _project_out(f, center, radii, inv_radii), f)
                 f = _segment_out(p[:, i], f, L, center, radii, inv_radii)
+            if sdf_collide:
+                f, dist = _mesh_collide(p[:, i], dist, f, L, sdf_grid, sdf_origin, sdf_spacing, margin,
+                                        collide_iterations, sample_spacing)
             p[:, i + 1] = f
         # 5. velocities, DFTL correction, damping
         vel = (p - x) / dt

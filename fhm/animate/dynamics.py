@@ -1,4 +1,4 @@
-"""Guide dynamics under wind: position-based, inextensible, shape-keeping guides on an ellipsoid head.
+"""Guide dynamics under wind: position-based, inextensible, shape-keeping guides on an ellipsoid or mesh head.
 
 PAPER.md §4 animates the guides only ("bundles are independent, so each guide can be deformed
 by its own amount"); the branches follow because they are expanded from the moving guides. Each
@@ -56,6 +56,37 @@ inextensibility (Müller et al. 2012, "Fast simulation of inextensible hair and 
    ellipsoid and its length is exact: with the sweep, **no point of any guide segment is inside
    the head** at any frame (the hair lies on the head as a polygon circumscribing it, its points
    lifted by at most the sagitta).
+
+   **Mesh heads** (``groom.head`` without an ellipsoid) collide through the head's signed distance
+   field ``phi`` (:func:`fhm.generate.signed_distance_field`, built once by :func:`prepare`, trilinear
+   with its exact gradient), made conservative on the surface first (:func:`collision_field`: the
+   trilinear field over-estimates the distance at sharp convex features, 0.5 mm at the test head's
+   ears, so the grid is lowered around every vertex, edge midpoint and face centroid until the field
+   there is <= 0). The collision surface is the level ``phi = collision_margin``:
+
+   4b'. **point**: if ``phi(p_{i+1}) < margin`` the point is pushed by ``margin - phi`` along the
+   normalised gradient and put back at ``l_i`` from point i, up to :data:`COLLIDE_ITERATIONS` times
+   (it slides over the head); if still inside, up to
+   :data:`~fhm.animate._kernels.SDF_PUSH_ITERATIONS` pushes without the length (the push wins).
+   4c'. **segment**: ``n = ceil(l_i / SEGMENT_SAMPLE_SPACING) - 1`` interior samples (1 to
+   :data:`~fhm.animate._kernels.MAX_SEGMENT_SAMPLES`, at ``t = k / (n + 1)``; 3 on the paper's
+   18 mm segments) are looked up; while the deepest is below the margin (up to
+   :data:`~fhm.animate._kernels.SEGMENT_ITERATIONS` times) the segment is **turned about point i**
+   so as to lift that sample by its shortfall along its gradient (the end point moves ``1 / t`` as
+   far, then back at ``l_i``); if the turn left the end point inside, 4b''s final pushes lift it.
+   Skipped when the ends rule contact out: a distance is 1-Lipschitz, so nothing of the segment is
+   below ``(phi_i + phi_{i+1} - l_i) / 2``. Look-ups far from the head are skipped too, on a lower
+   bound carried from the point's previous position (``Dynamics.sdf_bound``; it saves time only).
+
+   What is guaranteed (to the field's accuracy, a few micrometres on the skull at 2 mm spacing, and
+   once the iterations converge, which they do in the tests): after the sweep every guide point and
+   every segment sample has ``phi >= margin`` and every length is exact except where a push won.
+   Between samples h apart, a segment over a patch of curvature radius R can dip ``h^2 / (8 R)``
+   below its samples (0.03 mm for h = 5 mm on a 10 cm skull; more over the ears and facet edges of a
+   coarse mesh): unlike the ellipsoid's, the mesh test is sampled, not continuous. Counted on the
+   test head (5120 triangles, 300 guides, 40 frames, default wind and a 12,0,-2 gale): no guide
+   point and no segment sample inside the head (exact ray-parity test on the mesh), against
+   thousands inside without collision.
 5. **Velocities**: ``v_i = (p_i - x_i) / dt - s d_{i+1} / dt`` (dynamic follow-the-leader's
    correction, ``s = ftl_damping``, which removes FTL's artificial stiffness), then
    ``v *= exp(-damping dt)`` (air drag and internal friction), ``x = p``.
@@ -81,9 +112,9 @@ deformation from the wind alone) do not show.
 ``f * substeps`` substeps (t = f / fps); ``frames`` counts all of them, rest included. Substep
 s of frame f samples the wind at the end of the substep, ``t = ((f - 1) substeps + s + 1) dt``.
 
-Without an ellipsoid head (``groom.head`` is None or a plain mesh) there is no collision: the
-guides move freely. Rest points already inside the collision ellipsoid (not the case for the
-paper head, whose points are at least 0.2 mm outside) are pushed out on the first substep.
+Without a head (``groom.head`` is None) there is no collision: the guides move freely. Rest points
+already inside the collision surface (not the case for the paper head, whose points are at least
+0.2 mm outside, nor for :func:`fhm.generate.mesh_groom`'s) are pushed out on the first substep.
 
 Defaults (chosen on the paper head at 24 fps): ``substeps`` 8 (dt = 5.2 ms), ``bend_stiffness``
 0.5, ``damping`` 3 /s, ``ftl_damping`` 1, ``collision_margin`` 0.1 mm, gravity 9.81 m/s^2, wind
@@ -97,18 +128,21 @@ substeps; the restoring pull and the damping are rates and do not depend on it.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
 
 from ..errors import LimitError, ValidationError
+from ..generate.sdf import SignedDistanceField, signed_distance_field
 from ..model import Animation, Groom, limits
 from . import _kernels, _reference
 from .randomness import randomness_schedule
 from .wind import DEFAULT_GUST, DEFAULT_WIND, DEFAULT_WIND_MODEL, WindField, _finite, arc_length
 
 __all__ = ["simulate", "Dynamics", "prepare", "MIN_FPS", "MAX_FPS", "MAX_ACCELERATION", "MAX_RANDOMNESS_GAIN", "MAX_FRAMES", "MAX_SUBSTEPS", "DEFAULT_SUBSTEPS", "DEFAULT_BEND_STIFFNESS", "GRAVITY", "PENDULUM_MIN_LENGTH",
-           "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "COLLIDE_ITERATIONS", "DEFAULT_VOLUME",
+           "DEFAULT_DAMPING", "DEFAULT_FTL_DAMPING", "DEFAULT_COLLISION_MARGIN", "COLLIDE_ITERATIONS",
+           "SEGMENT_SAMPLE_SPACING", "DEFAULT_VOLUME",
            "DEFAULT_VOLUME_FRICTION", "DEFAULT_VOLUME_CELL", "MAX_VOLUME", "MAX_VOLUME_CELLS"]
 
 MIN_FPS, MAX_FPS = 0.01, 1e5
@@ -150,6 +184,9 @@ PENDULUM_MIN_LENGTH = 0.01
 COLLIDE_ITERATIONS = 3
 """Project / re-extend iterations that slide a colliding point over the head at its segment length."""
 
+SEGMENT_SAMPLE_SPACING = 0.005
+"""Largest spacing (m) of the interior samples of a segment tested against a mesh head (model step 4c')."""
+
 DEFAULT_VOLUME = 1.0
 """Strength K (m^2/s^2) of the volume term's density push (0: off, guides independent)."""
 
@@ -166,6 +203,36 @@ MAX_VOLUME_CELLS = 1 << 24
 """Most cells the volume grid may need (the guides' reach over the cell size, cubed)."""
 
 
+def collision_field(sdf: SignedDistanceField, head) -> np.ndarray:
+    """The grid of a mesh head's collision field: ``sdf.grid`` made conservative on the surface (model 4b').
+
+    The trilinear field over-estimates the distance near sharp convex features (0.5 mm at the test
+    head's ears at 2 mm spacing), which would let hair through them. Surface samples - every vertex,
+    edge midpoint and face centroid, whose true distance is 0 - are looked up; where the field there
+    is d > 0, the 8 grid points of the cell holding the sample are lowered by d (each by the largest
+    such d of the cells it belongs to). The interpolant at a sample is a convex combination of its
+    cell's corners, so afterwards it is <= 0 at every sample (float32 rounding aside); elsewhere the
+    field only went down (hair is kept a little farther out near the features).
+    """
+    grid = np.array(sdf.grid, np.float32)
+    v = np.asarray(head.vertices, np.float64)
+    f = np.asarray(head.faces, np.int64)
+    pts = np.concatenate([v, 0.5 * (v[f] + v[np.roll(f, -1, axis=1)]).reshape(-1, 3), v[f].mean(axis=1)])
+    d = sdf.distance(pts)
+    over = d > 0
+    if not over.any():
+        return grid
+    n = np.asarray(grid.shape)
+    c = np.clip((pts[over] - sdf.origin) / sdf.spacing, 0.0, n - 1.0)
+    i = np.minimum(c.astype(np.int64), n - 2)
+    need = np.zeros(grid.shape)
+    for corner in np.ndindex(2, 2, 2):
+        j = i + corner
+        np.maximum.at(need, (j[:, 0], j[:, 1], j[:, 2]), d[over])
+    grid -= need.astype(np.float32)
+    return np.ascontiguousarray(grid)
+
+
 class Dynamics:
     """The precomputed float64 arrays of one simulation and its state; :meth:`step` advances one frame.
 
@@ -175,7 +242,8 @@ class Dynamics:
 
     def __init__(self, groom: Groom, field: WindField, *, fps: float, substeps: int, bend_stiffness: float,
                  damping: float, ftl_damping: float, collision_margin: float, gravity: float = GRAVITY,
-                 volume: float = 0.0, volume_friction: float = 0.0, volume_cell: float = DEFAULT_VOLUME_CELL) -> None:
+                 volume: float = 0.0, volume_friction: float = 0.0, volume_cell: float = DEFAULT_VOLUME_CELL,
+                 sdf: SignedDistanceField | None = None) -> None:
         rest = np.ascontiguousarray(groom.guides, np.float64)
         seglen = np.linalg.norm(np.diff(rest, axis=1), axis=-1)
         if not (seglen > 0).all():
@@ -205,6 +273,20 @@ class Dynamics:
         else:
             self.center = np.zeros(3)
             self.radii = np.ones(3)
+        self.margin = float(collision_margin)
+        self.sdf_collide = head is not None and not head.is_ellipsoid
+        self.sdf = None
+        self.sdf_seconds = 0.0
+        if self.sdf_collide:
+            t0 = time.perf_counter()
+            self.sdf = signed_distance_field(head) if sdf is None else sdf
+            self.sdf_seconds = time.perf_counter() - t0 if sdf is None else 0.0
+            self.sdf_grid = collision_field(self.sdf, head)
+            self.sdf_origin = np.ascontiguousarray(self.sdf.origin, np.float64)
+            self.sdf_spacing = float(self.sdf.spacing)
+        else:
+            self.sdf_grid, self.sdf_origin, self.sdf_spacing = np.zeros((2, 2, 2), np.float32), np.zeros(3), 1.0
+        self.sdf_bound = np.full(rest.shape[:2], -np.inf)
         self.length = self.seglen.sum(axis=1)
         self.volume = float(volume)
         self.volume_friction = float(volume_friction)
@@ -250,7 +332,9 @@ class Dynamics:
         mod.step_frame(self.x, self.v, self.rest, self.seglen, self.bendlen, self.restore, self.amp, self.phase,
                        self.wind, self.table(self.frame), self.dt, self.bend_stiffness, self.ftl_damping, self.decay,
                        self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out, self.shift, self.volume,
-                       self.volume_friction, self.rest_density, self.origin, self.inv_h, self.box, self.grid)
+                       self.volume_friction, self.rest_density, self.origin, self.inv_h, self.box, self.grid,
+                       self.sdf_grid, self.sdf_origin, self.sdf_spacing, self.sdf_collide, self.margin,
+                       SEGMENT_SAMPLE_SPACING, self.sdf_bound)
         return out
 
     @property
@@ -272,10 +356,22 @@ def prepare(groom: Groom, wind=None, *, fps: float = 24.0, substeps: int = DEFAU
             damping: float = DEFAULT_DAMPING, ftl_damping: float = DEFAULT_FTL_DAMPING,
             collision_margin: float = DEFAULT_COLLISION_MARGIN, gravity: float = GRAVITY,
             volume: float = DEFAULT_VOLUME, volume_friction: float = DEFAULT_VOLUME_FRICTION,
-            volume_cell: float = DEFAULT_VOLUME_CELL, wind_model: str | None = None) -> Dynamics:
-    """Validate the parameters of :func:`simulate` and build its :class:`Dynamics` (at rest, frame 0)."""
+            volume_cell: float = DEFAULT_VOLUME_CELL, wind_model: str | None = None,
+            sdf: SignedDistanceField | None = None) -> Dynamics:
+    """Validate the parameters of :func:`simulate` and build its :class:`Dynamics` (at rest, frame 0).
+
+    With a mesh head (``groom.head`` not an ellipsoid) the head's signed distance field is built here,
+    once (:func:`fhm.generate.signed_distance_field`, default spacing; ``Dynamics.sdf_seconds`` is its
+    build time), unless ``sdf`` gives it.
+    """
     if not isinstance(groom, Groom):
         raise ValidationError(f"must be a fhm.Groom, got {type(groom).__name__}", attribute="groom")
+    if sdf is not None and not isinstance(sdf, SignedDistanceField):
+        raise ValidationError(f"must be a fhm.generate.SignedDistanceField or None, got {type(sdf).__name__}",
+                              attribute="sdf")
+    if sdf is not None and (groom.head is None or groom.head.is_ellipsoid):
+        raise ValidationError("a distance field is only used with a mesh head (this groom's head is "
+                              f"{'missing' if groom.head is None else 'an ellipsoid'})", attribute="sdf")
     fps = _finite("fps", fps, minimum=MIN_FPS, maximum=MAX_FPS)
     substeps = _int("substeps", substeps, 1, MAX_SUBSTEPS)
     bend_stiffness = _finite("bend_stiffness", bend_stiffness, minimum=0.0)
@@ -301,7 +397,7 @@ def prepare(groom: Groom, wind=None, *, fps: float = 24.0, substeps: int = DEFAU
                                 gust=gust, seed=groom.seed if seed is None else seed)
     return Dynamics(groom, field, fps=fps, substeps=substeps, bend_stiffness=bend_stiffness, damping=damping,
                     ftl_damping=ftl_damping, collision_margin=margin, gravity=gravity, volume=volume,
-                    volume_friction=volume_friction, volume_cell=volume_cell)
+                    volume_friction=volume_friction, volume_cell=volume_cell, sdf=sdf)
 
 
 def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: float = 0.0, fps: float = 24.0,
@@ -311,14 +407,15 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
              collision_margin: float = DEFAULT_COLLISION_MARGIN, gravity: float = GRAVITY,
              start_frame: float = 1.0, volume: float = DEFAULT_VOLUME,
              volume_friction: float = DEFAULT_VOLUME_FRICTION, volume_cell: float = DEFAULT_VOLUME_CELL,
-             wind_model: str | None = None) -> Animation:
+             wind_model: str | None = None, sdf: SignedDistanceField | None = None) -> Animation:
     """Animate a groom's guides under wind (PAPER.md §4, Fig. 7-9).
 
     Parameters
     ----------
     groom : Groom
-        The rest groom; its guides are the rest pose (frame 0). Collision needs an ellipsoid head
-        (``groom.head.is_ellipsoid``); without one the guides move freely.
+        The rest groom; its guides are the rest pose (frame 0). The guides collide with its head:
+        analytically with an ellipsoid head (``groom.head.is_ellipsoid``), through the signed
+        distance field of a mesh head otherwise; without a head they move freely.
     frames : int
         Frames to produce, rest pose included: frame 0 is the rest pose, frames 1 .. frames - 1
         are simulated (1 <= frames <= :data:`MAX_FRAMES`).
@@ -353,6 +450,9 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
         a WindField as ``wind``.
     start_frame : float
         USD time code of frame 0.
+    sdf : SignedDistanceField or None
+        A mesh head's distance field, if already built (e.g. the one :func:`fhm.generate.mesh_groom`
+        used); None builds it. Only with a mesh head.
 
     Returns
     -------
@@ -380,7 +480,8 @@ def simulate(groom: Groom, frames: int = 20, wind=None, *, randomness_gain: floa
     start_frame = _finite("start_frame", start_frame)
     dyn = prepare(groom, wind, fps=fps, substeps=substeps, gust=gust, seed=seed, bend_stiffness=bend_stiffness,
                   damping=damping, ftl_damping=ftl_damping, collision_margin=collision_margin, gravity=gravity,
-                  volume=volume, volume_friction=volume_friction, volume_cell=volume_cell, wind_model=wind_model)
+                  volume=volume, volume_friction=volume_friction, volume_cell=volume_cell, wind_model=wind_model,
+                  sdf=sdf)
     points = np.empty((frames, b, p, 3), np.float32)
     deform = np.zeros((frames, b))
     points[0] = groom.guides

@@ -12,6 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from .._numba import JIT, PARALLEL
+from ..generate._kernels import point_triangle_closest
 
 
 @njit(**PARALLEL)
@@ -169,3 +170,59 @@ def nearest_strand(queries, targets, order, starts, centers, radius, best_d, bes
                     arg = t
         best_d[i] = best
         best_i[i] = arg
+
+
+@njit(**PARALLEL)
+def closest_on_mesh(vertices, faces, centre, radius, points, face_out, bary_out):
+    """The closest point of a triangle mesh to each of ``points`` (N, 3): its face and barycentric weights.
+
+    vertices (V, 3) float64, faces (F, 3) int64, centre (F, 3) / radius (F,) each face's bounding sphere
+    (centroid, farthest corner), face_out (N,) int64, bary_out (N, 3) float64. Exhaustive over the faces
+    with a bound: the nearest vertex's distance is an upper bound of the answer, and a face whose bounding
+    sphere lies farther than the best distance found so far is skipped (exact; ties keep the lowest face).
+    """
+    for n in prange(points.shape[0]):
+        px, py, pz = points[n, 0], points[n, 1], points[n, 2]
+        bound = np.inf  # the nearest vertex's squared distance: the answer is no farther
+        for v in range(vertices.shape[0]):
+            dx, dy, dz = vertices[v, 0] - px, vertices[v, 1] - py, vertices[v, 2] - pz
+            bound = min(bound, dx * dx + dy * dy + dz * dz)
+        best = np.inf
+        best_face = 0
+        bx = by = bz = 0.0
+        for t in range(faces.shape[0]):
+            dx, dy, dz = centre[t, 0] - px, centre[t, 1] - py, centre[t, 2] - pz
+            reach = np.sqrt(min(bound, best)) + radius[t]
+            if dx * dx + dy * dy + dz * dz > reach * reach:
+                continue
+            a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+            qx, qy, qz = point_triangle_closest(px, py, pz, vertices[a, 0], vertices[a, 1], vertices[a, 2],
+                                                vertices[b, 0], vertices[b, 1], vertices[b, 2],
+                                                vertices[c, 0], vertices[c, 1], vertices[c, 2])
+            dd = (qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2
+            if dd < best:
+                best = dd
+                best_face = t
+                bx, by, bz = qx, qy, qz
+        # barycentric weights of the closest point in its face (Ericson 3.4); equal for a degenerate face
+        a, b, c = faces[best_face, 0], faces[best_face, 1], faces[best_face, 2]
+        e0 = vertices[b] - vertices[a]
+        e1 = vertices[c] - vertices[a]
+        e2x, e2y, e2z = bx - vertices[a, 0], by - vertices[a, 1], bz - vertices[a, 2]
+        d00 = e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2]
+        d01 = e0[0] * e1[0] + e0[1] * e1[1] + e0[2] * e1[2]
+        d11 = e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]
+        d20 = e2x * e0[0] + e2y * e0[1] + e2z * e0[2]
+        d21 = e2x * e1[0] + e2y * e1[1] + e2z * e1[2]
+        den = d00 * d11 - d01 * d01
+        if den > 0.0:
+            wb = (d11 * d20 - d01 * d21) / den
+            wc = (d00 * d21 - d01 * d20) / den
+            wb = min(max(wb, 0.0), 1.0)
+            wc = min(max(wc, 0.0), 1.0 - wb)
+        else:
+            wb = wc = 1.0 / 3.0
+        face_out[n] = best_face
+        bary_out[n, 0] = 1.0 - wb - wc
+        bary_out[n, 1] = wb
+        bary_out[n, 2] = wc

@@ -17,8 +17,8 @@ The steps (each a function below):
    - **guide**: the member nearest (mean point-to-point distance) to the cluster's mean
      resampled strand - a member hair, so the guide is one of the hairs, as in expansion;
    - **branch_count** = members - 1;
-   - **scalp_direction**: the head's normal at the guide root (analytic ellipsoid, or the
-     nearest mesh vertex's normal); without a head, the normal of the plane the member roots
+   - **scalp_direction**: the head's normal at the guide root (analytic ellipsoid, or on a mesh
+     the vertex normals interpolated at the mesh's closest point to the root); without a head, the normal of the plane the member roots
      span (branch roots are offset in the scalp's tangent plane), oriented along the hair, where
      the roots clearly span one (>= 3 members, :data:`PLANE_RATIO`; its sign is chosen along the
      first segments and does not affect expansion); else the normalised mean of
@@ -46,6 +46,7 @@ from ..errors import ValidationError
 from ..generate import TRUNCATED_STD
 from ..model import Groom, Head, Strands
 from ..model._validate import check_int as _check_int
+from ..model.mesh import vertex_normals
 from . import _kernels
 
 __all__ = ["fit", "fit_details", "Fit", "resample", "features", "kmeans", "ROOT_WEIGHT", "SHAPE_SAMPLES",
@@ -178,23 +179,25 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _head_normals(head: Head, roots: np.ndarray) -> np.ndarray:
+    """Unit outward normal of the head at each root (N, 3): the analytic ellipsoid's gradient, or on a mesh
+    the angle-weighted vertex normals (:func:`fhm.model.mesh.vertex_normals`) interpolated barycentrically
+    at the mesh's closest point to the root (the normal :func:`fhm.generate.mesh_groom` gives its roots)."""
     if head.is_ellipsoid:
         g = (roots - head.ellipsoid_center.astype(np.float64)) / head.ellipsoid_radii.astype(np.float64) ** 2
         n, norm = _unit(g)
         return np.where(norm[:, None] > 0, n, [0.0, 1.0, 0.0])
-    v = head.vertices.astype(np.float64)
-    f = head.faces.astype(np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area-weighted face normals
-    vn = np.zeros_like(v)
-    for c in range(3):
-        np.add.at(vn, f[:, c], fn)
-    vn, _ = _unit(vn)
-    nearest = np.empty(len(roots), np.int64)
-    for s in range(0, len(roots), 256):
-        d = ((roots[s:s + 256, None, :] - v[None]) ** 2).sum(-1)
-        nearest[s:s + 256] = d.argmin(1)
-    n = vn[nearest]
-    return np.where(np.linalg.norm(n, axis=1)[:, None] > 0, n, [0.0, 1.0, 0.0])
+    v = np.ascontiguousarray(head.vertices, np.float64)
+    f = np.ascontiguousarray(head.faces, np.int64)
+    corners = v[f]
+    centre = corners.mean(axis=1)
+    radius = np.linalg.norm(corners - centre[:, None], axis=-1).max(axis=1)
+    face = np.empty(len(roots), np.int64)
+    bary = np.empty((len(roots), 3))
+    if len(roots):
+        _kernels.closest_on_mesh(v, f, np.ascontiguousarray(centre), radius,
+                                 np.ascontiguousarray(roots, np.float64), face, bary)
+    n, norm = _unit(np.einsum("nc,ncx->nx", bary, vertex_normals(v, f)[f[face]]))
+    return np.where(norm[:, None] > 1e-12, n, [0.0, 1.0, 0.0])
 
 
 def _root_plane_normals(labels: np.ndarray, roots: np.ndarray, m: np.ndarray, fallback: np.ndarray) -> np.ndarray:
