@@ -186,6 +186,13 @@ class Camera:
         return Camera(eye=self.eye, target=self.target, up=self.up, fov_y=self.fov_y, width=width, height=height,
                       window=(x0, y0, self.width, self.height))
 
+    def untiled(self) -> Camera:
+        """The full view this tile camera is a tile of (``self`` when it is no tile)."""
+        if self.window is None:
+            return self
+        return Camera(eye=self.eye, target=self.target, up=self.up, fov_y=self.fov_y, width=self.window[2],
+                      height=self.window[3])
+
     def with_size(self, width: int, height: int) -> Camera:
         """The same view at another image size (same vertical field of view); ``self`` at its own size.
 

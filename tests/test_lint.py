@@ -49,7 +49,8 @@ LAYERS = (
     ("errors",),
     ("_files", "_numba", "_signals", "model"),
     ("camera", "io"),
-    ("generate", "animate"),
+    ("generate",),
+    ("animate",),  # above generate: mesh-head collision looks up generate's signed distance field
     ("render",),
     ("fit", "inspect"),
     ("compare",),

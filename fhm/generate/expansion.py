@@ -233,6 +233,7 @@ def _run(groom, space, camera, bundles, translate_axis, collide, out, impl):
             from ..camera import Camera
 
             camera = Camera.paper()
+        camera = camera.untiled()  # a tile's branches are the full view's, bit for bit (fhm render --tiles)
         px, depth, tu, tw = _screen_frames(groom, camera, translate_axis)
         impl.expand_screen(groom.guides, px, depth, count, rand, tu, tw, sel, off, np.int64(groom.seed),
                            camera.basis, float(camera.focal_px), float(camera.cx), float(camera.cy), center, radii,
