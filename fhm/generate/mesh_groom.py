@@ -166,16 +166,5 @@ def mesh_groom(head: Head, seed: int = 0, randomness_scale: float = 1.0, *, mask
         b = int(np.flatnonzero(inside.any(axis=1))[0])
         raise ValidationError(f"guide {b} enters the head mesh; use a finer distance field", attribute="guides", index=b)
 
-    shade = 1.0 + 0.06 * rng.standard_normal((bundles, 1))
-    color = np.clip(np.asarray(presets.HAIR_COLOR)[None, :] * shade, 0.0, 1.0)
-    return Groom(
-        guides=guides,
-        branch_count=hair_count - 1,
-        thickness=np.full(bundles, thickness),
-        randomness=np.full(bundles, randomness * randomness_scale),
-        scalp_direction=normal,
-        seed=int(seed),
-        hair_width=hair_width,
-        color=color,
-        head=head,
-    )
+    return presets.paper_attributes(guides, hair_count, normal, head, rng, thickness=thickness,
+                                    randomness=randomness * randomness_scale, seed=seed, hair_width=hair_width)

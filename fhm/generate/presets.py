@@ -137,13 +137,23 @@ def paper(seed: int = 0, randomness_scale: float = 1.0, *, thickness: float = PA
     guides = style.resample(fine, lengths, points)
 
     # 3. attributes
+    return paper_attributes(guides, hair_count, normal, head, rng, thickness=thickness,
+                            randomness=randomness * randomness_scale, seed=seed, hair_width=hair_width)
+
+
+def paper_attributes(guides, hair_count, normal, head, rng, *, thickness: float, randomness: float, seed: int,
+                     hair_width: float) -> Groom:
+    """The Groom of ``guides`` with the paper preset's bundle attributes: ``hair_count`` hairs per
+    bundle, one ``thickness`` and ``randomness``, scalp directions ``normal``, and a colour that
+    varies a little from bundle to bundle (drawn from ``rng`` last)."""
+    bundles = len(guides)
     shade = 1.0 + 0.06 * rng.standard_normal((bundles, 1))
     color = np.clip(np.asarray(HAIR_COLOR)[None, :] * shade, 0.0, 1.0)
     return Groom(
         guides=guides,
         branch_count=hair_count - 1,
         thickness=np.full(bundles, thickness),
-        randomness=np.full(bundles, randomness * randomness_scale),
+        randomness=np.full(bundles, randomness),
         scalp_direction=normal,
         seed=int(seed),
         hair_width=hair_width,
