@@ -192,6 +192,8 @@ def _render_options(args):
             raise FhmError("--renderer mitsuba renders one image: --tiles and --frames apply to --renderer fhm")
         if args.spp is not None:
             _check_range("--spp", args.spp, 1, 65536)
+        if args.composite != "exact":
+            raise FhmError("--composite applies to --renderer fhm (the path tracer has no compositor)")
         return RenderOptions(size=args.size, camera=args.camera, space="object", guides_only=args.guides_only,
                              translate_axis=_vector(args.translate_axis, "--translate-axis"),
                              shading="physical", lights=_lights(args))
@@ -201,7 +203,7 @@ def _render_options(args):
         _check_range("--tiles", args.tiles, 1, min(args.size, MAX_TILES), "(and at most --size)")
     return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space or "screen",
                          guides_only=args.guides_only, translate_axis=_vector(args.translate_axis, "--translate-axis"),
-                         shading=args.shading or "paper", lights=_lights(args))
+                         shading=args.shading or "paper", lights=_lights(args), composite=args.composite)
 
 
 def _lights(args):
@@ -698,6 +700,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "not with --tiles, --frames, --no-aa, --space screen or a --shading other than physical")
     sp.add_argument("--spp", type=int, metavar="N",
                     help="with --renderer mitsuba: samples per pixel, 1-65536 (default 64)")
+    sp.add_argument("--composite", choices=("exact", "binned"), default="exact",
+                    help="exact: every screen tile's segments sorted near to far (default; memory grows with the "
+                         "hair count); binned: hair streamed in chunks into 32 depth bins per pixel, memory flat "
+                         "whatever the hair count (fhm.render.binned)")
     sp.add_argument("--frame", type=_finite_float, help="time code of an animation file to render (default: its first)")
     sp.add_argument("--frames", metavar="A-B", help="render a frame range (1-240, 1,5,10-20) on a Dask cluster; "
                                                     "-o is then a pattern like frames/hair.####.png")

@@ -13,7 +13,7 @@ The meaning of thickness, randomness and the truncation bound is documented in
 :mod:`fhm.generate.expansion`.
 """
 
-from .expansion import TRUNCATED_STD, TRUNCATION, expand, expand_numpy, expand_points, hair_offsets
+from .expansion import TRUNCATED_STD, TRUNCATION, Expander, expand, expand_numpy, expand_points, hair_offsets
 from .mesh_groom import mesh_groom
 from .mesh_scalp import sample_mesh_roots
 from .presets import (
@@ -35,7 +35,7 @@ from .presets import (
 from .sdf import SignedDistanceField, signed_distance_field
 
 __all__ = [
-    "paper", "fig1", "mesh_groom", "sample_mesh_roots", "signed_distance_field", "SignedDistanceField", "fig1_options", "fig1_guide", "expand", "expand_points", "expand_numpy", "hair_offsets",
+    "paper", "fig1", "mesh_groom", "sample_mesh_roots", "signed_distance_field", "SignedDistanceField", "fig1_options", "fig1_guide", "expand", "expand_points", "expand_numpy", "hair_offsets", "Expander",
     "TRUNCATION", "TRUNCATED_STD", "PAPER_BUNDLES", "PAPER_HAIRS", "PAPER_HEAD_RADII", "PAPER_HEAD_CENTER",
     "PAPER_THICKNESS", "PAPER_RANDOMNESS", "FIG6_RANDOMNESS_SCALE", "FIG1_VARIANTS", "FIG1_THICKNESS",
     "FIG1_RANDOMNESS",

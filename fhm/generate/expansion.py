@@ -65,7 +65,7 @@ from ..model._validate import as_array, check_finite
 from . import _kernels, _reference
 from ._kernels import TRUNCATION
 
-__all__ = ["expand", "expand_numpy", "expand_points", "hair_offsets", "TRUNCATION", "TRUNCATED_STD"]
+__all__ = ["expand", "expand_numpy", "expand_points", "hair_offsets", "Expander", "TRUNCATION", "TRUNCATED_STD"]
 
 Space = Literal["object", "screen"]
 
@@ -205,47 +205,74 @@ def hair_offsets(groom: Groom, bundles=None) -> np.ndarray:
     return off
 
 
+class Expander:
+    """Branch expansion of one groom in one view, set up once for many calls on subsets of its
+    bundles (the streaming renderer expands a groom chunk by chunk): the per-bundle frames of
+    the expansion are computed here, and each call only runs the kernel.
+
+    ``expander(bundles, out=None)`` returns the (N, P, 3) float32 points of those bundles' hairs,
+    bit-identical to :func:`expand_points` of the same arguments.
+    """
+
+    def __init__(self, groom: Groom, space: Space = "object", camera=None, *, translate_axis=None,
+                 collide: bool = True, impl=None) -> None:
+        if not isinstance(groom, Groom):
+            raise ValidationError(f"expand needs a fhm.Groom, got {type(groom).__name__}", attribute="groom")
+        self.groom, self.space, self.impl = groom, space, impl or _kernels
+        head = groom.head
+        self.ell = head is not None and head.is_ellipsoid
+        self.center = head.ellipsoid_center.astype(np.float64) if self.ell else np.zeros(3)
+        self.radii = head.ellipsoid_radii.astype(np.float64) if self.ell else np.ones(3)
+        self.collide = bool(collide and self.ell)
+        self.rand = groom.randomness.astype(np.float64)
+        if space == "object":
+            self.frames = _object_frames(groom, translate_axis)
+        elif space == "screen":
+            if camera is None:
+                from ..camera import Camera
+
+                camera = Camera.paper()
+            self.camera = camera.untiled()  # a tile's branches are the full view's, bit for bit (fhm render --tiles)
+            self.frames = _screen_frames(groom, self.camera, translate_axis)
+        else:
+            raise ValidationError(f"must be 'object' or 'screen', got {space!r}", attribute="space")
+
+    def __call__(self, bundles=None, out: np.ndarray | None = None) -> np.ndarray:
+        groom = self.groom
+        sel = _bundles(groom, bundles)
+        off = hair_offsets(groom, sel)
+        shape = (int(off[-1]), groom.points_per_guide, 3)
+        if out is None:
+            out = np.empty(shape, np.float32)
+        elif (not isinstance(out, np.ndarray) or out.shape != shape or out.dtype != np.float32
+              or not out.flags.c_contiguous or not out.flags.writeable):
+            raise ValidationError(f"must be a writeable C-contiguous float32 array of shape {shape}", attribute="out")
+        if len(sel) == 0:
+            return out
+        count, seed = groom.branch_count, np.int64(groom.seed)
+        if self.space == "object":
+            ta, tb = self.frames
+            self.impl.expand_object(groom.guides, count, self.rand, ta, tb, sel, off, seed, self.ell, self.center,
+                                    self.radii, self.collide, out)
+        else:
+            px, depth, tu, tw = self.frames
+            cam = self.camera
+            self.impl.expand_screen(groom.guides, px, depth, count, self.rand, tu, tw, sel, off, seed, cam.basis,
+                                    float(cam.focal_px), float(cam.cx), float(cam.cy), self.center, self.radii,
+                                    self.collide, out)
+        if groom.shape is not None:  # the fractional-shape extension: branch deviations along the length
+            from .shape import deviations
+
+            dev = deviations(groom, sel, off, out[:, 0])
+            np.add(out, dev, out=out, casting="unsafe")
+        return out
+
+
 def _run(groom, space, camera, bundles, translate_axis, collide, out, impl):
     if not isinstance(groom, Groom):
         raise ValidationError(f"expand needs a fhm.Groom, got {type(groom).__name__}", attribute="groom")
-    sel = _bundles(groom, bundles)
-    off = hair_offsets(groom, sel)
-    shape = (int(off[-1]), groom.points_per_guide, 3)
-    if out is None:
-        out = np.empty(shape, np.float32)
-    elif (not isinstance(out, np.ndarray) or out.shape != shape or out.dtype != np.float32
-          or not out.flags.c_contiguous or not out.flags.writeable):
-        raise ValidationError(f"must be a writeable C-contiguous float32 array of shape {shape}", attribute="out")
-    if len(sel) == 0:
-        return out
-    count = groom.branch_count
-    rand = groom.randomness.astype(np.float64)
-    head = groom.head
-    ell = head is not None and head.is_ellipsoid
-    center = head.ellipsoid_center.astype(np.float64) if ell else np.zeros(3)
-    radii = head.ellipsoid_radii.astype(np.float64) if ell else np.ones(3)
-    if space == "object":
-        ta, tb = _object_frames(groom, translate_axis)
-        impl.expand_object(groom.guides, count, rand, ta, tb, sel, off, np.int64(groom.seed), ell, center, radii,
-                           bool(collide and ell), out)
-    elif space == "screen":
-        if camera is None:
-            from ..camera import Camera
-
-            camera = Camera.paper()
-        camera = camera.untiled()  # a tile's branches are the full view's, bit for bit (fhm render --tiles)
-        px, depth, tu, tw = _screen_frames(groom, camera, translate_axis)
-        impl.expand_screen(groom.guides, px, depth, count, rand, tu, tw, sel, off, np.int64(groom.seed),
-                           camera.basis, float(camera.focal_px), float(camera.cx), float(camera.cy), center, radii,
-                           bool(collide and ell), out)
-    else:
-        raise ValidationError(f"must be 'object' or 'screen', got {space!r}", attribute="space")
-    if groom.shape is not None:  # the fractional-shape extension: branch deviations along the length
-        from .shape import deviations
-
-        dev = deviations(groom, sel, off, out[:, 0])
-        np.add(out, dev, out=out, casting="unsafe")
-    return out
+    _bundles(groom, bundles)  # a bad selection is named before the frames are computed
+    return Expander(groom, space, camera, translate_axis=translate_axis, collide=collide, impl=impl)(bundles, out)
 
 
 def expand_points(groom: Groom, space: Space = "object", camera=None, bundles=None, *, translate_axis=None,

@@ -506,6 +506,50 @@ def _put(buf, px, i, c, val):
 
 
 @numba.njit(**INLINE)
+def _put_binned(acc, px, bins, cut, front, scale, z, i, c, val):
+    """Deposit a fragment of coverage c, channels val and depth z into pixel i's depth bin.
+
+    ``acc`` holds ``bins`` depth bins per pixel, each ``px`` floats from ``px (i bins + b)``: the
+    product of (1 - coverage) of its fragments (its transmittance), the sum of their coverages,
+    then the coverage-weighted sums of their channels (order-independent inside a bin). The bin
+    of depth z is ``(z - lo) scale``, clamped to the tile's bins. A fragment in a bin behind
+    ``cut[i]`` (the bin at which the pixel became opaque, see :mod:`fhm.render.binned._kernels`) can no
+    longer show and is dropped; the padding ring has cut -1, so it takes nothing. A bin that
+    becomes opaque by itself becomes the pixel's cut at once (the front-to-back transmittance
+    through it is below its own).
+    """
+    b = min(max(int(math.floor((z - front[i]) * scale)) + 1, 0), bins - 1)
+    if b > cut[i]:
+        return
+    j = (i * bins + b) * px
+    cc = min(c, 1.0)
+    tr = acc[j] * (1.0 - cc)
+    acc[j] = tr
+    acc[j + 1] += cc
+    _deposit(acc, j + 2, cc, val)
+    if tr < OPAQUE:  # the bin alone is opaque: nothing behind it can show
+        cut[i] = b
+
+
+def _sink_put(sink, i, c, val, z):
+    """Deposit a fragment into a tile's pixel i: ``sink`` is ``(buf, px)`` for the exact compositor
+    (:func:`_put`, fragments arriving near to far) or ``(acc, px, bins, cut, lo, scale)`` for the
+    binned one (:func:`_put_binned`, fragments in any order)."""
+
+
+@overload(_sink_put, inline="always")
+def _ov_sink_put(sink, i, c, val, z):
+    if len(sink) == 2:
+        def exact(sink, i, c, val, z):
+            _put(sink[0], sink[1], i, c, val)
+        return exact
+
+    def binned(sink, i, c, val, z):
+        _put_binned(sink[0], sink[1], sink[2], sink[3], sink[4], sink[5], sink[6], i, c, val)
+    return binned
+
+
+@numba.njit(**INLINE)
 def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
     """Set up the column walk of the centre line p0 -> p1 through a tile (see :func:`_line_aa`).
 
@@ -549,13 +593,13 @@ def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
 
 
 @numba.njit(**INLINE)
-def _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
     """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
-    ``buf`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer of
-    pixels of ``px`` floats (transmittance, channels; see :func:`_put`), ``val`` the fragment's
-    channels; its one-pixel ring is opaque, so fragments that rounding puts
-    just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
+    ``sink`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer
+    (see :func:`_sink_put`: the exact compositor's pixels of transmittance and channels, or the
+    binned one's depth bins), ``val`` the fragment's channels; its one-pixel ring is opaque, so
+    fragments that rounding puts just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
     clipped to the tile and walked along its major axis one pixel column (or row) at a time;
     within a column it lies in at most two pixels, and each gets coverage w x (length of the
     centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` keep
@@ -579,20 +623,40 @@ def _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
             if r0 == r1:
                 vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
                 if vis > 0.0:
-                    _put(buf, px, i0, (c1 - c0) * per_u * vis, val)
+                    _sink_put(sink, i0, (c1 - c0) * per_u * vis, val, zc)
             else:  # the centre line crosses into the next row inside this column, at u = uc
                 uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
                 i1 = base + col * ustep + r1 * vstep
                 vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
                 if vis > 0.0:
-                    _put(buf, px, i0, (uc - c0) * per_u * vis, val)
+                    _sink_put(sink, i0, (uc - c0) * per_u * vis, val, zc)
                 vis = hv[i1] if test_head and zc >= hd[i1] else 1.0
                 if vis > 0.0:
-                    _put(buf, px, i1, (c1 - uc) * per_u * vis, val)
+                    _sink_put(sink, i1, (c1 - uc) * per_u * vis, val, zc)
         c0 = c1
         r0 = r1
         col += 1
     return per_u * (ub - ua)
+
+
+@numba.njit(**INLINE)
+def _segment_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+    """One anti-aliased segment of pixel width w into a tile (:func:`_line_aa`): one strip when
+    w <= 1, else ``ceil(w)`` parallel strips of width w / ceil(w) across it. Returns the coverage."""
+    if w <= 1.0:
+        return _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
+    strips = int(math.ceil(w))
+    dx, dy = x1 - x0, y1 - y0
+    ln = math.sqrt(dx * dx + dy * dy)
+    if ln == 0.0:
+        return 0.0
+    nx, ny = -dy / ln, dx / ln
+    total = 0.0
+    for k in range(strips):
+        off = ((k + 0.5) / strips - 0.5) * w
+        total += _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
+                          x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val)
+    return total
 
 
 @numba.njit(**INLINE)
@@ -768,19 +832,9 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
             test_head = max(z0, z1) >= head_near
             if not aa:
                 _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
-            elif w <= 1.0:
-                since += _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
             else:
-                strips = int(math.ceil(w))
-                dx, dy = x1 - x0, y1 - y0
-                ln = math.sqrt(dx * dx + dy * dy)
-                if ln == 0.0:
-                    continue
-                nx, ny = -dy / ln, dx / ln
-                for k in range(strips):
-                    off = ((k + 0.5) / strips - 0.5) * w
-                    since += _line_aa(buf, px, hd, hv, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
-                                      x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val)
+                since += _segment_aa((buf, px), hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w,
+                                     val)
         for i in range(th):
             for j in range(tw):
                 q = (i + 1) * stride + j + 1

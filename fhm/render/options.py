@@ -30,6 +30,8 @@ class RenderOptions:
         (``shading`` by name, :data:`fhm.render.MODELS`).
     lights : the physical shading's directional lights, ``((x, y, z), irradiance)`` pairs
         (:attr:`fhm.render.PhysicalShading.lights`); None: its default light.
+    composite : ``"exact"`` (depth-sorted, the default) or ``"binned"`` (streaming depth bins,
+        :mod:`fhm.render.binned`), as :func:`fhm.render.render` takes it.
 
     Examples
     --------
@@ -45,6 +47,7 @@ class RenderOptions:
     translate_axis: tuple | None = None
     shading: str = "paper"
     lights: tuple | None = None
+    composite: str = "exact"
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)) or not 1 <= self.size <= 65536:
@@ -58,6 +61,8 @@ class RenderOptions:
             object.__setattr__(self, "translate_axis", tuple(float(v) for v in self.translate_axis))
         from .shading import MODELS
 
+        if self.composite not in ("exact", "binned"):
+            raise ValidationError(f"unknown compositor {self.composite!r}: use exact or binned", attribute="composite")
         if self.shading not in MODELS:
             raise ValidationError(f"unknown shading model {self.shading!r}: use one of {', '.join(MODELS)}",
                                   attribute="shading")
@@ -111,4 +116,5 @@ class RenderOptions:
 
         self.check(obj)
         return render(obj, camera=camera or self.camera_for(obj), aa=self.aa, space=self.space,
-                      guides_only=self.guides_only, translate_axis=self.translate_axis, shading=self.shading_model())
+                      guides_only=self.guides_only, translate_axis=self.translate_axis, shading=self.shading_model(),
+                      composite=self.composite)

@@ -92,6 +92,10 @@ class _Hairs(NamedTuple):
     offsets: np.ndarray
     bundle_id: np.ndarray
     is_guide: np.ndarray
+    first_hair: int = 0
+    """The binned compositor's chunks (:mod:`fhm.render.binned`): the chunk's first hair in its stream,"""
+    hair_index: np.ndarray | None = None
+    """and each hair's index in the whole object's own order (a groom's: bundle after bundle)."""
 
     @property
     def n_points(self) -> int:
@@ -126,7 +130,8 @@ def _expanded(groom: Groom, camera: Camera, space: str, translate_axis) -> _Hair
 
 def render(obj, camera: Camera | None = None, width: int | None = None, height: int | None = None, aa: bool = True,
            space: str = "screen", guides_only: bool = False, shading: ShadingModel | str | None = None,
-           head: bool = True, head_samples: int = 2, translate_axis=None) -> np.ndarray:
+           head: bool = True, head_samples: int = 2, translate_axis=None, composite: str = "exact",
+           bins: int | None = None, chunk_points: int | None = None) -> np.ndarray:
     """Render a Groom or Strands to a (height, width, 4) float32 linear RGBA image.
 
     Parameters
@@ -153,6 +158,15 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
     translate_axis : (3,) array_like, optional
         Passed to :func:`fhm.generate.expand`: restrict branch translation to one direction
         (Fig. 1(c), (d); :func:`fhm.generate.fig1_options`).
+    composite : {"exact", "binned"}
+        "exact" (default): every segment of a screen tile sorted near to far before compositing
+        (memory grows with the hair count). "binned": the streaming compositor of :mod:`fhm.render.binned`: hair expanded
+        and drawn a chunk at a time into ``bins`` depth bins per pixel (default 32), so memory
+        does not grow with the hair count.
+    bins, chunk_points : int, optional
+        The binned compositor's depth bins per pixel and points per chunk (defaults
+        :data:`fhm.render.binned.BINS`, :data:`fhm.render.binned.CHUNK_POINTS`); neither
+        changes the image's determinism (chunk size and thread count never change it at all).
 
     Returns
     -------
@@ -162,6 +176,14 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
     if camera is None:
         camera = auto(obj, width or height or 512, height or width or 512)
     camera = camera.with_size(width or camera.width, height or camera.height)
+    if composite == "binned":
+        from . import binned
+
+        return binned.render_binned(obj, camera, shading, aa, space, guides_only, head, head_samples, translate_axis,
+                                    bins=binned.BINS if bins is None else bins,
+                                    chunk_points=binned.CHUNK_POINTS if chunk_points is None else chunk_points)
+    if composite != "exact":
+        raise ValidationError(f"composite must be 'binned' or 'exact', got {composite!r}", attribute="composite")
     if isinstance(obj, Groom) and not guides_only:
         strands = _expanded(obj, camera, space, translate_axis)
     else:
@@ -169,7 +191,8 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
                                   translate_axis=translate_axis)
     occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
     context = shading.context(strands.flat_points, strands.widths, strands.offsets, occluder)
-    background, head_depth, head_cover = _background(occluder, camera, shading, head_samples, context)
+    background, head_depth, head_cover = _background(obj.head if head else None, camera, shading, head_samples,
+                                                     context)
     return _draw(strands, camera, shading, aa, background, head_depth, occluder,
                  bundle_color=obj.color if isinstance(obj, Groom) else None, context=context, head_cover=head_cover)
 
@@ -182,6 +205,19 @@ def _background(head, camera: Camera, shading: ShadingModel, samples: int, conte
         custom = shading.head_image(head, camera, samples, context)
         if custom is not None:
             return custom
+    if head is not None and not head.is_ellipsoid and len(head.faces):  # a real head mesh, rasterised
+        from .mesh_head import mesh_head_image, mesh_head_lit
+        from .shading import PhysicalShading
+
+        if isinstance(shading, PhysicalShading):  # lit by the model's lights (no hair shadows on a mesh yet)
+            dirs, power = shading.directional_lights()
+            return mesh_head_lit(head, camera, samples=samples, dirs=dirs, power=power, skin_rgb=shading.skin_color,
+                                 environment=float(np.mean(shading.environment)),
+                                 background=shading.background if shading.background is not None
+                                 else shading.environment)
+        return mesh_head_image(head, camera, samples=samples, light=shading.light, skin_rgb=shading.skin_color,
+                               ambient=shading.skin_ambient, diffuse=shading.skin_diffuse,
+                               background=shading.background)
     depth = np.full((h, w), np.inf, np.float32)
     cover = np.zeros((h, w), np.float32)
     opaque = shading.background is not None

@@ -1,0 +1,351 @@
+"""The binned compositor: hair streamed in chunks into per-tile depth bins (issue 21).
+
+:func:`fhm.render.render` with ``composite="binned"`` (the default) draws a groom without ever
+holding all of its hairs: bundles are expanded, projected, shaded and rasterised a chunk at a
+time (about :data:`CHUNK_POINTS` points), and each chunk's fragments go straight into per-tile,
+per-pixel depth bins (:mod:`fhm.render.binned._kernels`), composited front to back once at the end. So
+memory is the bins (a fixed cost per pixel) plus one chunk, whatever the hair count, and the
+work per hair stops once the pixels it falls on are opaque in front of it.
+
+``composite="exact"`` keeps the exact depth-sorted compositor (all segments of a tile sorted
+near to far): the reference the binned one is measured against.
+
+Depth bins. Each 32 x 32 tile cuts its own depth range into ``bins`` (default :data:`BINS`)
+equal bins. The range comes from a sample of the hair drawn before the chunks: each bundle's
+guide and first :data:`SAMPLE_BRANCHES` branches (branch k of a bundle depends only on the
+seed, the bundle and k, so these are the very hairs the chunks draw), or every k-th hair of
+explicit strands; a tile no sample segment touches takes the whole sample's range, and a
+fragment outside its tile's range goes into the first or the last bin. Within a bin fragments
+are averaged by coverage (not ordered); across bins compositing is exact. The difference from
+the exact compositor is measured in ``fhm bench render`` and tested on Figs. 5, 6 and 8.
+
+Determinism. The image is bit-identical whatever ``chunk_points`` and the thread count
+(module notes of :mod:`fhm.render.binned._kernels`); aliased drawing (``aa=False``) is the exact
+compositor's image bit for bit.
+
+Shading. The paper's model shades only the guides (§4), once, before the chunks; a model that
+shades every hair (the physical one) shades each chunk as it comes. A model's per-frame context
+(the physical model's deep opacity maps) is made from all the hair when it fits in one chunk
+(as the exact compositor does), else from every k-th hair with k times its width, gathered in a
+first pass over the chunks (the hairs the exact compositor's maps use, k = ceil(hairs / 32768)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...camera import Camera
+from ...errors import ValidationError
+from ...model import Groom, Strands
+from .. import _kernels as K
+from ..pipeline import _Hairs as _Chunk
+from ..shading import Segments, ShadingModel
+from . import _kernels as B
+
+__all__ = ["BINS", "CHUNK_POINTS", "SAMPLE_BRANCHES", "ACCUMULATOR_BUDGET", "accumulator_bytes", "render_binned"]
+
+BINS = 32
+"""Depth bins per pixel (Frostbite's strand renderer and its re-implementations use about 32)."""
+CHUNK_POINTS = 1 << 21
+"""Points expanded, projected and rasterised at a time (about 2 million: 24 MB of points)."""
+SAMPLE_BRANCHES = 4
+"""Branches per bundle (besides the guide) in the sample that sets the tiles' depth ranges."""
+DEPTH_MARGIN = 0.02
+"""A tile's bins reach this fraction of its sample depth range beyond it, at each end."""
+ACCUMULATOR_BUDGET = 2 << 30
+"""Bytes the depth bins may take; an image that would need more is refused with a message."""
+SHADOW_HAIRS = 32768
+"""Hairs a model's context (shadow maps) is made of at most (as :data:`fhm.render.shadow.MAX_HAIRS`)."""
+
+
+def _pixel_floats(channels: int, aa: bool) -> int:
+    return channels + 2 if aa else channels + 1
+
+
+def accumulator_bytes(width: int, height: int, channels: int = 1, aa: bool = True, bins: int = BINS) -> int:
+    """Bytes of the binned compositor's per-tile state for a ``width`` x ``height`` image."""
+    ntx, nty = -(-int(width) // K.TILE), -(-int(height) // K.TILE)
+    padded = (K.TILE + 2) ** 2
+    return ntx * nty * padded * ((bins if aa else 1) * _pixel_floats(channels, aa) * 4 + 4 * 4)
+
+
+class _GroomSource:
+    """A groom's hairs, expanded a run of whole bundles at a time."""
+
+    def __init__(self, groom: Groom, camera: Camera, space: str, translate_axis, chunk_points: int) -> None:
+        from ...generate import Expander
+
+        self.groom, self.camera, self.space, self.translate_axis = groom, camera, space, translate_axis
+        self.expander = Expander(groom, space, camera if space == "screen" else None, translate_axis=translate_axis)
+        p = groom.points_per_guide
+        self.hairs = groom.branch_count.astype(np.int64) + 1
+        self.n_hairs = int(self.hairs.sum())
+        self.n_points = self.n_hairs * p
+        # bundles nearest first (by their guide's mean camera depth; ties in bundle order), so that
+        # pixels turn opaque early and the hair behind them is dropped cheaply
+        _, depth = camera.untiled().project(groom.guides.astype(np.float64))
+        self.order = np.argsort(depth.mean(axis=1), kind="stable").astype(np.int64)
+        # runs of whole bundles of at most chunk_points points (a bigger bundle is a run alone)
+        ends = np.cumsum(self.hairs[self.order] * p)
+        self.bounds = [0]
+        while self.bounds[-1] < groom.n_bundles:
+            b0 = self.bounds[-1]
+            base = ends[b0 - 1] if b0 else 0
+            b1 = int(np.searchsorted(ends, base + chunk_points, side="right"))
+            self.bounds.append(max(b1, b0 + 1))
+
+    def sample(self) -> _Chunk:
+        g = self.groom
+        capped = g.with_(branch_count=np.minimum(g.branch_count, SAMPLE_BRANCHES).astype(g.branch_count.dtype))
+        return _GroomSource(capped, self.camera, self.space, self.translate_axis, 1 << 62).chunk(0, g.n_bundles,
+                                                                                                 reuse=False)
+
+    def chunks(self):
+        for b0, b1 in zip(self.bounds[:-1], self.bounds[1:]):
+            yield self.chunk(b0, b1)
+
+    def chunk(self, b0: int, b1: int, reuse: bool = True) -> _Chunk:
+        """Bundles b0..b1 - 1 expanded (into this thread's reusable buffers unless ``reuse`` is False)."""
+        from ..pipeline import _workspace
+
+        if not reuse:
+            def _workspace(_name, shape, dtype):
+                return np.empty(shape, dtype)
+
+        g, p = self.groom, self.groom.points_per_guide
+        sel = self.order[b0:b1]
+        hairs = self.hairs[sel]
+        n = int(hairs.sum())
+        points = self.expander(sel, out=_workspace("expanded", (n, p, 3), np.float32))
+        widths = _workspace("widths", (n * p,), np.float32)
+        widths.fill(g.hair_width)
+        is_guide = np.zeros(n, bool)
+        is_guide[np.cumsum(hairs) - hairs] = True
+        first = int(self.hairs[self.order[:b0]].sum())
+        bundle_start = np.cumsum(self.hairs) - self.hairs
+        index = np.repeat(bundle_start[sel] - (np.cumsum(hairs) - hairs), hairs) + np.arange(n)
+        return _Chunk(points.reshape(-1, 3), widths, np.full(n, p, np.int32),
+                      np.arange(0, n * p + 1, p, dtype=np.int64), np.repeat(sel.astype(np.int32), hairs), is_guide,
+                      first, index)
+
+
+class _StrandsSource:
+    """Explicit hairs (already in memory), drawn a run of hairs at a time; a run ends only where
+    the bundle changes, so that a bundle's hairs meet their guide in one run."""
+
+    def __init__(self, strands: Strands, chunk_points: int) -> None:
+        self.strands = strands
+        self.n_hairs, self.n_points = strands.n_strands, strands.n_points
+        off = np.asarray(strands.offsets, np.int64)
+        bid = np.asarray(strands.bundle_id)
+        n = len(bid)
+        # hairs where a run may start: where the bundle changes, or every hair of no bundle
+        cuts = np.flatnonzero((bid[1:] != bid[:-1]) | (bid[1:] < 0)) + 1 if n > 1 else np.zeros(0, np.int64)
+        cuts = np.concatenate([cuts, [n]]).astype(np.int64)
+        pos = off[cuts]
+        self.bounds = [0]
+        while self.bounds[-1] < n:
+            b = self.bounds[-1]
+            j = int(np.searchsorted(pos, off[b] + chunk_points, side="right")) - 1
+            if j < 0 or cuts[j] <= b:  # a bundle bigger than a chunk is a run alone
+                j = int(np.searchsorted(cuts, b, side="right"))
+            self.bounds.append(int(cuts[j]))
+
+    def sample(self) -> _Chunk:
+        s = self.strands
+        k = max(1, -(-s.n_strands // SHADOW_HAIRS))
+        return self._subset(np.arange(0, s.n_strands, k))
+
+    def _subset(self, hairs) -> _Chunk:
+        s = self.strands
+        counts = s.counts[hairs]
+        idx = np.concatenate([np.arange(s.offsets[h], s.offsets[h + 1]) for h in hairs]) if len(hairs) else \
+            np.zeros(0, np.int64)
+        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return _Chunk(s.flat_points[idx], np.asarray(s.widths, np.float32)[idx], counts, off, s.bundle_id[hairs],
+                      s.is_guide[hairs], 0, hairs)
+
+    def chunks(self):
+        s = self.strands
+        widths = np.ascontiguousarray(s.widths, np.float32)
+        for h0, h1 in zip(self.bounds[:-1], self.bounds[1:]):
+            p0, p1 = int(s.offsets[h0]), int(s.offsets[h1])
+            yield _Chunk(s.flat_points[p0:p1], widths[p0:p1], s.counts[h0:h1], s.offsets[h0:h1 + 1] - p0,
+                         s.bundle_id[h0:h1], s.is_guide[h0:h1], h0, np.arange(h0, h1))
+
+
+def _depth_bins(sample: _Chunk, camera: Camera, occluder, bins: int):
+    """Each tile's depth bins, from the sample: ``(front (T, padded), scale (T,))`` float32.
+
+    A tile's bins cover the depth range of the sample segments on it, grown by 2% at each end
+    (the whole sample's range on a tile none touches): bin 0 holds what lies in front of
+    ``front``, bins 1.. are ``1 / scale`` deep behind it (``front`` is per pixel in the kernels;
+    here every pixel of a tile has the tile's)."""
+    from ..pipeline import _chunks, _project
+
+    w, h = camera.width, camera.height
+    nt = (-(-w // K.TILE)) * (-(-h // K.TILE))
+    proj, hidden = _project(sample, camera, occluder)
+    z = proj[:, 2]
+    ok = np.isfinite(z) & ~hidden.astype(bool)
+    glo, ghi = (float(z[ok].min()), float(z[ok].max())) if ok.any() else (0.0, 1.0)
+    lo, hi = np.full(nt, glo), np.full(nt, ghi)
+    start, segs = K.bin_segments(proj, hidden, sample.offsets, w, h, _chunks(max(sample.n_points, 1)))
+    full = np.flatnonzero(np.diff(start) > 0)
+    if len(segs):
+        s64 = segs.astype(np.int64)
+        lo[full] = np.minimum.reduceat(np.minimum(proj[s64, 2], proj[s64 + 1, 2]).astype(np.float64), start[full])
+        hi[full] = np.maximum.reduceat(np.maximum(proj[s64, 2], proj[s64 + 1, 2]).astype(np.float64), start[full])
+    span = np.maximum(hi - lo, 1e-6 * max(abs(ghi), 1.0))
+    front = np.repeat((lo - DEPTH_MARGIN * span)[:, None], (K.TILE + 2) ** 2, axis=1)
+    scale = (bins - 1) / (span * (1 + 2 * DEPTH_MARGIN))
+    return np.ascontiguousarray(front, np.float32), np.ascontiguousarray(scale, np.float32)
+
+
+class _State:
+    """The binned compositor's per-tile state (:func:`fhm.render.binned._kernels.setup_tiles`)."""
+
+    def __init__(self, w, h, bins, aa, px, head_depth, head_cover):
+        nt = (-(-w // K.TILE)) * (-(-h // K.TILE))
+        padded = (K.TILE + 2) ** 2
+        self.acc = np.empty((nt, padded * (bins if aa else 1) * px), np.float32)
+        self.cut = np.empty((nt, padded), np.int32)
+        self.tile_cut = np.empty(nt, np.int32)
+        self.since = np.zeros(nt, np.float64)
+        self.hd = np.empty((nt, padded), np.float32)
+        self.hv = np.empty((nt, padded), np.float32)
+        self.zb = np.empty((nt, padded), np.float32)
+        self.head_far = np.empty(nt, np.float32)
+        self.head_near = np.empty(nt, np.float32)
+        if head_depth is None:
+            head_depth = np.full((h, w), np.inf, np.float32)
+            head_cover = np.zeros((h, w), np.float32)
+        B.setup_tiles(w, h, np.ascontiguousarray(head_depth, np.float32), np.ascontiguousarray(head_cover, np.float32),
+                      bool(aa), bins, px, self.acc, self.cut, self.tile_cut, self.hd, self.hv, self.head_far,
+                      self.head_near, self.zb)
+
+    def arrays(self):
+        return (self.acc, self.cut, self.tile_cut, self.since, self.hd, self.hv, self.head_far, self.head_near,
+                self.zb)
+
+
+def _context(shading: ShadingModel, source, occluder, single: bool):
+    """The model's per-frame context, from all the hair when it is one chunk, else from every
+    k-th hair (k times as wide) gathered over the chunks (none for a model without one)."""
+    if type(shading).context is ShadingModel.context:
+        return None, None  # the model makes no context
+    if single:
+        (chunk,) = list(source.chunks())
+        return shading.context(chunk.flat_points, chunk.widths, chunk.offsets, occluder), chunk
+    k = max(1, -(-source.n_hairs // SHADOW_HAIRS))
+    pts, wid, cnt, order = [], [], [], []
+    for chunk in source.chunks():
+        for hh in np.flatnonzero(chunk.hair_index % k == 0):
+            a, b = chunk.offsets[hh], chunk.offsets[hh + 1]
+            pts.append(np.array(chunk.flat_points[a:b]))
+            wid.append(chunk.widths[a:b] * np.float32(k) if k > 1 else np.array(chunk.widths[a:b]))
+            cnt.append(b - a)
+            order.append(chunk.hair_index[hh])
+    if pts:  # in the object's own hair order, as the exact compositor makes its context
+        rank = np.argsort(order, kind="stable")
+        pts, wid, cnt = [pts[i] for i in rank], [wid[i] for i in rank], [cnt[i] for i in rank]
+    if not pts:
+        return shading.context(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), np.zeros(1, np.int64),
+                               occluder), None
+    offsets = np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64)
+    return shading.context(np.concatenate(pts), np.concatenate(wid), offsets, occluder), None
+
+
+def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: str, guides_only: bool, head: bool,
+                  head_samples: int, translate_axis, *, bins: int = BINS, chunk_points: int = CHUNK_POINTS):
+    """The image of :func:`fhm.render.render` through the binned compositor (module notes)."""
+    from ..pipeline import _background, _basis, _channels, _project, prepare_strands, segment_starts
+
+    bins, chunk_points = int(bins), int(chunk_points)
+    if not 1 <= bins <= 256:
+        raise ValidationError(f"must be 1-256 depth bins, got {bins}", attribute="bins")
+    if chunk_points < 1:
+        raise ValidationError(f"must be at least 1 point per chunk, got {chunk_points}", attribute="chunk_points")
+    w, h = camera.width, camera.height
+    channels = int(shading.channels)
+    need = accumulator_bytes(w, h, channels, aa, bins)
+    if need > ACCUMULATOR_BUDGET:
+        raise ValidationError(f"a {w}x{h} image needs {need / 2**30:.1f} GiB of depth bins ({bins} per pixel); "
+                              f"render it in tiles (fhm render --tiles) or with fewer bins", attribute="bins")
+    if isinstance(obj, Groom) and not guides_only:
+        if space not in ("screen", "object"):
+            raise ValidationError(f"space must be 'screen' or 'object', got {space!r}", attribute="space")
+        source = _GroomSource(obj, camera, space, translate_axis, chunk_points)
+        by_guide_table = shading.shade_branches_by_guide
+    else:
+        strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
+                                  translate_axis=translate_axis)
+        source = _StrandsSource(strands, chunk_points)
+        by_guide_table = False
+    occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
+    bundle_color = obj.color if isinstance(obj, Groom) else None
+    single = len(source.bounds) <= 2
+    sample = source.sample()
+    context, only = _context(shading, source, occluder, single)
+    background, head_depth, head_cover = _background(obj.head if head else None, camera, shading, head_samples,
+                                                     context)
+    px = _pixel_floats(channels, aa)
+    front, scale = _depth_bins(sample, camera, occluder, bins) if aa else (None, None)
+    state = _State(w, h, bins, aa, px, head_depth, head_cover)
+    if not aa:
+        front, scale = state.zb, np.zeros(len(state.zb), np.float32)
+    base, value_rgb = _basis(shading)
+    table = None
+    if by_guide_table:  # the paper's economy: shade the guides once, every chunk's hairs index them
+        g = obj
+        p = g.points_per_guide
+        offsets = np.arange(0, g.n_bundles * p + 1, p, dtype=np.int64)
+        counts = np.full(g.n_bundles, p, np.int32)
+        table = _channels(shading, Segments(np.ascontiguousarray(g.guides.reshape(-1, 3), np.float32),
+                                            segment_starts(counts), offsets, np.arange(g.n_bundles, dtype=np.int32),
+                                            camera, bundle_color, head=occluder, context=context,
+                                            is_guide=np.ones(g.n_bundles, bool)))
+        within = np.minimum(np.arange(p), max(p - 2, 0)).astype(np.int32)
+    elif isinstance(source, _StrandsSource):  # explicit hairs: shaded once, as the exact compositor does
+        s = source.strands
+        if shading.shade_branches_by_guide:
+            shaded, full_index = K.guide_colors(s.counts, s.offsets, s.bundle_id, s.is_guide)
+        else:
+            shaded = segment_starts(s.counts)
+            hair = np.repeat(np.arange(s.n_strands), s.counts)
+            full_index = np.minimum(np.arange(s.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+        table = _channels(shading, Segments(s.flat_points, shaded, s.offsets, s.bundle_id, camera, bundle_color,
+                                            head=occluder, context=context, is_guide=s.is_guide))
+    threads = K.threads()
+    from ..pipeline import _chunks, _fill, _workspace
+
+    for chunk in ([only] if only is not None else source.chunks()):
+        if chunk.n_points == 0:
+            continue
+        proj, hidden = _project(chunk, camera, occluder)
+        if by_guide_table:
+            color_index = (np.repeat(chunk.bundle_id * np.int32(max(p - 1, 1)), p).reshape(-1, p)
+                           + within).ravel()
+            values = table
+        elif isinstance(source, _StrandsSource):
+            p0 = int(source.strands.offsets[chunk.first_hair])
+            color_index = full_index[p0:p0 + chunk.n_points]
+            values = table
+        else:  # a model that shades every hair: this chunk's segments
+            shaded = segment_starts(chunk.counts)
+            hair = np.repeat(np.arange(chunk.n_strands), chunk.counts)
+            color_index = np.minimum(np.arange(chunk.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+            values = _channels(shading, Segments(chunk.flat_points, shaded, chunk.offsets, chunk.bundle_id, camera,
+                                                 bundle_color, head=occluder, context=context,
+                                                 is_guide=chunk.is_guide))
+        n = chunk.n_points
+        ranges = _workspace("tile_ranges", (n,), np.int64)
+        bounds = K.hair_chunks(chunk.offsets, _chunks(n))
+        counts = K.bin_count(proj, hidden, chunk.offsets, bounds, w, h, ranges)
+        start, segs = _fill(ranges, chunk.offsets, bounds, w, counts)
+        B.accumulate(proj, np.ascontiguousarray(color_index, np.int32), values, start, segs,
+                     K.balanced_tile_order(start, threads), w, h, front, scale, bool(aa), bins, px, *state.arrays())
+    out = np.empty((h, w, 4), np.float32)
+    B.resolve(state.acc, state.cut, bins, bool(aa), w, h, np.ascontiguousarray(background, np.float32), np.asarray(base, np.float64),
+              np.ascontiguousarray(value_rgb, np.float64), np.zeros((threads, channels + 1), np.float32), out)
+    return out
