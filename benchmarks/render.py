@@ -22,6 +22,12 @@ Cases (after JIT warm-up, which is reported separately as ``warmup_s``):
   target: 20x); ``ratio_render_only`` leaves Mitsuba's scene building out (what a still frame
   rendered again would cost; hair that moves needs a new scene every frame).
 
+- ``binned/paper-512``: the streaming compositor (``--composite binned``, issue 21) against the
+  exact one on the paper frame from the Groom, alternated (A B A B), with the RMSE between them;
+- ``binned/N``: ``paper(hairs=N)`` at 512 x 512 through each compositor in a fresh process (the
+  second render timed, peak resident memory VmHWM of the whole process): N = 1,000,000 both,
+  N = 10,000,000 binned only (the exact compositor needs about 10 GB there); not in ``--quick``.
+
 VTK's offscreen renderer here is Mesa llvmpipe (software rasterisation on the CPU), the same
 machine resources as ours. ratio = VTK time / fhm time (> 1: fhm is faster).
 
@@ -148,6 +154,58 @@ def physical_vs_mitsuba(*, runs: int = 3, reference=None) -> dict:
             "peer_render_median_s": render_med, "ratio_render_only": render_med / med}
 
 
+_SCALE = """
+import json, sys, time, fhm
+hairs, mode = int(sys.argv[1]), sys.argv[2]
+g = fhm.generate.paper(seed=0, hairs=hairs)
+cam = fhm.camera.Camera.paper()
+fhm.render.render(fhm.generate.paper(seed=0, hairs=20_000), cam, composite=mode)  # JIT out of the timing
+t = time.perf_counter()
+fhm.render.render(g, cam, composite=mode)
+s = time.perf_counter() - t
+hwm = next(int(x.split()[1]) for x in open("/proc/self/status") if x.startswith("VmHWM:"))
+print(json.dumps({"s": s, "peak_bytes": hwm * 1024}))
+"""
+
+
+def binned_cases(*, runs: int, scale: bool) -> list[dict]:
+    """The binned compositor against the exact one (module notes)."""
+    import json
+    import statistics
+    import subprocess
+    import sys
+
+    import fhm
+    from fhm.render import Camera, render
+
+    groom = fhm.generate.paper(seed=0)
+    cam = Camera.paper()
+    calls = {"binned": lambda: render(groom, camera=cam, composite="binned"),
+             "exact": lambda: render(groom, camera=cam, composite="exact")}
+    images = {k: f() for k, f in calls.items()}  # warm-up, and the images compared
+    times = {k: [] for k in calls}
+    for _ in range(runs):
+        for k, f in calls.items():
+            t = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t)
+    rmse = float(np.sqrt(((images["binned"][..., :3] - images["exact"][..., :3]) ** 2).mean()))
+    med, peer = statistics.median(times["binned"]), statistics.median(times["exact"])
+    cases = [{"name": "binned/paper-512", "hairs": groom.total_hairs, "median_s": med, "min_s": min(times["binned"]),
+              "max_s": max(times["binned"]), "runs": runs, "peer": "the exact compositor, same frame",
+              "peer_median_s": peer, "peer_min_s": min(times["exact"]), "peer_max_s": max(times["exact"]),
+              "ratio": peer / med, "rmse": rmse}]
+    if scale:
+        for hairs, modes in ((1_000_000, ("binned", "exact")), (10_000_000, ("binned",))):
+            for mode in modes:
+                out = subprocess.run([sys.executable, "-c", _SCALE, str(hairs), mode], capture_output=True,
+                                     text=True, check=True)
+                doc = json.loads(out.stdout.strip().splitlines()[-1])
+                cases.append({"name": f"{mode}/{hairs:,}", "hairs": hairs, "median_s": doc["s"], "runs": 1,
+                              "peak_bytes": doc["peak_bytes"], "input_bytes": hairs * 20 * 12})
+    return cases
+
+
 def run(*, quick: bool = False, reference=None) -> dict:
     """Time the cases above; ``quick`` uses fewer repetitions and skips the million-hair case;
     ``reference`` is the physical case's converged reference (default :data:`REFERENCE`)."""
@@ -201,6 +259,7 @@ def run(*, quick: bool = False, reference=None) -> dict:
         tracemalloc.stop()
         cases.append({"name": "million/strands", "median_s": elapsed, "runs": 1, "hairs": big_strands.n_strands,
                       "peak_bytes": peak, "input_bytes": int(big_strands.flat_points.nbytes)})
+    cases += binned_cases(runs=3 if quick else 7, scale=not quick)
     cases.append(physical_vs_mitsuba(runs=2 if quick else 3, reference=reference))
     return result("render", cases, warmup_s=warmup)
 
@@ -213,8 +272,13 @@ def table(doc: dict) -> str:
             notes.append(f"{c['name']}: skipped ({c['skipped']})")
             continue
         peer = (f"{c['peer']} | {c['peer_median_s']:.3f} | {c['ratio']:.1f}x" if "peer" in c else
-                f"peak memory {c['peak_bytes'] / 2**20:.0f} MiB (input points {c['input_bytes'] / 2**20:.0f} MiB) | | ")
+                f"peak memory {c['peak_bytes'] / 2**20:.0f} MiB (points of all hairs {c['input_bytes'] / 2**20:.0f} MiB)"
+                " | | ")
         rows.append(f"| {c['name']} | {c['hairs']:,} | {c['median_s']:.3f} | {peer} |")
+        if "rmse" in c:
+            notes.append(f"{c['name']}: binned {c['min_s']:.3f}-{c['max_s']:.3f} s, exact {c['peer_min_s']:.3f}-"
+                         f"{c['peer_max_s']:.3f} s over {c['runs']} alternated runs each; RMSE binned vs exact "
+                         f"{c['rmse']:.4f} (issue 21's target: 0.005)")
         if "flip" in c:
             notes.append(f"{c['name']}: masked FLIP fhm {c['flip']:.3f}, Mitsuba {c['peer_flip']:.3f} at "
                          f"{c['peer_spp']} spp; fhm {c['min_s']:.3f}-{c['max_s']:.3f} s, Mitsuba "

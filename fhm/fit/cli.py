@@ -12,6 +12,11 @@ most K bundles (:func:`fhm.fit.fit`), writes it, and reports storage and fidelit
                   symmetric_mean, symmetric_p95, relative_* of each},
      "image": {size, rmse, ssim}}          # absent with --no-image
 
+On a terminal, and unless ``-q``, its stages show as one progress line on stderr (tqdm, as ``fhm animate``
+and ``fhm render --frames`` show theirs): resampling, k-means (each Lloyd iteration), bundles, shape modes
+(``--shape-rank``), storage and geometric error, image error (unless ``--no-image``), writing. It changes
+none of the outputs.
+
 Importing this module is cheap; :func:`run` imports the rest when it runs.
 """
 
@@ -75,6 +80,60 @@ def _check_output(path: str, flag: str) -> None:
         raise FhmError(f"directory '{out.parent}' does not exist", file=str(path))
 
 
+def stages(args) -> list[str]:
+    """The stages ``fhm fit`` shows in its progress line for ``args``, in order."""
+    from .fitting import FIT_STAGES
+
+    fitting = [s for s in FIT_STAGES if s != "shape modes" or args.shape_rank]
+    return fitting + ["storage and geometric error"] + ([] if args.no_image else ["image error"]) + ["writing"]
+
+
+class _Progress:
+    """The stages of ``fhm fit`` as one tqdm line on stderr: ``fitting: 1/7 stages [00:03, k-means,
+    iteration 4/30]``. Like ``fhm animate``'s bar it shows only on a terminal (``disable=None``), and never
+    with ``-q``. Called as ``progress(stage)`` when a stage begins (the stages before it are done), and
+    ``progress(stage, i)`` for the i-th step of one (k-means iterations). While it is shown, a daemon thread
+    redraws it every :data:`TICK` seconds, so the elapsed time keeps counting through a long stage (the
+    geometric error of a large input: one numba kernel, which releases the GIL)."""
+
+    TICK = 1.0
+
+    def __init__(self, bar, names: list[str]):
+        import threading
+
+        self.bar, self.names = bar, names
+        self._stop = threading.Event()
+        self._ticker = None if bar.disable else threading.Thread(target=self._tick, name="fhm-fit-progress",
+                                                                 daemon=True)
+
+    def _tick(self) -> None:
+        while not self._stop.wait(self.TICK):
+            self.bar.refresh()
+
+    def __enter__(self):
+        if self._ticker is not None:
+            self._ticker.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        if self._ticker is not None:
+            self._ticker.join()
+
+    def __call__(self, stage: str, done: int | None = None) -> None:
+        from .fitting import ITERATIONS
+
+        index = self.names.index(stage)
+        self.bar.set_postfix_str(stage if done is None else f"{stage}, iteration {done}/{ITERATIONS}", refresh=False)
+        if index > self.bar.n:
+            self.bar.update(index - self.bar.n)
+        self.bar.refresh()
+
+    def finish(self) -> None:
+        self.bar.set_postfix_str("done", refresh=False)
+        self.bar.update(self.bar.total - self.bar.n)
+
+
 def run(args) -> int:
     """Run ``fhm fit``; raises :class:`fhm.errors.FhmError` on bad input.
 
@@ -82,12 +141,15 @@ def run(args) -> int:
     anything is written; then OUT and the ``--json`` report are written, each atomically (a temp
     file renamed over the path), so a failure leaves neither behind.
     """
+    from tqdm import tqdm
+
     from .. import io
     from .._files import atomic_path
+    from ..generate import expand_points
     from ..io.formats import format_for
     from ..model import Strands, limits
     from .fitting import fit_details
-    from .metrics import evaluate
+    from .metrics import evaluate, image_error
 
     if not 1 <= args.bundles <= limits.MAX_HAIRS:
         raise FhmError(f"--bundles must be in [1, {limits.MAX_HAIRS}], got {args.bundles}")
@@ -109,21 +171,34 @@ def run(args) -> int:
         raise FhmError(f"--points {args.points} for {obj.n_strands:,} strands is {obj.n_strands * args.points:,} "
                        f"points, over the cap of {limits.MAX_POINTS:,} (fhm.model.limits.MAX_POINTS): "
                        f"give at most --points {max(limits.MAX_POINTS // obj.n_strands, 2)}", file=args.input)
-    t0 = time.perf_counter()
-    f = fit_details(obj, args.bundles, seed=args.seed, points=args.points, shape_rank=args.shape_rank)
-    dt = time.perf_counter() - t0
-    doc = {"command": "fit", "input": str(args.input), "output": str(args.output), "seed": args.seed, "fit_s": dt}
-    try:
-        doc.update(evaluate(obj, f, image_size=None if args.no_image else args.image_size))
-    except (FhmError, OSError) as exc:  # its scratch files are no business of the user's: name IN and OUT
-        why = exc.message if isinstance(exc, FhmError) else (exc.strerror or str(exc))
-        raise FhmError(f"evaluating the fit failed: {why}; nothing was written to {args.output}",
-                       file=args.input) from None
-    text = json.dumps(doc, indent=2) + "\n" if args.json else None
-    io.save(f.groom, args.output)  # atomic, and an error names OUT
-    if args.json:
-        with atomic_path(args.json, FhmError) as tmp:
-            tmp.write_text(text)
+    names = stages(args)
+    with tqdm(total=len(names), desc="fitting", unit="stage", disable=getattr(args, "quiet", False) or None,
+              bar_format="{desc}: {n_fmt}/{total_fmt} stages [{elapsed}{postfix}]") as bar, \
+            _Progress(bar, names) as progress:
+        t0 = time.perf_counter()
+        f = fit_details(obj, args.bundles, seed=args.seed, points=args.points, shape_rank=args.shape_rank,
+                        progress=progress)
+        dt = time.perf_counter() - t0
+        doc = {"command": "fit", "input": str(args.input), "output": str(args.output), "seed": args.seed,
+               "fit_s": dt}
+        try:  # evaluate(obj, f, image_size=...), with the image error as a stage of its own
+            progress("storage and geometric error")
+            doc.update(evaluate(obj, f, image_size=None))
+            if not args.no_image:
+                progress("image error")
+                doc["image"] = image_error(obj, f.groom, size=args.image_size,
+                                           reconstruction=expand_points(f.groom, space="object"))
+        except (FhmError, OSError) as exc:  # its scratch files are no business of the user's: name IN and OUT
+            why = exc.message if isinstance(exc, FhmError) else (exc.strerror or str(exc))
+            raise FhmError(f"evaluating the fit failed: {why}; nothing was written to {args.output}",
+                           file=args.input) from None
+        text = json.dumps(doc, indent=2) + "\n" if args.json else None
+        progress("writing")
+        io.save(f.groom, args.output)  # atomic, and an error names OUT
+        if args.json:
+            with atomic_path(args.json, FhmError) as tmp:
+                tmp.write_text(text)
+        progress.finish()
     if not getattr(args, "quiet", False):
         sys.stdout.write(_summary(doc))
     return 0

@@ -38,6 +38,7 @@ The steps (each a function below):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,11 +135,13 @@ def _tree_assign(x: np.ndarray, centers: np.ndarray, labels: np.ndarray, dist2: 
     dist2[:] = d * d
 
 
-def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS) -> tuple[np.ndarray, int]:
+def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS,
+           progress: Callable[[int], object] | None = None) -> tuple[np.ndarray, int]:
     """Lloyd's k-means with k-means++ seeding: (labels (N,) int64 in [0, k), iterations run).
 
     Deterministic for a given ``seed``: the seeding uniforms come from ``numpy.random.default_rng(seed)``
     and the assignment kernel has no cross-thread reductions. Empty clusters keep their centre.
+    ``progress``, if given, is called as ``progress(i)`` after Lloyd iteration i (of at most ``iterations``).
     """
     x = np.ascontiguousarray(x, np.float64)
     n, f = x.shape
@@ -161,6 +164,8 @@ def kmeans(x: np.ndarray, k: int, *, seed: int = 0, iterations: int = ITERATIONS
         assign(x, centers, new, dist2)
         changed = not np.array_equal(new, labels)
         labels = new
+        if progress is not None:
+            progress(it)
         if not changed:
             break
     return labels, it
@@ -218,9 +223,24 @@ def _root_plane_normals(labels: np.ndarray, roots: np.ndarray, m: np.ndarray, fa
     return np.where(ok[:, None], normal, fallback)
 
 
+FIT_STAGES = ("resampling", "k-means", "bundles", "shape modes")
+"""The stages :func:`fit_details` reports to its ``progress`` callback, in order ("shape modes" only with a
+``shape_rank``)."""
+
+
 def fit_details(strands: Strands, bundles: int, *, seed: int = 0, points: int | None = None,
-                head: Head | None = None, shape_rank: int = 0, shape_knots: int | None = None) -> Fit:
-    """:func:`fit`, also returning the labels, the resampled input and the guide indices (:class:`Fit`)."""
+                head: Head | None = None, shape_rank: int = 0, shape_knots: int | None = None,
+                progress: Callable[..., object] | None = None) -> Fit:
+    """:func:`fit`, also returning the labels, the resampled input and the guide indices (:class:`Fit`).
+
+    ``progress``, if given, is called as ``progress(stage)`` when each stage of :data:`FIT_STAGES` begins, and
+    as ``progress("k-means", i)`` after Lloyd iteration i (of at most :data:`ITERATIONS`); it does not change
+    the result.
+    """
+    def stage(name: str, *done) -> None:
+        if progress is not None:
+            progress(name, *done)
+
     if not isinstance(strands, Strands):
         raise ValidationError(f"fit needs fhm.Strands (explicit hair), got {type(strands).__name__}",
                               attribute="strands")
@@ -232,8 +252,11 @@ def fit_details(strands: Strands, bundles: int, *, seed: int = 0, points: int | 
         raise ValidationError(f"must be a fhm.model.Head, got {type(head).__name__}", attribute="head")
     n = strands.n_strands
     k = min(k, n)
+    stage("resampling")
     pts = resample(strands, p)
-    labels, iterations = kmeans(features(pts), k, seed=seed)
+    stage("k-means")
+    labels, iterations = kmeans(features(pts), k, seed=seed, progress=lambda i: stage("k-means", i))
+    stage("bundles")
     # drop empty clusters, renumber in order of first appearance-free ascending label
     used, labels = np.unique(labels, return_inverse=True)
     labels = labels.astype(np.int64)
@@ -282,6 +305,7 @@ def fit_details(strands: Strands, bundles: int, *, seed: int = 0, points: int | 
     if rank:  # fractional-shape: the members' deviations along their length replace the rigid rotation
         from ..generate.shape import default_knots, fit_modes
 
+        stage("shape modes")
         shape = fit_modes(pts, labels, guide_index, scalp, thickness, rank,
                           default_knots(p) if shape_knots is None else _check_int("shape_knots", shape_knots, 1))
         randomness = np.zeros(b)
