@@ -135,6 +135,8 @@ NOT_RUN: dict[tuple[str, str], str] = {
     ("README.md", ".venv/bin/ruff check ."): "lints the clone itself (tests/test_lint.py runs ruff)",
     ("README.md", "FHM_HARDENING_SLOW=1 .venv/bin/python -m pytest -m slow tests/test_hardening_io.py "
                   "tests/test_hardening_fuzz_cli.py"): "the slow hardening suite: many minutes",
+    ("README.md", "FHM_REPORT_TESTS=1 .venv/bin/python -m pytest tests/test_reproduce.py"):
+        "the report's tests: a whole quick report, about 5 minutes",
     ("README.md", "fhm inspect paper.usdc"): "opens a window",
     ("docs/inspect.md", "fhm inspect paper.usdc"): "opens a window",
     ("docs/exporting.md", "usdview head_hair.usdc"): "a viewer with a window (not in the usd-core wheel)",

@@ -12,8 +12,18 @@ from fhm.render.image import read_image
 from fhm.study.figures import FIGURES, SIZE
 
 
+REPORT_VARIABLE = "FHM_REPORT_TESTS"
+"""Set FHM_REPORT_TESTS=1 to run the tests that regenerate a whole quick report (about 5 minutes on
+2 cores: the largest single cost of the suite, so CI, held under 20 minutes, leaves them out;
+`fhm reproduce` itself regenerates the committed report every session)."""
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    import os
+
+    if os.environ.get(REPORT_VARIABLE) != "1":
+        pytest.skip(f"regenerates a whole quick report (about 5 min): set {REPORT_VARIABLE}=1")
     out = tmp_path_factory.mktemp("reports")
     import fhm
     from fhm.io.cyhair import write_hair
