@@ -11,7 +11,6 @@ from fhm.cli import main
 from fhm.render.image import read_image
 from fhm.study.figures import FIGURES, SIZE
 
-
 REPORT_VARIABLE = "FHM_REPORT_TESTS"
 """Set FHM_REPORT_TESTS=1 to run the tests that regenerate a whole quick report (about 5 minutes on
 2 cores: the largest single cost of the suite, so CI, held under 20 minutes, leaves them out;
