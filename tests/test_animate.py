@@ -21,7 +21,7 @@ from fhm.animate import (
     simulate,
     spread,
 )
-from fhm.animate.dynamics import SEGMENT_SAMPLE_SPACING
+from fhm.animate.dynamics import COLLIDE_ITERATIONS, SEGMENT_SAMPLE_SPACING
 from fhm.errors import LimitError, ValidationError
 
 import naive
@@ -111,6 +111,57 @@ def test_bit_identical_reruns(small, blown):
     np.testing.assert_array_equal(again.randomness, blown.randomness)
     other = simulate(small, frames=21, seed=small.seed + 1)  # another wind field
     assert not np.array_equal(other.points, blown.points)
+
+
+def test_pack_guides_layout(small):
+    """The per-guide constants in the kernel's chunked layout: guide b at chunk b // CHUNK_GUIDES, lane
+    b % CHUNK_GUIDES; the last chunk padded with copies of the last guide."""
+    dyn = prepare(small)
+    pack, w, b = dyn.pack, _kernels.CHUNK_GUIDES, small.n_bundles
+    assert pack.shape == (-(-b // w), 20, _kernels.PACK_ROWS + dyn.phase.shape[2], w) and pack.flags.c_contiguous
+    lanes = pack.transpose(0, 3, 1, 2).reshape(-1, 20, pack.shape[2])
+    np.testing.assert_array_equal(lanes[:b, :, 0:3], dyn.rest)
+    np.testing.assert_array_equal(lanes[:b, :, 3], dyn.amp)
+    np.testing.assert_array_equal(lanes[:b, :, 4], dyn.restore)
+    np.testing.assert_array_equal(lanes[:b, :-1, 5], dyn.seglen)
+    np.testing.assert_array_equal(lanes[:b, :-2, 6], dyn.bendlen)
+    np.testing.assert_array_equal(lanes[:b, :, _kernels.PACK_ROWS:], dyn.phase)
+    np.testing.assert_array_equal(lanes[b:], np.broadcast_to(lanes[b - 1], lanes[b:].shape))
+
+
+def test_step_does_not_depend_on_threads_or_splat_slabs(small):
+    """The frame is the same on one thread and on all of them, and for any split of the volume grid's splat."""
+    import numba
+
+    base = simulate(small, frames=6)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = simulate(small, frames=6)
+    finally:
+        numba.set_num_threads(threads)
+    np.testing.assert_array_equal(one.points, base.points)
+    dyn = prepare(small)
+    out = np.empty(small.guides.shape, np.float32)
+    for _ in range(4):
+        dyn.step(out)
+    frames = []
+    for slabs in (1, 2, 5):
+        d = prepare(small)
+        d.x[:], d.v[:], d.frame = dyn.x, dyn.v, dyn.frame
+        o = np.empty_like(out)
+        _kernels.step_frame_parallel(d.x, d.v, d.pack, d.wind, d.table(d.frame + 1), d.dt, d.bend_stiffness,
+                                     d.ftl_damping, d.decay, d.center, d.radii, d.collide, COLLIDE_ITERATIONS, o,
+                                     d.shift, d.volume,
+                                     d.volume_friction, d.rest_density, d.origin, d.inv_h, d.box, d.grid, d.sdf_grid,
+                                     d.sdf_origin, d.sdf_spacing, d.sdf_collide, d.margin, SEGMENT_SAMPLE_SPACING,
+                                     d.sdf_bound, slabs)
+        frames.append((o, d.x.copy(), d.v.copy()))
+    for o, x, v in frames[1:]:
+        np.testing.assert_array_equal(o, frames[0][0])
+        np.testing.assert_array_equal(x, frames[0][1])
+        np.testing.assert_array_equal(v, frames[0][2])
+    assert np.abs(frames[0][1] - dyn.x).max() > 1e-4  # the frame did move them
 
 
 def test_bundles_are_independent_without_the_volume_term(small):
@@ -315,6 +366,39 @@ def test_segment_out_matches_oracle_and_touches_the_ellipsoid():
     assert turned > 200  # the random segments do cut through the ellipsoid
 
 
+def test_tangent_cone_turn_is_shared_with_branch_expansion():
+    """One tangent-cone turn (fhm.generate._kernels.tangent_cone_turn) for the guide dynamics and branch
+    expansion: both turn a dipping segment onto the same ray, the dynamics to the given length, expansion
+    keeping the segment's own; a segment clear of the ellipsoid is left alone by both."""
+    from fhm.generate import _kernels as gk
+
+    rng = np.random.default_rng(5)
+    c, r = np.array([0.01, -0.02, 0.0]), np.array([0.075, 0.095, 0.09])
+    turned = 0
+    for _ in range(500):
+        a = c + r * rng.normal(size=3) * rng.uniform(0.3, 0.7)
+        a = c + (a - c) / np.sqrt((((a - c) / r) ** 2).sum()) * rng.uniform(1.0, 1.3)
+        b = a + rng.normal(size=3) * rng.uniform(0.005, 0.1)
+        length = 0.02
+        w0, w1, w2, dips = gk.tangent_cone_turn(*a, *b, c, r, 1.0 / r)
+        anim = _kernels._segment_out(*a, *b, length, c, r, 1.0 / r)
+        expand = gk._segment_out(*a, *b, c, r, 1.0 / r)
+        assert anim[3] == expand[3] == dips
+        if not dips:
+            assert (w0, w1, w2) == (0.0, 0.0, 0.0)
+            np.testing.assert_array_equal(anim[:3], b)
+            np.testing.assert_array_equal(expand[:3], b)
+            continue
+        turned += 1
+        w = np.array([w0, w1, w2]) / np.linalg.norm([w0, w1, w2])
+        ua, ue = np.array(anim[:3]) - a, np.array(expand[:3]) - a
+        np.testing.assert_allclose(ua / np.linalg.norm(ua), w, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ue / np.linalg.norm(ue), w, rtol=0, atol=1e-12)
+        assert abs(np.linalg.norm(ua) - length) < 1e-15
+        assert abs(np.linalg.norm(ue) - np.linalg.norm(b - a)) < 1e-15
+    assert turned > 50
+
+
 def test_no_segment_inside_the_head_pressed_hair():
     head = fhm.Head.ellipsoid((0.075, 0.095, 0.09), rings=6, segments=8)
     groom = _pressed_guides(np.random.default_rng(4), head)
@@ -373,6 +457,28 @@ def test_volume_grid_kernel_matches_numpy():
         e[axis] = h
         fd = (field(p + e) - field(p - e)) / (2 * h)
         assert abs(fd - got[3 * 9 + 4, 1 + axis]) < 1e-4 * max(1.0, abs(fd))
+
+
+def test_splat_in_slabs_is_the_serial_splat():
+    """The frame's splat runs in slabs along x, one per thread: every split gives the serial grid bit for bit
+    (each cell adds its points in their order)."""
+    rng = np.random.default_rng(21)
+    x = rng.normal(scale=0.05, size=(37, 11, 3))
+    v = rng.normal(size=x.shape)
+    origin, inv_h = np.array([-0.3, -0.3, -0.3]), 1.0 / 0.015
+    box = np.zeros(6, np.int64)
+    cells = _kernels.grid_box(x, origin, inv_h, box)
+    for velocity in (False, True):
+        serial = np.full((cells + 5, 4), np.nan)  # cells past the box are not touched
+        _kernels.splat(x, v, origin, inv_h, box, serial, velocity)
+        assert np.isfinite(serial[:cells]).all() and np.isnan(serial[cells:]).all()
+        assert serial[:cells, 0].sum() == pytest.approx(x.shape[0] * x.shape[1])
+        for parts in (1, 2, 3, 7, int(box[3])):
+            grid = np.full_like(serial, np.nan)
+            for t in range(parts):
+                _kernels.splat_slab(x, v, origin, inv_h, box, grid, velocity, t * box[3] // parts,
+                                    (t + 1) * box[3] // parts)
+            np.testing.assert_array_equal(grid, serial)
 
 
 def test_volume_zero_is_the_independent_model_and_rest_is_an_equilibrium(paper, small):
@@ -515,6 +621,28 @@ def test_mesh_collision_field_is_conservative_on_the_surface(mesh_head, mesh_sdf
     np.testing.assert_array_equal(dyn.sdf_grid[far], mesh_sdf.grid[far])
     assert (mesh_sdf.grid - dyn.sdf_grid).max() < 1e-3
     assert prepare(mesh_groom).sdf_seconds > 0  # built when not given
+
+
+def test_kernel_sdf_lookups_are_generates(mesh_sdf):
+    """The dynamics' look-ups (on the flattened grid, the distance alone or with the gradient) are
+    fhm.generate's sdf_lookup_xyz bit for bit: inside the grid, on its nodes and faces, and outside it."""
+    from fhm.generate._kernels import sdf_lookup_xyz
+
+    rng = np.random.default_rng(9)
+    grid = np.ascontiguousarray(mesh_sdf.grid, np.float32)
+    origin, h = np.asarray(mesh_sdf.origin, np.float64), float(mesh_sdf.spacing)
+    top = origin + h * (np.asarray(grid.shape) - 1)
+    pts = np.concatenate([rng.uniform(origin - 0.02, top + 0.02, size=(3000, 3)),  # some outside the box
+                          origin + h * rng.integers(0, grid.shape, size=(200, 3)),  # grid nodes
+                          np.column_stack([np.full(100, top[0]), rng.uniform(origin[1:], top[1:], size=(100, 2))])])
+    flat = grid.reshape(-1)
+    outside = 0
+    for q in pts:
+        want = sdf_lookup_xyz(grid, origin, h, *q)
+        assert _kernels.sdf_lookup(flat, *grid.shape, origin, h, *q) == want
+        assert _kernels.sdf_distance(flat, *grid.shape, origin, h, *q) == want[0]
+        outside += bool(((q < origin) | (q > top)).any())
+    assert outside > 300
 
 
 def test_mesh_head_rest_is_an_equilibrium(mesh_groom, mesh_sdf):

@@ -1,7 +1,9 @@
 """NumPy twin of :func:`fhm.animate._kernels.step_frame`: the documented slow path and the tests' oracle.
 
-Same arguments and results as the kernel, written as whole-array NumPy over all guides at once
-(the sweeps along a guide are sequential by nature, so the loops run over points, not guides).
+Same results as the kernel, written as whole-array NumPy over all guides at once (the sweeps along a
+guide are sequential by nature, so the loops run over points, not guides). Same arguments too, except
+that the per-guide constants the kernel takes packed (:func:`fhm.animate._kernels.pack_guides`) come
+here as they are: ``rest``, ``seglen``, ``bendlen``, ``restore``, ``amp``, ``phase``.
 It is an independent implementation of the same step, in float64; it agrees with the kernel to
 float64 rounding (far below float32 resolution), not bit for bit. The animation benchmark times
 the two against each other.
@@ -106,7 +108,8 @@ def _sdf_push(f, d, g, margin):
 
 
 def _mesh_collide(a, da, f, length, grid, origin, spacing, margin, iterations, sample_spacing):
-    """:func:`fhm.animate._kernels.mesh_collide` on every guide's segment a -> f at once: (new f, its distance)."""
+    """Model steps 4b', 4c' (:func:`fhm.animate._kernels._mesh_lanes`) on every guide's segment a -> f at once:
+    (new f, its distance)."""
     d, g = sdf_lookup(grid, origin, spacing, f)
     # 4b'. slide the points inside the collision surface, then the push wins
     active = d < margin
@@ -222,8 +225,10 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
                center, radii, collide, collide_iterations, out, shift, volume=0.0, friction=0.0, rest_density=None,
                origin=None, inv_h=1.0, box=None, grid=None, sdf_grid=None, sdf_origin=None, sdf_spacing=1.0,
                sdf_collide=False, margin=0.0, sample_spacing=1.0, sdf_bound=None):
-    """Advance every guide by one frame in place and write it to ``out`` (see the kernel for the arguments;
-    ``box`` and ``grid`` are the kernel's scratch and ``sdf_bound`` its look-up cache, not used)."""
+    """Advance every guide by one frame in place and write it to ``out`` (see
+    :func:`fhm.animate._kernels.step_frame_parallel` for the arguments, and the module docstring for the
+    per-guide ones; ``box`` and ``grid`` are the kernel's scratch and ``sdf_bound`` its look-up cache, not
+    used)."""
     n_pts = x.shape[1]
     n_gust = phase.shape[2] // 2
     inv_radii = 1.0 / radii

@@ -292,6 +292,7 @@ class Dynamics:
         self.volume_friction = float(volume_friction)
         self.volume_cell = float(volume_cell)
         self._volume_grid(rest)
+        self.pack = _kernels.pack_guides(rest, self.amp, self.restore, self.seglen, self.bendlen, self.phase)
         self.x = rest.copy()
         self.v = np.zeros_like(rest)
         self.shift = np.zeros(len(rest))
@@ -328,13 +329,20 @@ class Dynamics:
     def step(self, out: np.ndarray, *, reference: bool = False) -> np.ndarray:
         """Advance one frame (all substeps) and write it, float32, into ``out`` (B, P, 3)."""
         self.frame += 1
-        mod = _reference if reference else _kernels
-        mod.step_frame(self.x, self.v, self.rest, self.seglen, self.bendlen, self.restore, self.amp, self.phase,
-                       self.wind, self.table(self.frame), self.dt, self.bend_stiffness, self.ftl_damping, self.decay,
-                       self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out, self.shift, self.volume,
-                       self.volume_friction, self.rest_density, self.origin, self.inv_h, self.box, self.grid,
-                       self.sdf_grid, self.sdf_origin, self.sdf_spacing, self.sdf_collide, self.margin,
-                       SEGMENT_SAMPLE_SPACING, self.sdf_bound)
+        table = self.table(self.frame)
+        if reference:
+            _reference.step_frame(self.x, self.v, self.rest, self.seglen, self.bendlen, self.restore, self.amp,
+                                  self.phase, self.wind, table, self.dt, self.bend_stiffness, self.ftl_damping,
+                                  self.decay, self.center, self.radii, self.collide, COLLIDE_ITERATIONS, out,
+                                  self.shift, self.volume, self.volume_friction, self.rest_density, self.origin,
+                                  self.inv_h, self.box, self.grid, self.sdf_grid, self.sdf_origin, self.sdf_spacing,
+                                  self.sdf_collide, self.margin, SEGMENT_SAMPLE_SPACING, self.sdf_bound)
+        else:
+            _kernels.step_frame(self.x, self.v, self.pack, self.wind, table, self.dt, self.bend_stiffness,
+                                self.ftl_damping, self.decay, self.center, self.radii, self.collide, COLLIDE_ITERATIONS,
+                                out, self.shift, self.volume, self.volume_friction, self.rest_density, self.origin,
+                                self.inv_h, self.box, self.grid, self.sdf_grid, self.sdf_origin, self.sdf_spacing,
+                                self.sdf_collide, self.margin, SEGMENT_SAMPLE_SPACING, self.sdf_bound)
         return out
 
     @property

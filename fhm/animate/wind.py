@@ -48,6 +48,7 @@ seed gives the same field.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -115,6 +116,21 @@ def _finite(name: str, value, *, minimum: float | None = None, strict: bool = Fa
     if maximum is not None and v > maximum:
         raise ValidationError(f"must be <= {maximum:g}, got {value!r}", attribute=name)
     return v
+
+
+@lru_cache(maxsize=64)
+def _seeded_constants(seed: int):
+    """The field's random directions k (2, 3), phases phi (2,), gust frequencies (J,) and gust phases psi (J,)
+    of ``seed``, drawn once per seed (read-only: :meth:`WindField.time_table` runs every frame)."""
+    rng = np.random.default_rng([seed, 0x57494E44])
+    k = rng.normal(size=(2, 3))
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    phi = rng.uniform(0.0, 2.0 * np.pi, 2)
+    freq = np.array([rng.uniform(lo, hi) for lo, hi in _GUST_BANDS])
+    psi = rng.uniform(0.0, 2.0 * np.pi, len(_GUST_BANDS))
+    for a in (k, phi, freq, psi):
+        a.setflags(write=False)
+    return k, phi, freq, psi
 
 
 @dataclass(frozen=True)
@@ -197,13 +213,7 @@ class WindField:
 
     # -- the seeded constants -------------------------------------------------------------------
     def _constants(self):
-        rng = np.random.default_rng([self.seed, 0x57494E44])
-        k = rng.normal(size=(2, 3))
-        k /= np.linalg.norm(k, axis=1, keepdims=True)
-        phi = rng.uniform(0.0, 2.0 * np.pi, 2)
-        freq = np.array([rng.uniform(lo, hi) for lo, hi in _GUST_BANDS])
-        psi = rng.uniform(0.0, 2.0 * np.pi, len(_GUST_BANDS))
-        return k, phi, freq, psi
+        return _seeded_constants(self.seed)
 
     @property
     def gust_frequencies(self) -> np.ndarray:

@@ -120,30 +120,36 @@ def truncated_normal(state, stream):
     return truncated_uniform_to_normal(stream_uniform(state, stream))
 
 
-@njit(**JIT)
-def _segment_out(a0, a1, a2, f0, f1, f2, center, scaled_radii, inv_scaled_radii):
-    """End point f of segment a -> f turned about a onto the tangent cone of the ellipsoid ``scaled_radii``.
+@njit(inline="always", **JIT)
+def tangent_cone_turn(a0, a1, a2, f0, f1, f2, center, radii, inv_radii):
+    """Direction of segment a -> f turned about a onto the tangent cone of the ellipsoid (``center``, ``radii``),
+    if the segment dips into it: ``(w0, w1, w2, True)``; ``(0, 0, 0, False)`` when it does not dip.
 
-    The same construction as :func:`fhm.animate._kernels._segment_out` (see there), keeping the
-    segment's length: in normalised coordinates the level along the segment is a quadratic in
-    t; when its minimum lies strictly inside the segment and below 1, the segment's direction is
-    rotated about a, in the plane of it and the radius through a, onto the cone of rays from a
-    that touch the ellipsoid (the tangent plane at a when a is on it). Returns the end point and
-    whether it moved.
+    The one tangent-cone turn of hair collision, used by branch expansion (:func:`_segment_out`, keeping
+    the segment's length) and by the guide dynamics (:func:`fhm.animate._kernels._segment_out`, putting
+    the end point at the rest length); each caller scales ``w`` to its length. In the ellipsoid's
+    normalised coordinates ``y = (x - center) / radii`` (the ellipsoid is the unit sphere) the level
+    along the segment, ``|A + t D|^2`` for t in [0, 1], is a quadratic with its minimum at
+    ``t* = -A.D / D.D``. When ``0 < t* < 1`` and the minimum is below 1 the segment dips into the
+    ellipsoid between its end points: its direction ``u`` lies in the cone of rays from ``A`` that hit
+    the sphere (axis ``-A``, half-angle ``asin(1 / |A|)``), and it is rotated, in the plane of ``u`` and
+    ``A``, onto that cone (the plane tangent at ``A`` when ``|A| <= 1``); the ray from ``A`` then touches
+    the sphere at one point, and so does its image ``w`` in world space (a linear map keeps rays and
+    tangency). ``w`` is not normalised.
     """
-    A0 = (a0 - center[0]) * inv_scaled_radii[0]
-    A1 = (a1 - center[1]) * inv_scaled_radii[1]
-    A2 = (a2 - center[2]) * inv_scaled_radii[2]
-    D0 = (f0 - a0) * inv_scaled_radii[0]
-    D1 = (f1 - a1) * inv_scaled_radii[1]
-    D2 = (f2 - a2) * inv_scaled_radii[2]
+    A0 = (a0 - center[0]) * inv_radii[0]
+    A1 = (a1 - center[1]) * inv_radii[1]
+    A2 = (a2 - center[2]) * inv_radii[2]
+    D0 = (f0 - a0) * inv_radii[0]
+    D1 = (f1 - a1) * inv_radii[1]
+    D2 = (f2 - a2) * inv_radii[2]
     ad = A0 * D0 + A1 * D1 + A2 * D2
     dd = D0 * D0 + D1 * D1 + D2 * D2
-    if not (ad < 0.0 and -ad < dd):
-        return f0, f1, f2, False
+    if not (ad < 0.0 and -ad < dd):  # the deepest point is an end point (the point tests cover it)
+        return 0.0, 0.0, 0.0, False
     aa = A0 * A0 + A1 * A1 + A2 * A2
     if aa - ad * ad / dd >= 1.0:
-        return f0, f1, f2, False
+        return 0.0, 0.0, 0.0, False
     rho = math.sqrt(aa)
     n0 = A0 / rho
     n1 = A1 / rho
@@ -152,7 +158,7 @@ def _segment_out(a0, a1, a2, f0, f1, f2, center, scaled_radii, inv_scaled_radii)
     u0 = D0 / dn
     u1 = D1 / dn
     u2 = D2 / dn
-    c = -(u0 * n0 + u1 * n1 + u2 * n2)
+    c = -(u0 * n0 + u1 * n1 + u2 * n2)  # cosine of the angle between u and the cone axis -n, > 0
     e0 = u0 + c * n0
     e1 = u1 + c * n1
     e2 = u2 + c * n2
@@ -173,9 +179,18 @@ def _segment_out(a0, a1, a2, f0, f1, f2, center, scaled_radii, inv_scaled_radii)
     e2 /= en
     sin_a = min(1.0, 1.0 / rho)
     cos_a = math.sqrt(max(0.0, 1.0 - sin_a * sin_a))
-    w0 = (sin_a * e0 - cos_a * n0) * scaled_radii[0]
-    w1 = (sin_a * e1 - cos_a * n1) * scaled_radii[1]
-    w2 = (sin_a * e2 - cos_a * n2) * scaled_radii[2]
+    return (sin_a * e0 - cos_a * n0) * radii[0], (sin_a * e1 - cos_a * n1) * radii[1], \
+        (sin_a * e2 - cos_a * n2) * radii[2], True
+
+
+@njit(**JIT)
+def _segment_out(a0, a1, a2, f0, f1, f2, center, scaled_radii, inv_scaled_radii):
+    """End point f of segment a -> f turned about a onto the tangent cone of the ellipsoid ``scaled_radii``
+    (:func:`tangent_cone_turn`), at the segment's own length. Returns the end point and whether it moved.
+    """
+    w0, w1, w2, turned = tangent_cone_turn(a0, a1, a2, f0, f1, f2, center, scaled_radii, inv_scaled_radii)
+    if not turned:
+        return f0, f1, f2, False
     r0 = f0 - a0
     r1 = f1 - a1
     r2 = f2 - a2
