@@ -48,7 +48,8 @@ def machine() -> dict:
 
 
 def timeit(fn: Callable[[], object], *, runs: int = 5, warmup: int = 1) -> tuple[float, list[float]]:
-    """Median wall time of ``fn()`` over ``runs`` calls after ``warmup`` untimed calls."""
+    """Median wall time of ``fn()`` over ``runs`` calls after ``warmup`` untimed calls (a case with no
+    peer; a case with one alternates them: :func:`alternated`)."""
     for _ in range(warmup):
         fn()
     times = []
@@ -59,16 +60,83 @@ def timeit(fn: Callable[[], object], *, runs: int = 5, warmup: int = 1) -> tuple
     return statistics.median(times), times
 
 
-def timed_case(name: str, fn: Callable[[], object], *, runs: int = 5, warmup: int = 1,
-               peer: str | None = None, peer_fn: Callable[[], object] | None = None, **extra) -> dict:
-    """One timing case, optionally against a peer timed in the same run (ratio = peer / ours)."""
-    med, times = timeit(fn, runs=runs, warmup=warmup)
-    case = {"name": name, "median_s": med, "runs": len(times)}
-    if peer_fn is not None:
-        pmed, _ = timeit(peer_fn, runs=runs, warmup=warmup)
-        case.update(peer=peer, peer_median_s=pmed, ratio=pmed / med if med > 0 else float("inf"))
-    case.update(extra)
+def alternated(fns: dict[str, Callable[[], object]], *, runs: int | dict[str, int] = 5,
+               warmup: int | dict[str, int] = 1, pause: dict[str, float] | None = None) -> dict[str, list[float]]:
+    """Wall times of each of ``fns`` (name -> callable), called in turn (A B A B ...) so that the
+    machine's noise falls on all of them.
+
+    ``runs`` and ``warmup`` are one count for all or a count per name (a slow peer may run fewer
+    times: it then takes part in the first rounds only). The warm-up calls alternate too and are not
+    kept. ``pause`` (name -> seconds) sleeps, untimed, after each call of that name: VTK's software
+    renderer keeps its threads spinning for a while after a frame, which would slow the next call.
+    """
+    names = list(fns)
+    n_runs = {k: runs[k] if isinstance(runs, dict) else runs for k in names}
+    n_warm = {k: warmup[k] if isinstance(warmup, dict) else warmup for k in names}
+    pause = pause or {}
+    times: dict[str, list[float]] = {k: [] for k in names}
+    for r in range(max(n_warm.values(), default=0)):
+        for k in names:
+            if r < n_warm[k]:
+                fns[k]()
+                time.sleep(pause.get(k, 0.0))
+    for r in range(max(n_runs.values(), default=0)):
+        for k in names:
+            if r < n_runs[k]:
+                t0 = time.perf_counter()
+                fns[k]()
+                times[k].append(time.perf_counter() - t0)
+                time.sleep(pause.get(k, 0.0))
+    return times
+
+
+def spread(times: list[float], prefix: str = "") -> dict:
+    """``{prefix}min_s``, ``{prefix}median_s``, ``{prefix}max_s`` and ``{prefix}runs`` of ``times``."""
+    return {f"{prefix}min_s": min(times), f"{prefix}median_s": statistics.median(times),
+            f"{prefix}max_s": max(times), f"{prefix}runs": len(times)}
+
+
+def with_peer(case: dict, peer: str, times: list[float]) -> dict:
+    """``case`` (with its own :func:`spread`) plus the peer's name, spread, ``ratio`` (peer median /
+    ours) and ``overlap``: whether the two min-max ranges overlap (then the ratio is within the noise)."""
+    case.update(peer=peer, **spread(times, "peer_"))
+    med, pmed = case["median_s"], case["peer_median_s"]
+    case["ratio"] = pmed / med if med > 0 else float("inf")
+    case["overlap"] = bool(max(case["min_s"], case["peer_min_s"]) <= min(case["max_s"], case["peer_max_s"]))
     return case
+
+
+def timed_case(name: str, fn: Callable[[], object], *, runs: int = 5, warmup: int = 1,
+               peer: str | None = None, peer_fn: Callable[[], object] | None = None,
+               peer_runs: int | None = None, peer_warmup: int | None = None,
+               pause: dict[str, float] | None = None, **extra) -> dict:
+    """One timing case, ours and optionally a peer timed in the same run, alternately (A B A B):
+    min / median / max and runs of each, ratio = peer / ours, and whether their ranges overlap.
+
+    The peer gets ``runs`` and ``warmup`` too unless ``peer_runs`` / ``peer_warmup`` say otherwise
+    (a slow peer in a quick run). ``pause`` is :func:`alternated`'s, keyed "ours" / "peer".
+    """
+    if peer_fn is None:
+        _, times = timeit(fn, runs=runs, warmup=warmup)
+        return {"name": name, **spread(times), **extra}
+    t = alternated({"ours": fn, "peer": peer_fn},
+                   runs={"ours": runs, "peer": runs if peer_runs is None else peer_runs},
+                   warmup={"ours": warmup, "peer": warmup if peer_warmup is None else peer_warmup}, pause=pause)
+    return {**with_peer({"name": name, **spread(t["ours"])}, peer, t["peer"]), **extra}
+
+
+def seconds(c: dict, prefix: str = "", digits: int = 4) -> str:
+    """A case's time as "min / median / max" seconds (one number when it ran once)."""
+    med = c[f"{prefix}median_s"]
+    lo, hi = c.get(f"{prefix}min_s", med), c.get(f"{prefix}max_s", med)
+    if c.get(f"{prefix}runs", 1) == 1 or lo == hi:
+        return f"{med:.{digits}f}"
+    return f"{lo:.{digits}f} / {med:.{digits}f} / {hi:.{digits}f}"
+
+
+def ratio_text(c: dict, digits: int = 2) -> str:
+    """A case's ratio, marked when the two ranges overlap (the difference is within the noise)."""
+    return f"{c['ratio']:.{digits}f}x" + (" (ranges overlap)" if c.get("overlap") else "")
 
 
 def result(benchmark: str, cases: list[dict], **extra) -> dict:
@@ -104,15 +172,18 @@ QUICK = (("--quick",), {"action": "store_true", "help": "smaller cases, fewer re
 
 
 def generic_table(doc: dict) -> str:
-    """A Markdown table of any benchmark result (timing cases with their peer and ratio)."""
-    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |",
-            "|---|---:|---:|---|---:|---:|"]
+    """A Markdown table of any benchmark result (timing cases with their spread, peer and ratio)."""
+    rows = ["| case | min / median / max (s) | runs | peer | peer min / median / max (s) | peer runs | "
+            "ratio (peer / ours) |", "|---|---:|---:|---|---:|---:|---:|"]
     for c in doc["cases"]:
         if c.get("median_s") is not None:
-            peer = (f"| {c['peer']} | {c['peer_median_s']:.4g} | {c['ratio']:.2f}x |" if "peer" in c else "| | | |")
-            rows.append(f"| {c['name']} | {c['median_s']:.4g} | {c['runs']} {peer}")
+            peer = (f"| {c['peer']} | {seconds(c, 'peer_')} | {c.get('peer_runs', '')} | {ratio_text(c)} |"
+                    if "peer" in c else "| | | | |")
+            rows.append(f"| {c['name']} | {seconds(c)} | {c.get('runs', 1)} {peer}")
+        elif "skipped" in c:
+            rows.append(f"| {c['name']} | {c['skipped']} | | | | | |")
         else:
-            rows.append(f"| {c['name']} | values {c.get('values', '')} | bytes {c.get('bytes', '')} | | | |")
+            rows.append(f"| {c['name']} | values {c.get('values', '')} | bytes {c.get('bytes', '')} | | | | |")
     return "\n".join(rows)
 
 

@@ -26,14 +26,13 @@ Run: ``python -m benchmarks.animate [--quick] [--json OUT]`` or ``fhm bench anim
 
 from __future__ import annotations
 
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ._common import bench_main, fresh_process_seconds, result, timeit
+from ._common import bench_main, fresh_process_seconds, generic_table, result, spread, timed_case, timeit
 
 GOAL_FRAME_S = 0.005
 """Goal: one frame of the paper head in under 5 ms."""
@@ -45,46 +44,31 @@ MESH_RINGS, MESH_SEGMENTS = 158, 160
 """The mesh head's UV sphere: (158 - 2) x 160 x 2 + 2 x 160 = 50,240 triangles."""
 
 
-def _stats(times: list[float], prefix: str = "") -> dict:
-    return {f"{prefix}min_s": min(times), f"{prefix}median_s": statistics.median(times),
-            f"{prefix}max_s": max(times), f"{prefix}runs": len(times)}
-
-
 def _case(name: str, times: list[float], **extra) -> dict:
-    return {"name": name, **_stats(times), **extra}
+    return {"name": name, **spread(times), **extra}
 
 
-def alternating(fn, peer_fn, *, runs: int, warmup: int = 1) -> tuple[list[float], list[float]]:
-    """Wall times of ``fn`` and ``peer_fn``, called in turn (fn, peer, fn, peer, ...) ``runs`` times each."""
-    for _ in range(warmup):
-        fn()
-        peer_fn()
-    ours, peer = [], []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        t1 = time.perf_counter()
-        peer_fn()
-        t2 = time.perf_counter()
-        ours.append(t1 - t0)
-        peer.append(t2 - t1)
-    return ours, peer
+QUICK_PEER_SKIPPED = "skipped in --quick: the NumPy reference step with the mesh head takes about 5 s a call"
 
 
-def _frame_case(name: str, groom, *, runs: int, goal: float, **kw) -> tuple[dict, object]:
-    """One frame of ``groom`` a few frames into the default wind: the kernel against the NumPy step."""
+def _frame_case(name: str, groom, *, runs: int, goal: float, peer: bool = True, **kw) -> tuple[dict, object]:
+    """One frame of ``groom`` a few frames into the default wind: the kernel against the NumPy step
+    (``peer=False``: the kernel alone, the peer listed as skipped)."""
     from fhm.animate import prepare
 
     dyn = prepare(groom, **kw)
     out = np.empty(groom.guides.shape, np.float32)
     for _ in range(6):
         dyn.step(out)
-    ref = prepare(groom, **kw)  # the same field when kw gives it
-    ref.x[:], ref.v[:], ref.frame = dyn.x, dyn.v, dyn.frame
-    out_ref = np.empty_like(out)
-    ours, peer = alternating(lambda: dyn.step(out), lambda: ref.step(out_ref, reference=True), runs=runs)
-    case = _case(name, ours, peer="NumPy reference step", **_stats(peer, "peer_"))
-    case["ratio"] = case["peer_median_s"] / case["median_s"] if case["median_s"] > 0 else float("inf")
+    if peer:
+        ref = prepare(groom, **kw)  # the same field when kw gives it
+        ref.x[:], ref.v[:], ref.frame = dyn.x, dyn.v, dyn.frame
+        out_ref = np.empty_like(out)
+        case = timed_case(name, lambda: dyn.step(out), runs=runs, peer="NumPy reference step",
+                          peer_fn=lambda: ref.step(out_ref, reference=True))
+    else:
+        _, ours = timeit(lambda: dyn.step(out), runs=runs)
+        case = _case(name, ours, peer_skipped=QUICK_PEER_SKIPPED)
     case.update(goal_s=goal, meets_goal=case["median_s"] < goal, points=int(groom.guides.shape[0] * groom.guides.shape[1]))
     return case, dyn
 
@@ -92,7 +76,8 @@ def _frame_case(name: str, groom, *, runs: int, goal: float, **kw) -> tuple[dict
 def run(quick: bool = False) -> dict:
     """Time the guide dynamics; returns DESIGN.md's JSON document (``benchmark`` = "animate").
 
-    ``quick`` runs fewer repetitions (and the 100-frame cases once).
+    ``quick`` runs 3 alternated frames instead of 21, the mesh head's frame without its NumPy peer
+    (:data:`QUICK_PEER_SKIPPED`), and 25-frame simulate/save cases, once, instead of 100 frames.
     """
     import numba
 
@@ -112,7 +97,7 @@ def run(quick: bool = False) -> dict:
                   "runs": 1})
 
     # one frame, kernel vs NumPy, from the same state (a few frames into the wind), ellipsoid then mesh head
-    runs = 7 if quick else 21
+    runs = 3 if quick else 21
     threads = numba.get_num_threads()
     case, _ = _frame_case(f"one frame: {b} guides x {p} points, {DEFAULT_SUBSTEPS} substeps, ellipsoid head (numba, "
                           f"{threads} threads)", groom, runs=runs, goal=GOAL_FRAME_S)
@@ -130,12 +115,12 @@ def run(quick: bool = False) -> dict:
                        "built once per simulation, not in the frame)", build, triangles=tri))
     case, dyn = _frame_case(f"one frame: {b} guides x {p} points, {DEFAULT_SUBSTEPS} substeps, {tri:,}-triangle mesh "
                             f"head (numba, {threads} threads)", groom.with_(head=mesh), runs=runs,
-                            goal=GOAL_MESH_FRAME_S, sdf=sdf)
+                            goal=GOAL_MESH_FRAME_S, peer=not quick, sdf=sdf)
     case["triangles"] = tri
     cases.append(case)
 
     # 100 frames: simulate, save to .usdc, both
-    frames = 100
+    frames = 25 if quick else 100
     heavy = 1 if quick else 3
     anim = simulate(groom, frames=frames)
     _, t = timeit(lambda: simulate(groom, frames=frames), runs=heavy, warmup=0)
@@ -162,18 +147,7 @@ def run(quick: bool = False) -> dict:
 
 def table(doc: dict) -> str:
     """A Markdown table of an animation result (min / median / max of every case, alternating with the peer)."""
-    rows = ["| case | min (s) | median (s) | max (s) | runs | peer | peer min / median / max (s) | ratio (peer / ours, "
-            "medians) |", "|---|---:|---:|---:|---:|---|---:|---:|"]
-    for c in doc["cases"]:
-        if c.get("median_s") is None:
-            rows.append(f"| {c['name']} | | skipped | | 0 | {c.get('skipped', '')} | | |")
-            continue
-        peer = c.get("peer", "")
-        pm = (f"{c['peer_min_s']:.4f} / {c['peer_median_s']:.4f} / {c['peer_max_s']:.4f}"
-              if "peer_median_s" in c else "")
-        ratio = f"{c['ratio']:.3g}" if "ratio" in c else ""
-        lo, hi = c.get("min_s", c["median_s"]), c.get("max_s", c["median_s"])
-        rows.append(f"| {c['name']} | {lo:.4f} | {c['median_s']:.4f} | {hi:.4f} | {c['runs']} | {peer} | {pm} | {ratio} |")
+    rows = [generic_table(doc)]
     for c in doc["cases"]:
         if "goal_s" in c:
             rows.append("")

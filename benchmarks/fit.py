@@ -87,17 +87,8 @@ def run(*, quick: bool = False) -> dict:
     return result("fit", cases)
 
 
-def table(doc: dict) -> str:
-    """A Markdown table of a fitting result."""
-    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |", "|---|---:|---:|---|---:|---:|"]
-    for c in doc["cases"]:
-        peer = f"| {c['peer']} | {c['peer_median_s']:.4g} | {c['ratio']:.1f}x |" if "peer" in c else "| | | |"
-        rows.append(f"| {c['name']} | {c['median_s']:.4g} | {c['runs']} {peer}")
-    return "\n".join(rows)
-
-
 def main(argv=None) -> None:
-    bench_main("fit", __doc__, lambda a: run(quick=a.quick), table, argv)
+    bench_main("fit", __doc__, lambda a: run(quick=a.quick), argv=argv)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ import tracemalloc
 
 import numpy as np
 
-from ._common import bench_main, fresh_process_seconds, result, timed_case
+from ._common import bench_main, fresh_process_seconds, generic_table, result, timed_case
 
 
 def _floor_fn(shape):
@@ -53,7 +53,8 @@ def _peak_bytes(fn) -> int:
 def run(quick: bool = False) -> dict:
     """Time branch expansion; returns DESIGN.md's JSON document (``benchmark`` = "generate").
 
-    ``quick`` runs fewer repetitions and a 250,000-hair groom instead of 1,000,000.
+    ``quick`` runs fewer repetitions and a 250,000-hair groom instead of 1,000,000, and times the
+    NumPy reference once, without a warm-up call (it has no JIT; its first call is not slower).
     """
     import numba
 
@@ -62,6 +63,7 @@ def run(quick: bool = False) -> dict:
     from fhm.render import Camera
 
     runs = 3 if quick else 7
+    numpy_runs = {"peer_runs": 1, "peer_warmup": 0} if quick else {}  # the reference takes seconds a call
     cases: list[dict] = []
 
     t0 = time.perf_counter()
@@ -99,7 +101,7 @@ def run(quick: bool = False) -> dict:
             lambda space=space: G.expand(groom, space=space, camera=cam),
             runs=runs, peer="NumPy reference (fhm.generate.expand_numpy)",
             peer_fn=lambda space=space: G.expand_numpy(groom, space=space, camera=cam),
-            **info))
+            **numpy_runs, **info))
 
     # a million hairs: same head, more hairs per bundle
     hairs = 250_000 if quick else 1_000_000
@@ -131,13 +133,7 @@ def run(quick: bool = False) -> dict:
 
 def table(doc: dict) -> str:
     """A Markdown table of a generation result."""
-    rows = ["| case | median (s) | runs | peer | peer median (s) | ratio (peer / ours) |",
-            "|---|---:|---:|---|---:|---:|"]
-    for c in doc["cases"]:
-        peer = c.get("peer", "")
-        pm = f"{c['peer_median_s']:.4f}" if "peer_median_s" in c else ""
-        ratio = f"{c['ratio']:.3g}" if "ratio" in c else ""
-        rows.append(f"| {c['name']} | {c['median_s']:.4f} | {c['runs']} | {peer} | {pm} | {ratio} |")
+    rows = [generic_table(doc)]
     for c in doc["cases"]:
         if "peak_bytes_expand_points" in c:
             rows.append("")

@@ -22,13 +22,18 @@ Cases (after JIT warm-up, which is reported separately as ``warmup_s``):
   target: 20x); ``ratio_render_only`` leaves Mitsuba's scene building out (what a still frame
   rendered again would cost; hair that moves needs a new scene every frame).
 
+- ``physical-vs-mitsuba-1spp``: the same physical frame against Mitsuba 3 at one sample per pixel,
+  its cheapest (noisy) image: the path tracer a user would pick instead, at its fastest;
+
 - ``binned/paper-512``: the streaming compositor (``--composite binned``, issue 21) against the
   exact one on the paper frame from the Groom, alternated (A B A B), with the RMSE between them;
 - ``binned/N``: ``paper(hairs=N)`` at 512 x 512 through each compositor in a fresh process (the
   second render timed, peak resident memory VmHWM of the whole process): N = 1,000,000 both,
   N = 10,000,000 binned only (the exact compositor needs about 10 GB there); not in ``--quick``.
 
-VTK's offscreen renderer here is Mesa llvmpipe (software rasterisation on the CPU), the same
+Every case with a peer times ours and the peer alternately (A B A B), after warm-up, and records
+min / median / max and runs of each, and whether the two ranges overlap (``overlap``: then the
+ratio is within the machine's noise). VTK's offscreen renderer here is Mesa llvmpipe (software rasterisation on the CPU), the same
 machine resources as ours. ratio = VTK time / fhm time (> 1: fhm is faster).
 
 Run: ``python -m benchmarks.render [--json OUT] [--quick]`` or ``fhm bench render``.
@@ -42,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import bench_main, fresh_process_seconds, result, timeit
+from ._common import alternated, bench_main, fresh_process_seconds, ratio_text, result, seconds, spread, with_peer
 
 
 def _vtk_frame(strands, camera, size: int):
@@ -133,25 +138,43 @@ def physical_vs_mitsuba(*, runs: int = 3, reference=None) -> dict:
     if equal["flip"] > flip:
         return {**case, "skipped": f"Mitsuba did not reach the physical mode's FLIP {flip:.3f} within "
                                    f"{LADDER[-1]} samples per pixel"}
-    times = {"ours": [], "peer": [], "peer_render": []}
+    renders: list[float] = []
 
     def peer():
         parts = {}
         render_mitsuba(groom, camera=cam, shading=shading, spp=equal["spp"], seed=1, timings=parts)
-        times["peer_render"].append(parts["render"])
+        renders.append(parts["render"])
 
-    for _ in range(runs):  # A B A B
-        for key, fn in (("ours", ours), ("peer", peer)):
-            t = time.perf_counter()
-            fn()
-            times[key].append(time.perf_counter() - t)
-    med, peer_med = statistics.median(times["ours"]), statistics.median(times["peer"])
-    render_med = statistics.median(times["peer_render"])
-    return {**case, "median_s": med, "min_s": min(times["ours"]), "max_s": max(times["ours"]), "runs": runs,
-            "peer": f"Mitsuba 3 path tracer, {equal['spp']} spp (the fewest with masked FLIP <= fhm's)",
-            "peer_median_s": peer_med, "peer_min_s": min(times["peer"]), "peer_max_s": max(times["peer"]),
-            "peer_flip": equal["flip"], "peer_spp": equal["spp"], "ratio": peer_med / med,
-            "peer_render_median_s": render_med, "ratio_render_only": render_med / med}
+    times = alternated({"ours": ours, "peer": peer}, runs=runs, warmup=0)  # both warm: the ladder ran them
+    out = with_peer({**case, **spread(times["ours"])}, f"Mitsuba 3 path tracer, {equal['spp']} spp (the fewest "
+                    "with masked FLIP <= fhm's)", times["peer"])
+    render_med = statistics.median(renders)
+    return {**out, "peer_flip": equal["flip"], "peer_spp": equal["spp"], "peer_render_median_s": render_med,
+            "ratio_render_only": render_med / out["median_s"]}
+
+
+def mitsuba_1spp(*, runs: int = 3, size: int = 256) -> dict:
+    """The ``physical-vs-mitsuba-1spp`` case: the physical mode against Mitsuba 3 at one sample per
+    pixel (its cheapest image, noisy), the same hair, camera and lights, alternated A B A B; each
+    Mitsuba call whole (scene, acceleration structure, render), or ``{"name", "skipped": why}``."""
+    import fhm
+    from fhm.render import Camera, PhysicalShading, render
+
+    name = "physical-vs-mitsuba-1spp"
+    try:
+        from fhm.render.mitsuba import _mitsuba, render_mitsuba
+
+        _mitsuba()
+    except Exception as exc:  # optional peer: say why it is missing
+        return {"name": name, "skipped": f"Mitsuba 3 is not available ({exc}): pip install -e '.[reference]'"}
+    groom = fhm.generate.paper(seed=0)
+    cam = Camera.paper(size, size)
+    shading = PhysicalShading()
+    times = alternated({"ours": lambda: render(groom, camera=cam, shading=shading, space="object"),
+                        "peer": lambda: render_mitsuba(groom, camera=cam, shading=shading, spp=1, seed=1)},
+                       runs=runs, warmup=1)
+    return with_peer({"name": name, "hairs": groom.total_hairs, "size": size, **spread(times["ours"])},
+                     f"Mitsuba 3 path tracer, 1 spp, {size}x{size}", times["peer"])
 
 
 _SCALE = """
@@ -171,7 +194,6 @@ print(json.dumps({"s": s, "peak_bytes": hwm * 1024}))
 def binned_cases(*, runs: int, scale: bool) -> list[dict]:
     """The binned compositor against the exact one (module notes)."""
     import json
-    import statistics
     import subprocess
     import sys
 
@@ -183,18 +205,10 @@ def binned_cases(*, runs: int, scale: bool) -> list[dict]:
     calls = {"binned": lambda: render(groom, camera=cam, composite="binned"),
              "exact": lambda: render(groom, camera=cam, composite="exact")}
     images = {k: f() for k, f in calls.items()}  # warm-up, and the images compared
-    times = {k: [] for k in calls}
-    for _ in range(runs):
-        for k, f in calls.items():
-            t = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t)
+    times = alternated(calls, runs=runs, warmup=0)
     rmse = float(np.sqrt(((images["binned"][..., :3] - images["exact"][..., :3]) ** 2).mean()))
-    med, peer = statistics.median(times["binned"]), statistics.median(times["exact"])
-    cases = [{"name": "binned/paper-512", "hairs": groom.total_hairs, "median_s": med, "min_s": min(times["binned"]),
-              "max_s": max(times["binned"]), "runs": runs, "peer": "the exact compositor, same frame",
-              "peer_median_s": peer, "peer_min_s": min(times["exact"]), "peer_max_s": max(times["exact"]),
-              "ratio": peer / med, "rmse": rmse}]
+    cases = [{**with_peer({"name": "binned/paper-512", "hairs": groom.total_hairs, **spread(times["binned"])},
+                          "the exact compositor, same frame", times["exact"]), "rmse": rmse}]
     if scale:
         for hairs, modes in ((1_000_000, ("binned", "exact")), (10_000_000, ("binned",))):
             for mode in modes:
@@ -207,13 +221,14 @@ def binned_cases(*, runs: int, scale: bool) -> list[dict]:
 
 
 def run(*, quick: bool = False, reference=None) -> dict:
-    """Time the cases above; ``quick`` uses fewer repetitions and skips the million-hair case;
+    """Time the cases above; ``quick`` uses fewer repetitions (one VTK frame, not warmed: its first frame is
+    not slower), skips the million-hair case and the Mitsuba comparison;
     ``reference`` is the physical case's converged reference (default :data:`REFERENCE`)."""
     import fhm
     from fhm.render import Camera, render
     from fhm.render.pipeline import release_workspace
 
-    runs = 5 if quick else 9
+    runs = 3 if quick else 9
     groom = fhm.generate.paper(seed=0)
     strands = fhm.generate.expand(groom, space="object")
     cam = Camera.paper()
@@ -225,24 +240,25 @@ def run(*, quick: bool = False, reference=None) -> dict:
     render(fhm.generate.fig1("f"), camera=Camera.fig1(), width=32, height=32, aa=False)
 
     for size in (512,) if quick else (512, 1024):
-        # fhm first, then VTK in its own window, closed before the next fhm timing: llvmpipe's
-        # worker threads keep spinning for a while after a frame and would slow whatever runs next
-        ours, times = timeit(lambda s=size: render(strands, camera=cam, width=s, height=s), runs=runs, warmup=1)
-        if size == 512:
-            g_med, g_times = timeit(lambda: render(groom, camera=cam, width=512, height=512, space="screen"),
-                                    runs=runs, warmup=1)
+        # alternated A B A B; after each VTK frame an untimed pause: llvmpipe's worker threads keep
+        # spinning for a while after a frame and would slow whatever runs next
         vtk_frame, plotter = _vtk_frame(strands, cam, size)
+        fns = {"strands": lambda s=size: render(strands, camera=cam, width=s, height=s)}
+        if size == 512:
+            fns["groom"] = lambda: render(groom, camera=cam, width=512, height=512, space="screen")
+        fns["vtk"] = vtk_frame
+        vtk_runs = 1 if quick else max(3, runs // 2)
         try:
-            vtk_med, _ = timeit(vtk_frame, runs=max(3, runs // 2), warmup=1)
+            times = alternated(fns, runs={"strands": runs, "groom": runs, "vtk": vtk_runs},
+                               warmup={"strands": 1, "groom": 1, "vtk": 0 if quick else 1}, pause={"vtk": 0.5})
         finally:
             plotter.close()
-        cases.append({"name": f"paper-{size}/strands", "median_s": ours, "runs": len(times),
-                      "peer": f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)",
-                      "peer_median_s": vtk_med, "ratio": vtk_med / ours, "hairs": strands.n_strands})
+        cases.append(with_peer({"name": f"paper-{size}/strands", **spread(times["strands"]),
+                                "hairs": strands.n_strands},
+                               f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)", times["vtk"]))
         if size == 512:
-            cases.append({"name": "paper-512/groom", "median_s": g_med, "runs": len(g_times),
-                          "peer": "VTK 512x512 polylines of the expanded hairs", "peer_median_s": vtk_med,
-                          "ratio": vtk_med / g_med, "hairs": groom.total_hairs,
+            cases.append({**with_peer({"name": "paper-512/groom", **spread(times["groom"]), "hairs": groom.total_hairs},
+                                      "VTK 512x512 polylines of the expanded hairs", times["vtk"]),
                           "note": "includes screen-space branch expansion"})
         time.sleep(1.0)  # let llvmpipe's threads go idle
 
@@ -260,31 +276,36 @@ def run(*, quick: bool = False, reference=None) -> dict:
         cases.append({"name": "million/strands", "median_s": elapsed, "runs": 1, "hairs": big_strands.n_strands,
                       "peak_bytes": peak, "input_bytes": int(big_strands.flat_points.nbytes)})
     cases += binned_cases(runs=3 if quick else 7, scale=not quick)
-    cases.append(physical_vs_mitsuba(runs=2 if quick else 3, reference=reference))
+    if quick:
+        cases.append({"name": "physical-vs-mitsuba", "skipped": "skipped in --quick: Mitsuba's samples-per-pixel "
+                      "ladder and alternated runs take a minute or more (run `fhm bench render`)"})
+        cases.append({"name": "physical-vs-mitsuba-1spp", "skipped": "skipped in --quick: Mitsuba's scene and "
+                      "acceleration structure take seconds a call (run `fhm bench render`)"})
+    else:
+        cases.append(physical_vs_mitsuba(runs=3, reference=reference))
+        cases.append(mitsuba_1spp(runs=3))
     return result("render", cases, warmup_s=warmup)
 
 
 def table(doc: dict) -> str:
-    rows = ["| case | hairs | fhm (s) | peer | peer (s) | ratio (peer / fhm) |", "|---|---:|---:|---|---:|---:|"]
+    rows = ["| case | hairs | fhm min / median / max (s) | runs | peer | peer min / median / max (s) | peer runs | "
+            "ratio (peer / fhm) |", "|---|---:|---:|---:|---|---:|---:|---:|"]
     notes = []
     for c in doc["cases"]:
         if "skipped" in c:
             notes.append(f"{c['name']}: skipped ({c['skipped']})")
             continue
-        peer = (f"{c['peer']} | {c['peer_median_s']:.3f} | {c['ratio']:.1f}x" if "peer" in c else
+        peer = (f"{c['peer']} | {seconds(c, 'peer_', 3)} | {c['peer_runs']} | {ratio_text(c, 1)}" if "peer" in c else
                 f"peak memory {c['peak_bytes'] / 2**20:.0f} MiB (points of all hairs {c['input_bytes'] / 2**20:.0f} MiB)"
-                " | | ")
-        rows.append(f"| {c['name']} | {c['hairs']:,} | {c['median_s']:.3f} | {peer} |")
+                " | | | ")
+        rows.append(f"| {c['name']} | {c['hairs']:,} | {seconds(c, '', 3)} | {c['runs']} | {peer} |")
         if "rmse" in c:
-            notes.append(f"{c['name']}: binned {c['min_s']:.3f}-{c['max_s']:.3f} s, exact {c['peer_min_s']:.3f}-"
-                         f"{c['peer_max_s']:.3f} s over {c['runs']} alternated runs each; RMSE binned vs exact "
-                         f"{c['rmse']:.4f} (issue 21's target: 0.005)")
+            notes.append(f"{c['name']}: RMSE binned vs exact {c['rmse']:.4f} (issue 21's target: 0.005)")
         if "flip" in c:
             notes.append(f"{c['name']}: masked FLIP fhm {c['flip']:.3f}, Mitsuba {c['peer_flip']:.3f} at "
-                         f"{c['peer_spp']} spp; fhm {c['min_s']:.3f}-{c['max_s']:.3f} s, Mitsuba "
-                         f"{c['peer_min_s']:.2f}-{c['peer_max_s']:.2f} s over {c['runs']} alternated runs each "
-                         f"(Mitsuba's render alone {c['peer_render_median_s']:.2f} s: {c['ratio_render_only']:.1f}x); "
-                         "ladder " + ", ".join(f"{r['spp']} spp FLIP {r['flip']:.3f}" for r in c["ladder"]))
+                         f"{c['peer_spp']} spp (Mitsuba's render alone {c['peer_render_median_s']:.2f} s: "
+                         f"{c['ratio_render_only']:.1f}x); ladder "
+                         + ", ".join(f"{r['spp']} spp FLIP {r['flip']:.3f}" for r in c["ladder"]))
     rows.append(f"\nJIT warm-up (first render in a fresh process, numba cache on disk): {doc['warmup_s']:.2f} s")
     rows += [f"\n{n}" for n in notes]
     return "\n".join(rows)

@@ -58,12 +58,14 @@ def scale_case(n: int, runs: int, max_baseline: int) -> dict:
     cam = Camera.paper()
     with tempfile.TemporaryDirectory(prefix="fhm-scale-") as tmp:
         groom = fhm.generate.paper(seed=0, hairs=n, bundles=min(1722, n))
-        gen, _ = timeit(lambda: fhm.generate.expand(groom, space="object"), runs=runs)
-        ren, _ = timeit(lambda: render(groom, camera=cam, width=512, height=512), runs=runs)
+        gen, gen_t = timeit(lambda: fhm.generate.expand(groom, space="object"), runs=runs)
+        ren, ren_t = timeit(lambda: render(groom, camera=cam, width=512, height=512), runs=runs)
         g_path = Path(tmp) / f"g{n}.usdc"
         fhm.io.save(groom, g_path)
         case = {"name": f"hairs-{n}", "hairs": groom.total_hairs, "bundles": groom.n_bundles,
-                "generate_s": gen, "render_s": ren, "median_s": ren, "runs": runs,
+                "generate_s": gen, "generate_min_s": min(gen_t), "generate_max_s": max(gen_t),
+                "render_s": ren, "render_min_s": min(ren_t), "render_max_s": max(ren_t), "median_s": ren,
+                "min_s": min(ren_t), "max_s": max(ren_t), "runs": runs,
                 "bytes_groom": os.path.getsize(g_path), "values_groom": groom.storage_values,
                 "values_strands": groom.total_hairs * groom.points_per_guide * 3}
         if n <= max_baseline:
@@ -71,8 +73,9 @@ def scale_case(n: int, runs: int, max_baseline: int) -> dict:
             s_path = Path(tmp) / f"s{n}.usdc"
             fhm.io.save(strands, s_path)
             case["bytes_strands"] = os.path.getsize(s_path)
-            case["render_strands_s"], _ = timeit(lambda: render(strands, camera=cam, width=512, height=512),
+            case["render_strands_s"], t = timeit(lambda: render(strands, camera=cam, width=512, height=512),
                                                  runs=runs)
+            case.update(render_strands_min_s=min(t), render_strands_max_s=max(t))
     return case
 
 
@@ -122,13 +125,24 @@ def slopes(cases: list[dict], *, min_hairs: int = 10_000) -> dict:
     return out
 
 
+def _spread(c: dict, key: str, digits: int) -> str:
+    """``key``'s median with its min-max range, or "-" when the case did not measure it."""
+    if key not in c:
+        return "-"
+    med = c[key]
+    stem = key[:-2]
+    lo, hi = c.get(f"{stem}_min_s", med), c.get(f"{stem}_max_s", med)
+    return f"{med:.{digits}f} ({lo:.{digits}f}-{hi:.{digits}f})"
+
+
 def table(doc: dict) -> str:
-    rows = ["| hairs | bundles | generate (s) | render (s) | render baseline (s) | groom .usdc (bytes) | "
-            "baseline .usdc (bytes) | values groom / baseline |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    """The study's table: times as median (min-max) over each case's runs."""
+    rows = ["| hairs | bundles | runs | generate (s) | render (s) | render baseline (s) | groom .usdc (bytes) | "
+            "baseline .usdc (bytes) | values groom / baseline |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in [c for c in doc["cases"] if "hairs" in c]:
-        base_r = f"{c['render_strands_s']:.3f}" if "render_strands_s" in c else "-"
         base_b = f"{c['bytes_strands']:,}" if "bytes_strands" in c else "-"
-        rows.append(f"| {c['hairs']:,} | {c['bundles']:,} | {c['generate_s']:.4f} | {c['render_s']:.3f} | {base_r} | "
+        rows.append(f"| {c['hairs']:,} | {c['bundles']:,} | {c['runs']} | {_spread(c, 'generate_s', 4)} | "
+                    f"{_spread(c, 'render_s', 3)} | {_spread(c, 'render_strands_s', 3)} | "
                     f"{c['bytes_groom']:,} | {base_b} | {c['values_groom']:,} / {c['values_strands']:,} |")
     farm_rows = [c for c in doc["cases"] if c["name"].startswith("farm/")]
     if farm_rows:

@@ -172,13 +172,26 @@ def _render_options(args):
 
     ``--renderer mitsuba`` (the path-traced reference, :func:`fhm.render.mitsuba.render_mitsuba`)
     draws one image of the physical model with object-space branches: ``--shading`` other than
-    physical, ``--space screen``, ``--no-aa``, ``--tiles`` and ``--frames`` are errors with it, and
-    ``--spp`` is an error without it. Its options carry the size, view, guides and translate axis
+    physical, ``--space screen``, ``--no-aa``, ``--line-width``, ``--tiles`` and ``--frames`` are
+    errors with it, and ``--spp`` is an error without it. ``--line-width`` (anti-aliased lines of
+    that many pixels, the diagram shading's 1.2 by default) is an error with ``--no-aa`` and with
+    ``--composite binned``, and so is ``--shading diagram`` with ``--composite binned``. Its options carry the size, view, guides and translate axis
     (their shading is the rasterizer's and unused: the path tracer takes PhysicalShading's).
     """
     from fhm.render.options import RenderOptions
 
     _check_range("--size", args.size, 1, MAX_SIZE)
+    if args.line_width is not None:
+        from fhm.render.shading import MAX_LINE_WIDTH
+
+        if not 0 < args.line_width <= MAX_LINE_WIDTH:
+            raise FhmError(f"--line-width must be in (0, {MAX_LINE_WIDTH:g}] pixels, got {args.line_width:g}")
+        if args.renderer == "mitsuba":
+            raise FhmError("--line-width applies to --renderer fhm (the path tracer draws every hair at its real "
+                           "width)")
+        if args.no_aa:
+            raise FhmError("--line-width sets the width of anti-aliased lines; --no-aa draws aliased 1-pixel lines: "
+                           "give one of them")
     if args.renderer == "mitsuba":
         if args.shading not in (None, "physical"):
             raise FhmError("--renderer mitsuba path-traces the physical model: give --shading physical or leave "
@@ -203,7 +216,8 @@ def _render_options(args):
         _check_range("--tiles", args.tiles, 1, min(args.size, MAX_TILES), "(and at most --size)")
     return RenderOptions(size=args.size, camera=args.camera, aa=not args.no_aa, space=args.space or "screen",
                          guides_only=args.guides_only, translate_axis=_vector(args.translate_axis, "--translate-axis"),
-                         shading=args.shading or "paper", lights=_lights(args), composite=args.composite)
+                         shading=args.shading or "paper", lights=_lights(args), composite=args.composite,
+                         line_width=args.line_width)
 
 
 def _lights(args):
@@ -259,10 +273,10 @@ def _cmd_render(args) -> int:
         return 0
     import fhm.render
 
-    camera = options.camera_for(obj)  # on the whole file (an animation: its rest pose), as frames and tiles
     if args.renderer == "mitsuba":
         from fhm.render.mitsuba import render_mitsuba
 
+        camera = options.camera_for(obj)  # on the whole file (an animation: its rest pose), as frames and tiles
         spp = 64 if args.spp is None else args.spp
         if not getattr(args, "quiet", False):
             print(f"path-tracing {args.size}x{args.size} at {spp} samples per pixel with Mitsuba ...", file=sys.stderr)
@@ -274,7 +288,7 @@ def _cmd_render(args) -> int:
         _say(args, f"wrote {args.output}: {args.size}x{args.size}, path-traced by Mitsuba at {spp} spp (scene "
                    f"{timings['scene']:.1f} s, render {timings['render']:.1f} s)")
         return 0
-    img = options.render(_pick_frame(obj, args.frame, args.input), camera)
+    img = options.image(obj, args.frame)  # the camera on the whole file, as frames, tiles and the report's figures
     with _held_sigint():  # Ctrl-C between OpenImageIO's calls would make libpng complain on stderr
         fhm.render.write_image(img, args.output)
     _say(args, f"wrote {args.output}: {args.size}x{args.size}, {'aliased' if args.no_aa else 'anti-aliased'}")
@@ -606,7 +620,7 @@ def _say(args, text: str) -> None:
 CAMERA_CHOICES = ("auto", "paper", "fig1", "front", "side", "back", "three-quarter", "top")
 """``--camera``: ``auto`` and :data:`fhm.camera.VIEWS` (spelled here: a test keeps them equal)."""
 
-SHADING_CHOICES = ("paper", "bundle-color", "physical")
+SHADING_CHOICES = ("paper", "bundle-color", "diagram", "physical")
 """``--shading``: the names of :data:`fhm.render.MODELS` (spelled here: a test keeps them equal)."""
 
 
@@ -687,13 +701,19 @@ def build_parser() -> argparse.ArgumentParser:
                     default=None,
                     help="paper: the paper's ambient + specular cos^n (default with --renderer fhm); bundle-color: "
                          "the same lighting with each bundle in the groom's colour (primvars:displayColor), "
-                         "per-fragment RGB; physical: fibre scattering (Chiang et al.) under a light and an "
+                         "per-fragment RGB; diagram: the paper's Fig. 1 line drawing, near-black lines 1.2 pixels "
+                         "wide (--line-width) on white, no highlight; physical: fibre scattering (Chiang et al.) under "
+                         "a light and an "
                          "environment (fhm.render.shading.PhysicalShading), the only model --renderer mitsuba takes "
                          "and its default")
     sp.add_argument("--light", action="append", metavar="X,Y,Z[:E]",
                     help="with --shading physical (or --renderer mitsuba): a directional light towards X,Y,Z of "
                          "irradiance E (default 3); repeat for more lights, each with its own shadow map "
                          "(default: one light towards -0.2,0.55,0.85; write --light=-0.2,0.55,0.85 when X is negative)")
+    sp.add_argument("--line-width", type=_finite_float, metavar="PX",
+                    help="draw every hair PX pixels wide, in (0, 64], whatever its real width (an 80 um hair is a "
+                         "fraction of a pixel): the lines of a diagram; default 1.2 with --shading diagram, else each "
+                         "hair's real width; not with --no-aa, --composite binned or --renderer mitsuba")
     sp.add_argument("--renderer", choices=("fhm", "mitsuba"), default="fhm",
                     help="fhm: the rasterizer (default); mitsuba: the path-traced reference of the physical model "
                          "(Mitsuba 3, CPU: pip install -e '.[reference]'), one image with object-space branches: "

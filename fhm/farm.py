@@ -107,17 +107,9 @@ def _render(path: str, frame: float | None, options, tile: tuple | None = None):
     (:class:`fhm.render.RenderOptions`); ``tile`` (x0, y0, w, h) renders that tile of the image.
 
     The camera is chosen on the whole file's object (an animation's rest pose), so every frame
-    and every tile of a run gets the same view.
+    and every tile of a run gets the same view (:meth:`fhm.render.RenderOptions.image`, as one image).
     """
-    from .model import Animation
-
-    obj = _load(str(path), os.stat(path).st_mtime_ns)
-    camera = options.camera_for(obj)
-    if tile is not None:
-        camera = camera.tile(*tile)
-    if isinstance(obj, Animation):
-        obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
-    return options.render(obj, camera)
+    return options.image(_load(str(path), os.stat(path).st_mtime_ns), frame, tile)
 
 
 def _options(options):
@@ -292,7 +284,7 @@ def render_frames(path: str | os.PathLike, frames: Iterable[float], pattern: str
         a worker that dies is a separate matter, rerun by the scheduler's ``allowed-failures``)
     progress : called with (done, total) as frames finish
     options : :class:`fhm.render.RenderOptions` (or a dict of its fields); ``fields`` given as
-        keywords (size=, camera=, aa=, space=, guides_only=, translate_axis=, shading=) change it
+        keywords (size=, camera=, aa=, space=, guides_only=, translate_axis=, shading=, line_width=) change it
 
     Returns the paths of all requested frames (rendered now or already there). Raises
     :class:`FhmError` for an output that cannot be written (before any task runs) and for the first

@@ -213,3 +213,41 @@ def test_memory_stays_flat_as_the_hair_count_grows():
     assert grow < 60e6, grow / 1e6
     grow_exact = peak(500_000, "exact") - small
     assert grow_exact > 5 * max(grow, 20e6), (grow / 1e6, grow_exact / 1e6)
+
+
+@pytest.fixture(scope="module")
+def dense():
+    """Bundles dense enough to be thinned: 120 bundles of about 2,500 hairs (optical depth ~12)."""
+    return fhm.generate.paper(seed=0, hairs=300_000, bundles=120)
+
+
+def test_simplification_keeps_the_papers_grooms_whole_and_the_coverage_of_dense_ones(groom, dense):
+    for g in (groom, fhm.generate.paper(seed=0), fhm.generate.paper(seed=0, randomness_scale=5.0)):
+        kept, scale = binned.simplification(g)
+        assert np.array_equal(kept, g.branch_count) and np.all(scale == 1.0)
+    kept, scale = binned.simplification(dense)
+    n = dense.branch_count.astype(np.int64)
+    assert (kept < n).mean() > 0.9 and kept.sum() < 0.6 * n.sum()
+    assert np.allclose(kept * scale, n, rtol=1e-6)  # every bundle keeps its hairs' total width
+    # the optical depth of what is drawn stays at the cap: kept hairs x their width over the bundle's
+    deeper, _ = binned.simplification(dense, 2 * binned.LOD_DEPTH)
+    assert np.all(deeper >= kept) and np.all(deeper[kept < n] <= np.ceil(2 * kept[kept < n]) + 1)
+    none, ones = binned.simplification(dense, None)
+    assert np.array_equal(none, n) and np.all(ones == 1.0)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValidationError, match="optical depth"):
+            binned.simplification(dense, bad)
+
+
+def test_a_thinned_groom_renders_near_the_whole_one_and_bit_identically_across_chunks(dense):
+    cam = auto(dense, SIZE, SIZE)
+    from fhm.render.shading import Shading
+
+    def render(**kw):
+        return binned.render_binned(dense, cam, Shading(), True, "screen", False, True, 4, None, **kw)
+
+    whole, thin = render(lod=None), render()
+    assert np.array_equal(render(chunk_points=20_000), thin)
+    assert np.abs(whole[..., 3] - thin[..., 3]).max() < 2e-3  # the same coverage, to the pixel
+    rmse = float(np.sqrt(((whole[..., :3] - thin[..., :3]) ** 2).mean()))
+    assert 0 < rmse < 0.01, rmse

@@ -137,8 +137,43 @@ def test_render_writes_an_image(tmp_path, capsys):
 @pytest.mark.parametrize("extra,words", [
     (["--size", "0"], "--size must be in"),
     (["--frame", "3"], "--frame applies to animation files"),
+    (["--line-width", "0"], "--line-width must be in (0, 64] pixels, got 0"),
+    (["--line-width", "100"], "--line-width must be in (0, 64] pixels"),
+    (["--line-width", "2", "--no-aa"], "--line-width sets the width of anti-aliased lines; --no-aa"),
+    (["--line-width", "2", "--renderer", "mitsuba", "--space", "object"], "--line-width applies to --renderer fhm"),
+    (["--shading", "diagram", "--renderer", "mitsuba", "--space", "object"], "give --shading physical"),
 ])
 def test_render_bad_arguments(tmp_path, capsys, extra, words):
     groom_path = fhm.io.save(fhm.generate.fig1("a"), tmp_path / "a.usda")
     assert main(["render", str(groom_path), "-o", str(tmp_path / "x.png"), *extra]) == 2
     assert words in capsys.readouterr().err and not (tmp_path / "x.png").exists()
+
+
+def test_render_diagram_and_line_width(tmp_path, capsys):
+    """--shading diagram: dark lines on white; --line-width widens them; both are RenderOptions' (the Python path)."""
+    from fhm.render import RenderOptions
+    from fhm.render.image import read_image, write_image
+
+    groom = fhm.generate.fig1("f")
+    groom_path = fhm.io.save(groom, tmp_path / "f.usda")
+    images = {}
+    for name, extra, options in (("diagram", ["--shading", "diagram"], RenderOptions(size=64, shading="diagram")),
+                                 ("wide", ["--shading", "diagram", "--line-width", "3"],
+                                  RenderOptions(size=64, shading="diagram", line_width=3.0)),
+                                 ("paper-lines", ["--line-width", "2"], RenderOptions(size=64, line_width=2.0))):
+        out = tmp_path / f"{name}.png"
+        assert main(["-q", "render", str(groom_path), "-o", str(out), "--size", "64", *extra]) == 0
+        write_image(options.image(fhm.io.load(groom_path)), tmp_path / f"{name}-py.png")
+        assert out.read_bytes() == (tmp_path / f"{name}-py.png").read_bytes()
+        images[name] = read_image(out)
+    diagram, wide = images["diagram"], images["wide"]
+    assert (diagram[0, :, :3] == 1.0).all() and diagram[..., :3].min() < 0.3  # white paper, dark lines
+    assert (wide[..., :3] < 0.5).sum() > (diagram[..., :3] < 0.5).sum()  # wider lines darken more pixels
+    assert images["paper-lines"][0, 0, :3].max() < 0.9  # the paper's background, with 2-pixel lines
+    assert "--line-width PX" in _help("render", capsys) and "diagram" in _help("render", capsys)
+
+
+def _help(command, capsys) -> str:
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    return capsys.readouterr().out

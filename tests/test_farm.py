@@ -141,11 +141,13 @@ def test_a_huge_frame_as_tiles_on_a_cluster_equals_the_plain_render(tmp_path):
 
 @pytest.mark.slow
 def test_every_render_option_reaches_frames_and_tiles(tmp_path):
-    """One RenderOptions for every path: --translate-axis and --camera auto are not dropped (issue 14)."""
+    """One RenderOptions for every path: --translate-axis, --camera auto, --shading diagram and --line-width are
+    not dropped (issues 14, 20)."""
     bundle = fhm.io.save(fhm.generate.fig1("c"), tmp_path / "fig1c.usda")
     far = fhm.Strands(fhm.generate.expand(fhm.generate.fig1("f")).points * 30.0 + np.float32([2.0, 0, 0]), widths=0.02)  # no named view sees it
     foreign = fhm.io.save(far, tmp_path / "far.usda")
-    for src, flags in ((bundle, ["--translate-axis", "1,0,0"]), (foreign, [])):
+    for src, flags in ((bundle, ["--translate-axis", "1,0,0", "--shading", "diagram", "--line-width", "2"]),
+                       (foreign, [])):
         common = ["-q", "render", str(src), "--size", "64", *flags]
         single, tiled = tmp_path / f"{src.stem}.png", tmp_path / f"{src.stem}-tiles.png"
         assert main([*common, "-o", str(single)]) == 0

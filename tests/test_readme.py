@@ -40,6 +40,18 @@ def test_the_real_files_table_is_what_the_files_give_now():
     assert real_files.main(["--readme", str(ROOT / "README.md"), "--check"]) == 0
 
 
+def test_the_readme_numbers_are_the_committed_reports():
+    from fhm.study import readme
+
+    text = (ROOT / "README.md").read_text()
+    made = readme.blocks()
+    assert set(made) == set(readme.BLOCKS) and all(readme.begin(n) in text for n in made)
+    assert readme.replace(text, made) == text, "run: python -m fhm.study.readme --readme README.md"
+    assert readme.main(["--check"]) == 0
+    stale = text.replace(made["storage"].splitlines()[-2], "The paper's arithmetic is 6060 / 66 = 99.")
+    assert stale != text and readme.replace(stale, made) == text  # a hand-edited number is put back
+
+
 def test_the_export_docs_python_example_runs(tmp_path, monkeypatch):
     (block,) = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "exporting.md").read_text(), re.S)
     monkeypatch.chdir(tmp_path)

@@ -303,3 +303,61 @@ def test_culling_hair_behind_the_head_does_not_change_the_image(paper):
     # wholly), and by little
     assert (diff > 1e-4).mean() < 0.02 and diff.max() < 0.1
     assert np.sqrt(np.mean((culled - full) ** 2)) < 1e-3
+
+
+# -- fixed line width (the diagram style of Fig. 1) ----------------------------------------------
+@pytest.mark.parametrize("width", [0.5, 1.2, 3.0])
+@pytest.mark.parametrize("hair_width", [1e-5, 1e-3])
+def test_a_line_width_draws_every_hair_that_many_pixels_wide_whatever_its_real_width(width, hair_width):
+    """Two horizontal hairs at the same sub-pixel offset, one 4.5 times nearer, are drawn alike."""
+    from fhm.render import DiagramShading
+
+    cam = Camera.fig1(64, 64)
+    xs = np.linspace(4.0, 60.0, 15)
+    near = cam.unproject(np.stack([xs, np.full_like(xs, 20.3)], axis=1), np.full(15, 0.2))
+    far = cam.unproject(np.stack([xs, np.full_like(xs, 44.3)], axis=1), np.full(15, 0.9))
+    hairs = fhm.Strands(np.stack([near, far]).astype(np.float32), widths=hair_width)
+    alpha = render(hairs, camera=cam, shading=DiagramShading(line_width=width, background=None), head=False)[..., 3]
+    np.testing.assert_allclose(alpha[8:32, 10:54], alpha[32:56, 10:54], atol=1e-5)  # the same pixel width
+    assert (alpha[:, 10:54].sum(axis=0) > 0).all() and alpha[:8].max() == 0 and alpha[56:].max() == 0
+    if width in (0.5, 3.0):  # strips of width <= 1 in separate rows: coverage adds up to the width
+        np.testing.assert_allclose(alpha[:32, 10:54].sum(axis=0), width, rtol=2e-3)
+    real = render(hairs, camera=cam, shading=Shading(background=None), head=False)[..., 3]
+    assert real[:32].sum() > 2 * real[32:].sum()  # without a line width, the nearer hair is the wider
+
+
+def test_the_diagram_is_dark_lines_on_white_and_ignores_the_hair_width():
+    from fhm.render import DiagramShading
+
+    one = fhm.generate.fig1("e")
+    cam = Camera.fig1(96, 96)
+    img = render(one, camera=cam, shading="diagram")
+    assert (img[0, :, :3] == 1.0).all() and img[..., :3].min() < 0.3
+    np.testing.assert_array_equal(render(one.with_(hair_width=4e-4), camera=cam, shading="diagram"), img)
+    assert not np.array_equal(render(one, camera=cam, shading=DiagramShading(line_width=2.5)), img)
+    # aliased drawing is 1-pixel lines: the line width does not apply
+    np.testing.assert_array_equal(render(one, camera=cam, shading="diagram", aa=False),
+                                  render(one, camera=cam, shading=DiagramShading(line_width=None), aa=False))
+
+
+def test_line_width_options_and_their_errors():
+    from fhm.errors import ValidationError
+    from fhm.render import DiagramShading, RenderOptions
+
+    assert RenderOptions(shading="diagram").shading_model().line_width == 1.2
+    assert RenderOptions(shading="diagram", line_width=3).shading_model() == DiagramShading(line_width=3.0)
+    assert RenderOptions(line_width=2).shading_model() == Shading(line_width=2.0)
+    assert RenderOptions().shading_model().line_width is None
+    RenderOptions(shading="diagram", aa=False, composite="binned")  # aliased: no line width to draw
+    for bad, words in (({"line_width": 0}, "line_width"), ({"line_width": float("nan")}, "line_width"),
+                       ({"line_width": 65}, "line_width"), ({"line_width": 2, "aa": False}, "1-pixel")):
+        with pytest.raises(ValidationError, match=words):
+            RenderOptions(**bad)
+    with pytest.raises(ValidationError, match="line_width"):
+        DiagramShading(line_width=-1.0)
+    # the binned compositor draws the same lines: one bundle's hairs, each its own depth, near the exact image
+    g = fhm.generate.fig1("f")
+    exact = render(g, camera=Camera.fig1(64, 64), shading="diagram")
+    binned = render(g, camera=Camera.fig1(64, 64), shading="diagram", composite="binned")
+    assert np.abs(exact[..., 3] - binned[..., 3]).max() < 1e-5 and np.abs(exact - binned).max() < 0.05
+    assert (exact[..., :3].max(axis=-1) < 0.5).sum() > 200  # dark lines drawn

@@ -186,3 +186,35 @@ def test_importing_the_registry_and_building_the_parser_stay_cheap():
             "print(sorted(m for m in sys.modules if m.startswith(('pxr', 'pyvista', 'vtk', 'fhm.study', 'benchmarks.'))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert proc.stdout.splitlines() == ["[]", "[]"]
+
+
+def test_alternated_calls_in_turn_and_lets_a_slow_peer_run_fewer_times():
+    from benchmarks._common import alternated
+
+    calls = []
+    times = alternated({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")},
+                       runs={"a": 3, "b": 1}, warmup={"a": 1, "b": 2})
+    # warm-up rounds first (a b, then b alone), then timed rounds a b, a, a
+    assert calls == ["a", "b", "b", "a", "b", "a", "a"]
+    assert [len(times["a"]), len(times["b"])] == [3, 1] and all(t >= 0 for t in times["a"] + times["b"])
+
+
+def test_timed_case_records_the_spread_of_both_and_whether_their_ranges_overlap():
+    import itertools
+
+    from benchmarks._common import generic_table, ratio_text, seconds, timed_case, with_peer
+
+    clock = itertools.count()
+    case = timed_case("x", lambda: next(clock), runs=4, peer="p", peer_fn=lambda: next(clock), peer_runs=2)
+    assert case["runs"] == 4 and case["peer_runs"] == 2
+    assert case["min_s"] <= case["median_s"] <= case["max_s"]
+    assert case["peer_min_s"] <= case["peer_median_s"] <= case["peer_max_s"]
+    assert case["ratio"] == pytest.approx(case["peer_median_s"] / case["median_s"])
+    apart = with_peer({"name": "y", "min_s": 1.0, "median_s": 1.5, "max_s": 2.0, "runs": 3}, "p", [3.0, 4.0, 5.0])
+    close = with_peer({"name": "z", "min_s": 1.0, "median_s": 1.5, "max_s": 2.0, "runs": 3}, "p", [1.9, 2.5, 3.0])
+    assert not apart["overlap"] and apart["ratio"] == pytest.approx(4.0 / 1.5)
+    assert close["overlap"] and ratio_text(close) == "1.67x (ranges overlap)" and ratio_text(apart) == "2.67x"
+    assert seconds(apart) == "1.0000 / 1.5000 / 2.0000" and seconds(apart, "peer_", 1) == "3.0 / 4.0 / 5.0"
+    assert seconds({"median_s": 0.5, "runs": 1}) == "0.5000"
+    row = generic_table({"cases": [close]}).splitlines()[-1]
+    assert "1.0000 / 1.5000 / 2.0000" in row and "1.9000 / 2.5000 / 3.0000" in row and "overlap" in row

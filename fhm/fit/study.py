@@ -37,7 +37,7 @@ def default_ks(n: int) -> list[int]:
 
 
 def rate_distortion(strands: Strands, ks=None, *, name: str = "strands", seed: int = 0,
-                    image_size: int | None = 256) -> dict:
+                    image_size: int | None = 256, runs: int = 3) -> dict:
     """Fit ``strands`` at each bundle count in ``ks`` and measure storage and error.
 
     Parameters
@@ -50,12 +50,15 @@ def rate_distortion(strands: Strands, ks=None, *, name: str = "strands", seed: i
     seed : int
     image_size : int or None
         Render size of the image error; None skips rendering (faster).
+    runs : int
+        Fits timed per K (after one untimed warm-up fit, so that JIT compilation is in no timing).
 
     Returns
     -------
     dict
         ``{"name", "strands", "points_per_strand", "paper_k", "cases": [...]}``; each case is the
-        :func:`fhm.fit.evaluate` dict plus ``k`` (asked), ``fit_s`` (seconds) and ``paper_ratio``
+        :func:`fhm.fit.evaluate` dict plus ``k`` (asked), ``fit_s`` (median seconds; ``fit_min_s``,
+        ``fit_max_s`` and ``fit_runs`` give the spread) and ``paper_ratio``
         (True for the K closest to N / 44.5, which is always included).
     """
     n = strands.n_strands
@@ -63,22 +66,33 @@ def rate_distortion(strands: Strands, ks=None, *, name: str = "strands", seed: i
     ks = default_ks(n) if ks is None else [int(min(max(int(k), 1), n)) for k in ks]
     ks = sorted(set(ks) | {paper_k})
     cases = []
+    fit_details(strands, ks[0], seed=seed)  # warm-up: JIT compilation stays out of every timing
     for k in ks:
-        t0 = time.perf_counter()
-        f = fit_details(strands, k, seed=seed)
-        dt = time.perf_counter() - t0
-        case = {"k": k, "fit_s": dt, "paper_ratio": k == paper_k}
+        times = []
+        for _ in range(max(int(runs), 1)):  # deterministic: every run makes the same fit
+            t0 = time.perf_counter()
+            f = fit_details(strands, k, seed=seed)
+            times.append(time.perf_counter() - t0)
+        case = {"k": k, "fit_s": float(np.median(times)), "fit_min_s": min(times), "fit_max_s": max(times),
+                "fit_runs": len(times), "paper_ratio": k == paper_k}
         case.update(evaluate(strands, f, image_size=image_size))
         cases.append(case)
     return {"name": name, "strands": n, "points_per_strand": int(np.median(strands.counts)), "paper_k": paper_k,
             "cases": cases}
 
 
+def _fit_time(c: dict) -> str:
+    """The fit's median time with its min-max range over the runs (one number for one run)."""
+    if c.get("fit_runs", 1) <= 1:
+        return f"{c['fit_s']:.3f}"
+    return f"{c['fit_s']:.3f} ({c['fit_min_s']:.3f}-{c['fit_max_s']:.3f})"
+
+
 def table(doc: dict) -> str:
     """A Markdown table of one :func:`rate_distortion` result."""
     rows = [f"**{doc['name']}** ({doc['strands']} strands; paper ratio N/44.5 -> K = {doc['paper_k']})", "",
             "| K | hairs/bundle | values | values ratio | .usdc bytes | bytes ratio | geo mean (rel) | geo p95 (rel) "
-            "| RMSE | SSIM | fit (s) |",
+            "| RMSE | SSIM | fit (s), median (min-max) |",
             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c in doc["cases"]:
         s, g = c["storage"], c["geometry"]
@@ -87,7 +101,7 @@ def table(doc: dict) -> str:
         rows.append(f"| {c['bundles']}{mark} | {c['hairs_per_bundle']:.1f} | {s['groom_values']} | "
                     f"{s['values_ratio']:.1f}x | {s['groom_bytes']} | {s['bytes_ratio']:.1f}x | "
                     f"{g['relative_symmetric_mean']:.4f} | {g['relative_symmetric_p95']:.4f} | "
-                    f"{im.get('rmse', float('nan')):.4f} | {im.get('ssim', float('nan')):.4f} | {c['fit_s']:.3f} |")
+                    f"{im.get('rmse', float('nan')):.4f} | {im.get('ssim', float('nan')):.4f} | {_fit_time(c)} |")
     return "\n".join(rows)
 
 

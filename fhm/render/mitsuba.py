@@ -150,6 +150,9 @@ def _physical(shading):
         raise ValidationError(f"the Mitsuba reference path-traces the physical model: give a PhysicalShading, "
                               f"got {type(shading).__name__}", attribute="shading")
     s = shading
+    if s.line_width is not None:
+        raise ValidationError("the path tracer draws every hair at its real width: give line_width=None (a fixed "
+                              "pixel width is the rasterizer's, fhm.render.render)", attribute="line_width")
     for name in ("eumelanin", "pheomelanin", "light_irradiance"):
         v = float(getattr(s, name))
         if not (math.isfinite(v) and v >= 0):

@@ -27,7 +27,12 @@ class RenderOptions:
         rest pose, so every frame and every tile gets the same view) or a name of
         :data:`fhm.camera.VIEWS`.
     aa, space, guides_only, translate_axis, shading : as :func:`fhm.render.render` takes them
-        (``shading`` by name, :data:`fhm.render.MODELS`).
+        (``shading`` by name, :data:`fhm.render.MODELS`; ``"diagram"`` is the paper's Fig. 1 line
+        drawing, :class:`fhm.render.DiagramShading`).
+    line_width : draw every hair this many pixels wide, in (0, 64], whatever its real width (the
+        lines of a diagram; ``fhm render --line-width PX``); None (default): the shading model's
+        (1.2 for ``"diagram"``, real widths for the others). Anti-aliased drawing with the exact
+        compositor only: an error with ``aa=False`` (1-pixel lines) or ``composite="binned"``.
     lights : the physical shading's directional lights, ``((x, y, z), irradiance)`` pairs
         (:attr:`fhm.render.PhysicalShading.lights`); None: its default light.
     composite : ``"exact"`` (depth-sorted, the default) or ``"binned"`` (streaming depth bins,
@@ -48,6 +53,7 @@ class RenderOptions:
     shading: str = "paper"
     lights: tuple | None = None
     composite: str = "exact"
+    line_width: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)) or not 1 <= self.size <= 65536:
@@ -73,13 +79,19 @@ class RenderOptions:
             lights = tuple((tuple(float(v) for v in d), float(e)) for d, e in self.lights)
             object.__setattr__(self, "lights", lights)
             self.shading_model().directional_lights()  # checks them
+        if self.line_width is not None and not self.aa:
+            raise ValidationError("sets the width of anti-aliased lines; aa=False (--no-aa) draws aliased 1-pixel "
+                                  "lines: give one of them", attribute="line_width")
+        self.shading_model()  # checks line_width's range
 
     def shading_model(self):
-        """The shading model these options name, with their ``lights``."""
+        """The shading model these options name, with their ``lights`` and ``line_width``."""
         from .shading import model
 
         m = model(self.shading)
-        return m.with_(lights=self.lights) if self.lights is not None else m
+        if self.lights is not None:
+            m = m.with_(lights=self.lights)
+        return m.with_(line_width=self.line_width) if self.line_width is not None else m
 
     @classmethod
     def coerce(cls, options) -> RenderOptions:
@@ -118,3 +130,28 @@ class RenderOptions:
         return render(obj, camera=camera or self.camera_for(obj), aa=self.aa, space=self.space,
                       guides_only=self.guides_only, translate_axis=self.translate_axis, shading=self.shading_model(),
                       composite=self.composite)
+
+    def image(self, obj, frame: float | None = None, tile: tuple | None = None) -> np.ndarray:
+        """The image ``fhm render`` makes of a file's object ``obj`` (a Groom, Strands or Animation):
+        the camera chosen on the whole object (:meth:`camera_for`; an animation's rest pose), then
+        an animation's frame at time code ``frame`` (default its first; a groom or strands is the
+        same at every frame) drawn with :meth:`render`.
+        ``tile`` (x0, y0, w, h) draws that tile of the image (``--tiles``). One image, ``--frames``
+        and ``--tiles`` (:mod:`fhm.farm`) and the report's figures (:mod:`fhm.study.figures`) all
+        draw through here.
+
+        Examples
+        --------
+        >>> import fhm
+        >>> img = RenderOptions(size=32, shading="diagram").image(fhm.generate.fig1("b"))
+        >>> img.shape, float(img[0, 0, 0])  # white paper
+        ((32, 32, 4), 1.0)
+        """
+        from ..model import Animation
+
+        camera = self.camera_for(obj)
+        if tile is not None:
+            camera = camera.tile(*tile)
+        if isinstance(obj, Animation):
+            obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
+        return self.render(obj, camera)

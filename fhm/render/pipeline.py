@@ -150,9 +150,11 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
     guides_only : bool
         Draw only the guides of a Groom (Fig. 3, 4).
     shading : ShadingModel or str, optional
-        A model of :mod:`fhm.render.shading` or its name ("paper", "bundle-color"); default the
-        paper's (:class:`~fhm.render.shading.Shading`, which documents light, gloss, colours and
-        background).
+        A model of :mod:`fhm.render.shading` or its name (:data:`~fhm.render.shading.MODELS`:
+        "paper", "bundle-color", "diagram", "physical"); default the paper's
+        (:class:`~fhm.render.shading.Shading`, which documents light, gloss, colours and
+        background). A model's ``line_width`` (:class:`~fhm.render.shading.DiagramShading`'s 1.2)
+        draws every hair that many pixels wide instead of at its real width (anti-aliased drawing).
     head : bool
         Draw the head (ray-cast ellipsoid, ``head_samples``^2 rays per pixel) when the object has one.
     translate_axis : (3,) array_like, optional
@@ -291,6 +293,8 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
           occluder=None, bundle_color=None, context=None, head_cover=None) -> np.ndarray:
     n = strands.n_points
     proj, hidden = _project(strands, camera, occluder)
+    if aa and shading.line_width is not None:  # a diagram's lines: one pixel width wherever the hair is
+        proj[~np.isnan(proj[:, 0]), 3] = np.float32(shading.line_width)  # NaN: behind the camera, not drawn
     ranges = _workspace("tile_ranges", (n,), np.int64)
     bounds = K.hair_chunks(strands.offsets, _chunks(n))
     counts = K.bin_count(proj, hidden, strands.offsets, bounds, camera.width, camera.height, ranges)

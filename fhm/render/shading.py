@@ -14,6 +14,8 @@ colour is ``base_rgb (1 - T) + acc @ value_rgb + T background``.
   the groom's optional per-bundle colour (``primvars:displayColor``). Three channels, ``base_rgb``
   0 and ``value_rgb`` the identity: the general path any model with RGB per fragment takes
   (physical hair shading, tinted lobes).
+- :class:`DiagramShading` - a line drawing (the paper's Fig. 1): dark lines of one fixed pixel width
+  (``line_width``) on white, no highlight.
 
 A model is a frozen dataclass deriving from :class:`ShadingModel`; it also carries the head
 (Lambert skin) and background parameters, which the head ray-caster reads. To add one, define
@@ -32,8 +34,14 @@ from ..camera import Camera
 from . import _kernels as K
 from .hair import color_from_sigma_a as volume_color
 
-__all__ = ["ShadingModel", "Shading", "PaperShading", "BundleColorShading", "PhysicalShading", "Segments", "MODELS",
-           "model", "paper_specular", "volume_color"]
+__all__ = ["ShadingModel", "Shading", "PaperShading", "BundleColorShading", "DiagramShading", "PhysicalShading",
+           "Segments", "MODELS", "model", "paper_specular", "volume_color", "DIAGRAM_LINE_WIDTH", "MAX_LINE_WIDTH"]
+
+DIAGRAM_LINE_WIDTH = 1.2
+"""Pixel width of :class:`DiagramShading`'s lines (``fhm render --shading diagram``; Fig. 1)."""
+
+MAX_LINE_WIDTH = 64.0
+"""Largest ``line_width`` in pixels (``fhm render --line-width``)."""
 
 
 def _unit(v) -> np.ndarray:
@@ -108,6 +116,12 @@ class ShadingModel:
     shade_branches_by_guide : the paper's choice (§4): a branch takes its guide's shading result
         segment by segment (only guide segments are shaded); False shades every hair by its own
         tangents, for comparison.
+    line_width : None (default): every hair is drawn at its real width, perspective-scaled (an 80 um
+        hair is a fraction of a pixel and deposits its area coverage). A number in (0,
+        :data:`MAX_LINE_WIDTH`]: every hair is drawn that many pixels wide wherever it is, as the
+        lines of a diagram (:class:`DiagramShading`; ``fhm render --line-width PX``). It sets the
+        anti-aliased drawing's width only: aliased drawing (``aa=False``) is 1-pixel lines, and the
+        physical model's shadows still see the real widths.
     """
 
     light: tuple = (-0.2, 0.55, 0.85)
@@ -116,6 +130,18 @@ class ShadingModel:
     skin_diffuse: float = 0.75
     background: tuple | None = (0.62, 0.66, 0.72)
     shade_branches_by_guide: bool = True
+    line_width: float | None = None
+
+    def __post_init__(self) -> None:
+        w = self.line_width
+        if w is not None:
+            if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) \
+                    or not 0.0 < float(w) <= MAX_LINE_WIDTH:
+                from ..errors import ValidationError
+
+                raise ValidationError(f"must be a number of pixels in (0, {MAX_LINE_WIDTH:g}] or None, got {w!r}",
+                                      attribute="line_width")
+            object.__setattr__(self, "line_width", float(w))
 
     channels: ClassVar[int] = 1
     """Channels a fragment carries: 1 for a colour affine in one scalar, 3 for RGB."""
@@ -216,6 +242,32 @@ class BundleColorShading(Shading):
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(3), np.eye(3)
+
+
+@dataclass(frozen=True)
+class DiagramShading(Shading):
+    """Hair drawn as a diagram, as in the paper's Fig. 1: dark lines on white, all one pixel width.
+
+    The paper's model (:class:`Shading`) with no highlight (``specular`` 0), near-black hair
+    (``hair_color``) on a white ``background``, and every hair drawn ``line_width`` pixels wide
+    (default :data:`DIAGRAM_LINE_WIDTH`) instead of its real width, so that one bundle's branches read
+    as lines (a real 80 um hair seen in Fig. 1's close view is 0.07 pixel wide). The lines are
+    anti-aliased; with ``aa=False`` they are aliased 1-pixel lines. ``fhm render --shading diagram``
+    (``--line-width PX`` for another width).
+
+    Examples
+    --------
+    >>> d = DiagramShading()
+    >>> d.line_width, d.background, d.specular
+    (1.2, (1.0, 1.0, 1.0), 0.0)
+    """
+
+    background: tuple | None = (1.0, 1.0, 1.0)
+    hair_color: tuple = (0.02, 0.02, 0.02)
+    specular: float = 0.0
+    line_width: float | None = DIAGRAM_LINE_WIDTH
+
+    name: ClassVar[str] = "diagram"
 
 
 @dataclass(frozen=True)
@@ -453,7 +505,7 @@ def _fiber_table(sigma_a: tuple, beta_m: float, beta_n: float, alpha: float, eta
 
 
 MODELS: dict[str, type[ShadingModel]] = {"paper": Shading, "bundle-color": BundleColorShading,
-                                         "physical": PhysicalShading}
+                                         "diagram": DiagramShading, "physical": PhysicalShading}
 """Shading models by name (``fhm render --shading``)."""
 
 

@@ -51,7 +51,8 @@ def _figures(out: Path, quick: bool) -> str:
              "Every figure of the paper, regenerated. Each shows the paper's caption (in English), what fhm "
              "adds, and the command that makes it (after `fhm groom --preset paper -o paper.usdc`). "
              f"{figures.SIZE} x {figures.SIZE} pixels, rendered by `fhm.render` (thin-cylinder specular shading, "
-             "analytic area anti-aliasing).", ""]
+             "analytic area anti-aliasing; Fig. 1 as the paper draws it, a diagram: `--shading diagram`). Each "
+             "printed command writes its PNG byte for byte (tests/test_figure_commands.py runs them).", ""]
     for fig in tqdm(figures.FIGURES, desc="figures", unit="fig", leave=False, disable=None):
         path = figures.make(fig, fig_dir)
         lines += [f"### {fig.caption}", "", f"![{fig.name}](figures/{path.name})", "", fig.note, "",
@@ -63,9 +64,10 @@ def _timings(out: Path, quick: bool) -> str:
     import platform
 
     from benchmarks import animate, generate, io, render
-    from benchmarks._common import machine, write_json
+    from benchmarks._common import machine, ratio_text, seconds, write_json
 
-    rows = ["| benchmark | case | fhm (s) | peer | peer (s) | ratio (peer / fhm) |", "|---|---|---:|---|---:|---:|"]
+    rows = ["| benchmark | case | fhm min / median / max (s) | runs | peer | peer min / median / max (s) | peer runs | "
+            "ratio (peer / fhm) |", "|---|---|---:|---:|---|---:|---:|---:|"]
     docs = {}
     for name, module in (("generate", generate), ("render", render), ("animate", animate), ("io", io)):
         kw = {"reference": out / PHYSICAL_REFERENCE} if name == "render" else {}  # the physical case's
@@ -74,14 +76,22 @@ def _timings(out: Path, quick: bool) -> str:
         write_json(doc, out / f"bench-{name}.json")
         for c in doc["cases"]:
             if "ratio" in c:
-                rows.append(f"| {name} | {c['name']} | {c['median_s']:.4f} | {c['peer']} | {c['peer_median_s']:.4f} | "
-                            f"{c['ratio']:.2f}x |")
+                rows.append(f"| {name} | {c['name']} | {seconds(c)} | {c['runs']} | {c['peer']} | "
+                            f"{seconds(c, 'peer_')} | {c.get('peer_runs', c['runs'])} | {ratio_text(c)} |")
+    overlapping = [c["name"] for d in docs.values() for c in d["cases"] if c.get("overlap")]
     info = machine()
+    how = ("A quick run (`fhm reproduce --quick`): smaller cases and fewer repetitions than the full report, and "
+           "some heavy cases skipped (listed below). " if quick else "")
+    how += ("Each case times fhm and its peer alternately (fhm, peer, fhm, peer, ...) in the same run, after JIT "
+            "warm-up, so that the machine's noise falls on both; the table gives min / median / max and the number "
+            "of runs of each (a slow peer may run fewer times), and the ratio of the medians ")
     lines = ["## Timings", "",
-             "Every time is a median over repeated runs after JIT warm-up, next to a peer measured in the same run "
-             "(ratio = peer time / fhm time: above 1, fhm is faster). Data: "
+             how + "(ratio = peer time / fhm time: above 1, fhm is faster). Data: "
              + ", ".join(f"[bench-{n}.json](bench-{n}.json)" for n in docs) + ".", "",
              *rows, "",
+             (f"In {len(overlapping)} of {len(rows) - 2} rows the two ranges overlap (marked): there the ratio is "
+              "within this machine's run-to-run noise: " + "; ".join(overlapping) + "." if overlapping else
+              f"In none of the {len(rows) - 2} rows do the two ranges overlap."), "",
              "For the memory-floor rows the peer is a plain copy of an array the size of the output, the fastest "
              "anything can write it: a ratio of 0.25x means 4x the floor.", "",
              f"Machine: {info.get('processor', platform.machine())}, {info.get('cpu_count')} cores, "
@@ -92,7 +102,12 @@ def _timings(out: Path, quick: bool) -> str:
     others = [(n, c) for n, d in docs.items() for c in d["cases"] if "ratio" not in c and c.get("median_s")]
     if others:
         lines += ["", "Measured without a peer:", ""]
-        lines += [f"- {n}: {c['name']}: {c['median_s']:.4f} s" for n, c in others]
+        lines += [f"- {n}: {c['name']}: {seconds(c)} s" + (f" (min / median / max of {c['runs']} runs)"
+                  if c.get("runs", 1) > 1 else " (one run)") for n, c in others]
+    skipped = [f"- {n}: {c['name']}: {c['skipped']}" if "skipped" in c else f"- {n}: {c['name']}, its peer: "
+               f"{c['peer_skipped']}" for n, d in docs.items() for c in d["cases"] if "skipped" in c or "peer_skipped" in c]
+    if quick and skipped:
+        lines += ["", "Not measured in this run:", "", *skipped]
     extra = {n: d.get("warmup_s") for n, d in docs.items() if "warmup_s" in d}
     if extra:
         lines += ["", "JIT warm-up (a fresh process loading the numba cache): "
@@ -100,9 +115,24 @@ def _timings(out: Path, quick: bool) -> str:
     big = [c for c in docs["render"]["cases"] if c["name"] == "million/strands"]
     if big:
         c = big[0]
-        lines += ["", f"A 1,000,000-hair groom renders at 512 x 512 in {c['median_s']:.2f} s, peak traced memory "
-                  f"{c['peak_bytes'] / 2**20:.0f} MiB for {c['input_bytes'] / 2**20:.0f} MiB of input points."]
+        lines += ["", f"1,000,000 explicit hairs (a Strands object, expanded before the timing; one run) render at "
+                  f"512 x 512 in {c['median_s']:.2f} s, peak traced memory {c['peak_bytes'] / 2**20:.0f} MiB for "
+                  f"{c['input_bytes'] / 2**20:.0f} MiB of input points. The scale study below renders the 1,000,000-"
+                  "hair groom instead, its branches expanded inside each timed render."]
     return "\n".join(lines)
+
+
+def _growth(slope: float | None) -> str:
+    """How a quantity grows with the hair count, read from its fitted log-log ``slope``."""
+    if slope is None or slope != slope:
+        return "was not measured over enough sizes to say how it grows"
+    if abs(slope) < 0.1:
+        return f"does not grow (slope {slope:.2f})"
+    if 0.9 <= slope <= 1.1:
+        return f"grows linearly (slope {slope:.2f})"
+    if slope < 0.9:
+        return f"grows less than linearly (slope {slope:.2f})"
+    return f"grows faster than linearly (slope {slope:.2f})"
 
 
 def _scale(out: Path, quick: bool) -> str:
@@ -117,16 +147,18 @@ def _scale(out: Path, quick: bool) -> str:
     return "\n".join([
         "## Scale study", "",
         "The paper head with N hairs, `paper(hairs=N, bundles=min(1722, N))`: the same 1722 bundles get more "
-        "branches as N grows. Times are medians; the per-strand baseline is written and rendered up to the size "
-        "where it still fits comfortably. Every file also holds the head mesh, which dominates the smallest "
+        "branches as N grows. Times are the median (min-max) of each size's runs; the per-strand baseline is "
+        "written and rendered up to the size where it still fits comfortably. Every file also holds the head mesh, which dominates the smallest "
         "grooms. Data: [scale.json](scale.json).", "",
         "![scale study](scale.png)", "",
         scale.table(doc), "",
         f"Fitted log-log slopes over N >= 10^4: expansion {sl.get('generate_s', float('nan')):.2f}, render "
         f"{sl.get('render_s', float('nan')):.2f}, groom file {sl.get('bytes_groom', float('nan')):.2f}, "
-        f"per-strand file {sl.get('bytes_strands', float('nan')):.2f}. The fractional groom's size does not grow "
-        f"with the number of hairs (slope ~0: {top['values_groom']:,} values at {top['hairs']:,} hairs, against "
-        f"{top['values_strands']:,} as polylines); expanding and drawing hairs is linear in them.", "",
+        f"per-strand file {sl.get('bytes_strands', float('nan')):.2f}. The fractional groom's size "
+        f"{_growth(sl.get('bytes_groom'))} with the number of hairs ({top['values_groom']:,} values at "
+        f"{top['hairs']:,} hairs, against {top['values_strands']:,} as polylines), the per-strand file's "
+        f"{_growth(sl.get('bytes_strands'))}; expansion time {_growth(sl.get('generate_s'))} and render time "
+        f"{_growth(sl.get('render_s'))}.", "",
         "Command: `fhm bench scale --json scale.json`",
     ])
 
@@ -162,10 +194,11 @@ def _fitting(out: Path, quick: bool) -> str:
         return "## Fitting real hair\n\nSkipped: the TressFX ponytails of tests/data are not present."
     write_json({"benchmark": "fit-rate-distortion", "grooms": docs}, out / "fit.json")
     study.plot(docs, out / "fit_rate_distortion.png")
-    paper_rows = []
+    paper_rows, real_errors = [], []
     for d in docs:
         c = next(c for c in d["cases"] if c.get("paper_ratio"))
         g = c["geometry"]
+        real_errors.append(g["relative_symmetric_mean"])
         paper_rows.append(f"| {d['name']} | {d['strands']:,} | {c['bundles']} | {c['storage']['values_ratio']:.1f}x | "
                           f"{g['relative_symmetric_mean']:.3f} | {g['relative_symmetric_p95']:.3f} | "
                           f"{c.get('image', {}).get('ssim', float('nan')):.3f} |")
@@ -184,11 +217,34 @@ def _fitting(out: Path, quick: bool) -> str:
         *paper_rows, "",
         "Every K of the sweep:", "",
         *[study.table(d) + "\n" for d in docs],
-        "The branches of the fractional model are rigid copies of their guide, so real hair whose strands "
-        "differ in shape within a bundle is reproduced only to about a tenth of its length at the paper's "
-        "ratio; hair that fhm generated itself comes back to about 0.5% (tests/test_fit.py).", "",
+        _fit_conclusion(real_errors), "",
         "Command: `fhm fit ponytail_back.tfx -o fitted.usda --bundles 12 --json fit.json`",
     ])
+
+
+FIT_OWN = (300, 6000)
+"""fhm's own hair fitted back at its true bundle count: ``paper(hairs=6000, bundles=300)``, object space."""
+
+
+def _fit_conclusion(real_errors: list[float]) -> str:
+    """The fitting section's closing sentence: the real grooms' error at the paper's ratio beside
+    that of fhm's own hair fitted back at its true K (measured here, not quoted)."""
+    from .. import generate
+    from ..fit import study
+
+    bundles, hairs = FIT_OWN
+    own = generate.expand(generate.paper(seed=0, hairs=hairs, bundles=bundles), space="object")
+    doc = study.rate_distortion(own, [bundles], name="own", image_size=None, runs=1)
+    err = next(c for c in doc["cases"] if c["k"] == bundles)["geometry"]["relative_symmetric_mean"]
+    lo, hi = min(real_errors), max(real_errors)
+    span = f"{lo:.1%}" if lo == hi else f"{lo:.1%} to {hi:.1%}"
+    text = (f"At the paper's ratio the real grooms come back with a mean relative error of {span} of their strand "
+            f"length; fhm's own hair (`paper(hairs={hairs}, bundles={bundles})`, object space) fitted back at its "
+            f"true K = {bundles} comes back to {err:.1%}.")
+    if lo > 2 * err:
+        text += (" The difference is what the model cannot hold: its branches are rigid copies of their guide, and "
+                 "the strands of real hair differ in shape within a bundle.")
+    return text
 
 
 COMPARE_GROOMS = ("ponytail_tail", "ponytail_back", "ponytail_front_top", "ponytail_side", "TestHair1", "bear")
@@ -260,9 +316,12 @@ def _comparison(out: Path, quick: bool) -> str:
         (2, protocol.DEFAULT_IMAGE_SIZE)
     budgets = QUICK_COMPARE["budgets"] if quick else list(protocol.DEFAULT_BUDGETS)
     options = dict(budgets=budgets, splits=splits, representations=None, image_size=image_size, seed=0)
+    # --quick without a scheduler runs the few small tasks here, one after the other: on a small machine a
+    # local cluster's start-up and its workers' imports cost more than the tasks gain from running in parallel
+    here_only = quick and not SCHEDULER[0]
     t0 = time.perf_counter()
     docs = farm.map_tasks(_compare_task, [(p, options) for p in paths], scheduler=SCHEDULER[0],
-                          workers=None if SCHEDULER[0] else min(len(paths), os.cpu_count() or 1))
+                          workers=None if SCHEDULER[0] or here_only else min(len(paths), os.cpu_count() or 1))
     wall = time.perf_counter() - t0
     json_path = out / "compare.json"
     write_study(document(docs, options), json_path)
@@ -271,37 +330,14 @@ def _comparison(out: Path, quick: bool) -> str:
                f"fhm expand {shown(groom_path)} -o {shown(syn)} && fhm compare {' '.join(paths)} "
                f"{''.join(f'--budget {b:g} ' for b in budgets) if quick else ''}--splits {splits} "
                f"--image-size {image_size} --json {shown(json_path)}")
-    return "\n".join(_comparison_text(docs, splits, image_size, wall, command, syn_bundles, syn_hairs))
+    return "\n".join(_comparison_text(docs, splits, image_size, wall, command, syn_bundles, syn_hairs,
+                                      how="one groom after another in this process" if here_only else None))
 
 
-def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float, command: str, syn_bundles: int,
-                     syn_hairs: int) -> list[str]:
-    """The section's prose, every number and every comparison read from ``docs``."""
-    import os
-
-    from ..compare.protocol import table
-    from ..compare.representations import SHAPE_RANK
-
+def comparison_findings(docs: list[dict], source: str = "read from the rows below") -> list[str]:
+    """Who wins where, whether the shape extension helps, and the study's target, every number and every
+comparison read from ``docs`` (the report's section and README.md's ``compare`` block)."""
     reps = ("quantized", "interpolated", "fractional", "fractional-shape")
-    lines = [
-        "## The comparison study: which representation stores real hair best, byte for byte", "",
-        "Each groom is split at random into halves A and B; every representation stores A in at most "
-        "1/R of A's float32 .usdc bytes, gives its hair back, and |B| of those strands are compared with the "
-        "held-out B. The **floor** is A itself against B: two independent halves of the same groom are that "
-        "far apart, so no reconstruction of A can be expected closer. Distances are relative to the mean "
-        "strand length: the symmetric nearest-strand distance (mean, p95) and the optimal one-to-one matching "
-        "distance (EMD; above 400 strands a side it is matched within blocks of a median split of the roots, "
-        "an upper bound of the optimum); SSIM and FLIP (masked to hair pixels) compare paper-shading renders "
-        f"at {image_size} x {image_size} from the front and the side. Every number is the mean over {splits} "
-        "split(s); compare.json holds the min and max of each. Data: [compare.json](compare.json).", "",
-        "Representations: `strands` (fhm's float32 .usdc: the floor by construction), `quantized` (10 bits per "
-        "axis, per-curve offset and scale, delta- and zstd-coded; high ratios keep a random subset of the "
-        "strands), `interpolated` (K guides, children blended from the 3 nearest guides, as DCCs do), "
-        "`fractional` (the paper's bundles, `fhm.fit.fit`) and `fractional-shape` (fhm's extension: the same "
-        f"bundles with {SHAPE_RANK} shape modes each, two of them following the root offset, "
-        "`Groom.shape`).", "",
-        "![rate-distortion against the floor](compare.png)", "",
-    ]
     # who wins where (by EMD and by the nearest-strand mean), and how the two fractional models compare
     wins = {r: 0 for r in reps}
     shape_vs = [0, 0]
@@ -331,8 +367,8 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
                 if fs["mean_ratio"] <= 1.15 and fs["emd_ratio"] <= 1.15:
                     met.append(f"{Path(d['input']).stem} at {ratio:g}x")
     order = sorted(reps, key=lambda r: -wins[r])
-    lines += [
-        "**What the study found** (read from the rows below). Over the "
+    return [
+        f"**What the study found** ({source}). Over the "
         f"{cells} (groom, budget) pairs where at least one representation fits the budget, the lowest "
         "matching distance belongs to " + ", ".join(f"`{r}` {_times(wins[r])}" for r in order) + ". "
         f"`fractional-shape` is below `fractional` in {shape_vs[0]} of the {sum(shape_vs)} pairs where both fit"
@@ -347,12 +383,45 @@ def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float
             + (": not reached." if len(met) < len(target_rows) else "."))
            if target_rows else "cannot be judged here: no real groom's `fractional-shape` row reaches 35x within its "
                                "budget."), "",
+    ]
+
+
+def _comparison_text(docs: list[dict], splits: int, image_size: int, wall: float, command: str, syn_bundles: int,
+                     syn_hairs: int, how: str | None = None) -> list[str]:
+    """The section's prose, every number and every comparison read from ``docs``; ``how`` the tasks ran
+    (default: one task per groom, in parallel)."""
+    import os
+
+    from ..compare.protocol import table
+    from ..compare.representations import SHAPE_RANK
+
+    reps = ("quantized", "interpolated", "fractional", "fractional-shape")
+    lines = [
+        "## The comparison study: which representation stores real hair best, byte for byte", "",
+        "Each groom is split at random into halves A and B; every representation stores A in at most "
+        "1/R of A's float32 .usdc bytes, gives its hair back, and |B| of those strands are compared with the "
+        "held-out B. The **floor** is A itself against B: two independent halves of the same groom are that "
+        "far apart, so no reconstruction of A can be expected closer. Distances are relative to the mean "
+        "strand length: the symmetric nearest-strand distance (mean, p95) and the optimal one-to-one matching "
+        "distance (EMD; above 400 strands a side it is matched within blocks of a median split of the roots, "
+        "an upper bound of the optimum); SSIM and FLIP (masked to hair pixels) compare paper-shading renders "
+        f"at {image_size} x {image_size} from the front and the side. Every number is the mean over {splits} "
+        "split(s); compare.json holds the min and max of each. Data: [compare.json](compare.json).", "",
+        "Representations: `strands` (fhm's float32 .usdc: the floor by construction), `quantized` (10 bits per "
+        "axis, per-curve offset and scale, delta- and zstd-coded; high ratios keep a random subset of the "
+        "strands), `interpolated` (K guides, children blended from the 3 nearest guides, as DCCs do), "
+        "`fractional` (the paper's bundles, `fhm.fit.fit`) and `fractional-shape` (fhm's extension: the same "
+        f"bundles with {SHAPE_RANK} shape modes each, two of them following the root offset, "
+        "`Groom.shape`).", "",
+        "![rate-distortion against the floor](compare.png)", "",
+    ]
+    lines += [*comparison_findings(docs),
         "Caveats the numbers carry: nearest-strand distances reward a reconstruction that collapses onto "
         "the dense middle of the hair, so a ratio below 1 is possible and is not better than the floor; "
         "small grooms cannot reach high ratios at all (a groom .usdc with one bundle is about 1.6 KB), which "
         "the tables mark as over budget; `quantized` at high ratios gives back fewer strands than |B| and is "
         "then drawn with replacement.", "",
-        f"The study took {wall:.0f} s of wall time for {len(docs)} inputs on this machine (one task per groom, "
+        f"The study took {wall:.0f} s of wall time for {len(docs)} inputs on this machine ({how or 'one task per groom'}, "
         f"{os.cpu_count()} cores): " + ("within" if wall <= 180 else "over") + " the study's target of 3 minutes.",
         "", "The lowest matching distance (EMD / floor) at each budget; `-` where nothing fits:", "",
         *_winner_table(docs, reps), "",
@@ -375,16 +444,20 @@ PHYSICAL_REFERENCE = "physical/reference.exr"
 the section prints (Mitsuba is an optional extra, and the render takes minutes)."""
 
 
-def _alternated(fns: dict, runs: int) -> dict:
+def _alternated(fns: dict, runs: int, warmup_results: dict | None = None) -> dict:
     """Wall times of each of ``fns`` (name -> callable), called in turn A B A B so that the machine's
-    noise falls on all; the first round is warm-up and not kept."""
+    noise falls on all; the first round is warm-up and not kept (its return values go to
+    ``warmup_results`` when given)."""
     import time
 
     times = {name: [] for name in fns}
     for r in range(runs + 1):
         for name, fn in fns.items():
             t0 = time.perf_counter()
-            fn()
+            if r or warmup_results is None:
+                fn()
+            else:
+                warmup_results[name] = fn()
             if r:
                 times[name].append(time.perf_counter() - t0)
     return times
@@ -444,16 +517,20 @@ def _physical(out: Path, quick: bool) -> str:
                            + "; ".join(f"`{sub['make']} && {sub['command']}`" for sub in missing) + "."])
     physical = PhysicalShading()
     own = {"paper": Shading().background, "physical": physical.background}
-    rows, panels = [], []
+    rows, panels, real = [], [], None
     for sub in subjects:
         obj = sub["load"]()
+        if sub["path"] == PHYSICAL_REAL_REFERENCE:
+            real = obj
         cam = sub["camera"](obj)
         ref = read_image(out / sub["path"])
         renders = {"paper": lambda o=obj, c=cam: RenderOptions(size=size).render(o, c),
                    "physical": lambda o=obj, c=cam: RenderOptions(size=size, shading="physical",
                                                                   space="object").render(o, c)}
-        times = _alternated(renders, 3 if quick else 7)
-        images = {name: fn() for name, fn in renders.items()}
+        images = {}  # --quick keeps the (deterministic) images of the warm-up round instead of rendering again
+        times = _alternated(renders, 3 if quick else 7, images if quick else None)
+        if not quick:
+            images = {name: fn() for name, fn in renders.items()}
         for name, img in images.items():
             m = compare(img, ref, background=physical.background, img_background=own[name])
             t = times[name]
@@ -475,7 +552,8 @@ def _physical(out: Path, quick: bool) -> str:
              f"Left to right: the paper's shading, fhm's physical mode (`--shading physical`, object-space branches) "
              f"and the path-traced reference (Mitsuba 3, {PHYSICAL_SPP} samples per pixel, the same fibres, camera, "
              f"lights and environment), {size} x {size}; top the paper head, below a real imported groom (AMD's "
-             "TressFX TestHair1, 10,027 strands of 4 points, read in millimetres so that it is head-sized; fhm's own "
+             f"TressFX TestHair1, {real.n_strands:,} strands of {int(np.median(real.counts))} points, read in "
+             "millimetres so that it is head-sized; fhm's own "
              "framing). The physical mode is the fibre scattering model of Chiang et al. 2016 lit by a directional "
              "light and a constant environment, with a deep opacity map for hair-on-hair and hair-on-head shadows "
              "and the hair volume's colour for multiple scattering (README, Render). Data: "
@@ -490,7 +568,7 @@ def _physical(out: Path, quick: bool) -> str:
         by = {r["name"]: r for r in rows if r["subject"] == sub["name"]}
         ph, pa = by["physical"], by["paper"]
         ratio = ph["median_s"] / pa["median_s"]
-        overlap = ph["min_s"] <= pa["max_s"]
+        overlap = max(ph["min_s"], pa["min_s"]) <= min(ph["max_s"], pa["max_s"])
         met = ph["flip"] <= doc["target_flip"]
         lines.append(f"{sub['name'][0].upper() + sub['name'][1:]}: against the reference the physical mode's masked "
                      f"FLIP is {ph['flip']:.3f} ({'within' if met else 'above'} the target of {doc['target_flip']}) "
@@ -524,7 +602,8 @@ SECTIONS = (("storage", _storage), ("figures", _figures), ("timings", _timings),
 
 
 def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), scheduler: str | None = None) -> Path:
-    """Regenerate the report in ``out``; returns the path of REPORT.md.
+    """Regenerate the report in ``out``; returns the path of REPORT.md. When ``out`` is the
+    repository's reports/, README.md's measured blocks are rewritten from it (:mod:`fhm.study.readme`).
 
     ``hair``: more hair files (cyHair .hair, TressFX .tfx, USD curves) for the fitting study,
     besides the repository's TressFX ponytails. ``scheduler``: a running dask scheduler's address;
@@ -553,7 +632,12 @@ def run(out: Path, *, quick: bool = False, progress: bool = True, hair=(), sched
     ]
     for _name, section in tqdm(SECTIONS, desc="fhm reproduce", unit="section", disable=not progress):
         parts += [section(out, quick), ""]
-    return write_report(out / "REPORT.md", "\n".join(parts))
+    path = write_report(out / "REPORT.md", "\n".join(parts))
+    from . import readme
+
+    if out.resolve() == readme.REPORTS.resolve() and (readme.ROOT / "README.md").is_file():
+        readme.update(readme.ROOT / "README.md", out)  # the README's numbers are this report's
+    return path
 
 
 def write_report(path: Path, text: str) -> Path:

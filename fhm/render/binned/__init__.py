@@ -19,6 +19,12 @@ fragment outside its tile's range goes into the first or the last bin. Within a 
 are averaged by coverage (not ordered); across bins compositing is exact. The difference from
 the exact compositor is measured in ``fhm bench render`` and tested on Figs. 5, 6 and 8.
 
+Simplification. A bundle so dense that it is nearly opaque (optical depth above :data:`LOD_DEPTH`
+across its width: at the paper's bundle size, more than about 10^6 hairs on the head) draws only
+as many of its branches as reach that depth, each proportionally wider (:func:`simplification`),
+so that the cost stops growing with the hair count where more hairs would not show; the paper's
+grooms (44 hairs a bundle) are far below it and are drawn whole.
+
 Determinism. The image is bit-identical whatever ``chunk_points`` and the thread count
 (module notes of :mod:`fhm.render.binned._kernels`); aliased drawing (``aa=False``) is the exact
 compositor's image bit for bit.
@@ -42,7 +48,8 @@ from ..pipeline import _Hairs as _Chunk
 from ..shading import Segments, ShadingModel
 from . import _kernels as B
 
-__all__ = ["BINS", "CHUNK_POINTS", "SAMPLE_BRANCHES", "ACCUMULATOR_BUDGET", "accumulator_bytes", "render_binned"]
+__all__ = ["BINS", "CHUNK_POINTS", "SAMPLE_BRANCHES", "ACCUMULATOR_BUDGET", "LOD_DEPTH", "accumulator_bytes",
+           "render_binned", "simplification"]
 
 BINS = 32
 """Depth bins per pixel (Frostbite's strand renderer and its re-implementations use about 32)."""
@@ -54,6 +61,8 @@ DEPTH_MARGIN = 0.02
 """A tile's bins reach this fraction of its sample depth range beyond it, at each end."""
 ACCUMULATOR_BUDGET = 2 << 30
 """Bytes the depth bins may take; an image that would need more is refused with a message."""
+LOD_DEPTH = 4.0
+"""Optical depth a bundle is drawn to at most (stochastic simplification, module notes)."""
 SHADOW_HAIRS = 32768
 """Hairs a model's context (shadow maps) is made of at most (as :data:`fhm.render.shadow.MAX_HAIRS`)."""
 
@@ -69,16 +78,57 @@ def accumulator_bytes(width: int, height: int, channels: int = 1, aa: bool = Tru
     return ntx * nty * padded * ((bins if aa else 1) * _pixel_floats(channels, aa) * 4 + 4 * 4)
 
 
-class _GroomSource:
-    """A groom's hairs, expanded a run of whole bundles at a time."""
+def simplification(groom: Groom, depth: float | None = LOD_DEPTH) -> tuple[np.ndarray, np.ndarray]:
+    """Branches drawn per bundle and their width factor: ``(kept (B,) int64, scale (B,) float32)``.
 
-    def __init__(self, groom: Groom, camera: Camera, space: str, translate_axis, chunk_points: int) -> None:
+    A bundle of N branches spreads, at a point a distance d along its guide from the root, with a
+    lateral standard deviation of about s = sqrt(thickness^2 + (randomness d)^2) per axis (its
+    root offsets and rotations; each variate is truncated at 2 sigma, so the bundle is about 4 s
+    wide), whatever the view. Its optical depth across that width is tau = N w / (4 s), w the hair
+    width: the number of hair widths side by side over the bundle's width, at s's length-weighted
+    mean over the guide. Above ``depth`` the bundle is nearly opaque and further hairs change
+    almost nothing but the cost: its first ``ceil(N depth / tau)`` branches are drawn, each
+    N / kept times as wide, so that its coverage is kept (Cook et al. 2007, "Stochastic
+    simplification of aggregate detail"; branch k depends only on the seed, the bundle and k, so
+    the first branches are an unbiased sample of all). ``depth=None`` keeps every branch, and so
+    does a groom with shape modes (their spread is not in s).
+    """
+    n = groom.branch_count.astype(np.int64)
+    if depth is None or groom.shape is not None or groom.n_bundles == 0:
+        return n, np.ones(groom.n_bundles, np.float32)
+    if not depth > 0:
+        raise ValidationError(f"must be a positive optical depth or None, got {depth!r}", attribute="lod")
+    g = groom.guides.astype(np.float64)
+    d = np.linalg.norm(g - g[:, :1], axis=2)
+    s = np.sqrt(groom.thickness.astype(np.float64)[:, None] ** 2
+                + (groom.randomness.astype(np.float64)[:, None] * d) ** 2)
+    seg = np.linalg.norm(np.diff(g, axis=1), axis=2)
+    length = seg.sum(axis=1)
+    mid = 0.5 * (s[:, 1:] + s[:, :-1])
+    s_bar = np.where(length > 0, (mid * seg).sum(axis=1) / np.where(length > 0, length, 1.0), s[:, 0])
+    w = float(groom.hair_width)
+    s_bar = np.maximum(s_bar, w)  # a bundle of (nearly) coincident hairs is never thinned below this
+    tau = n * w / (4.0 * s_bar)
+    kept = np.where(tau > depth, np.ceil(n * depth / np.maximum(tau, 1e-300)), n).astype(np.int64)
+    kept = np.clip(kept, np.minimum(n, 1), n)
+    scale = np.where(kept > 0, n / np.maximum(kept, 1), 1.0).astype(np.float32)
+    return kept, scale
+
+
+class _GroomSource:
+    """A groom's hairs, expanded a run of whole bundles at a time (thinned by :func:`simplification`)."""
+
+    def __init__(self, groom: Groom, camera: Camera, space: str, translate_axis, chunk_points: int,
+                 lod: float | None = LOD_DEPTH) -> None:
         from ...generate import Expander
 
         self.groom, self.camera, self.space, self.translate_axis = groom, camera, space, translate_axis
-        self.expander = Expander(groom, space, camera if space == "screen" else None, translate_axis=translate_axis)
+        self.kept, self.scale = simplification(groom, lod)
+        self.thinned = bool((self.kept < groom.branch_count).any())
+        drawn = groom.with_(branch_count=self.kept.astype(groom.branch_count.dtype)) if self.thinned else groom
+        self.expander = Expander(drawn, space, camera if space == "screen" else None, translate_axis=translate_axis)
         p = groom.points_per_guide
-        self.hairs = groom.branch_count.astype(np.int64) + 1
+        self.hairs = self.kept + 1
         self.n_hairs = int(self.hairs.sum())
         self.n_points = self.n_hairs * p
         # bundles nearest first (by their guide's mean camera depth; ties in bundle order), so that
@@ -96,9 +146,9 @@ class _GroomSource:
 
     def sample(self) -> _Chunk:
         g = self.groom
-        capped = g.with_(branch_count=np.minimum(g.branch_count, SAMPLE_BRANCHES).astype(g.branch_count.dtype))
-        return _GroomSource(capped, self.camera, self.space, self.translate_axis, 1 << 62).chunk(0, g.n_bundles,
-                                                                                                 reuse=False)
+        capped = g.with_(branch_count=np.minimum(self.kept, SAMPLE_BRANCHES).astype(g.branch_count.dtype))
+        return _GroomSource(capped, self.camera, self.space, self.translate_axis, 1 << 62, None).chunk(
+            0, g.n_bundles, reuse=False)
 
     def chunks(self):
         for b0, b1 in zip(self.bounds[:-1], self.bounds[1:]):
@@ -118,9 +168,14 @@ class _GroomSource:
         n = int(hairs.sum())
         points = self.expander(sel, out=_workspace("expanded", (n, p, 3), np.float32))
         widths = _workspace("widths", (n * p,), np.float32)
-        widths.fill(g.hair_width)
         is_guide = np.zeros(n, bool)
         is_guide[np.cumsum(hairs) - hairs] = True
+        if self.thinned:  # branches of a thinned bundle are wider (the guide keeps its width)
+            per_hair = np.repeat(np.float32(g.hair_width) * self.scale[sel], hairs)
+            per_hair[is_guide] = np.float32(g.hair_width)
+            widths[:] = np.repeat(per_hair, p)
+        else:
+            widths.fill(g.hair_width)
         first = int(self.hairs[self.order[:b0]].sum())
         bundle_start = np.cumsum(self.hairs) - self.hairs
         index = np.repeat(bundle_start[sel] - (np.cumsum(hairs) - hairs), hairs) + np.arange(n)
@@ -257,8 +312,10 @@ def _context(shading: ShadingModel, source, occluder, single: bool):
 
 
 def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: str, guides_only: bool, head: bool,
-                  head_samples: int, translate_axis, *, bins: int = BINS, chunk_points: int = CHUNK_POINTS):
-    """The image of :func:`fhm.render.render` through the binned compositor (module notes)."""
+                  head_samples: int, translate_axis, *, bins: int = BINS, chunk_points: int = CHUNK_POINTS,
+                  lod: float | None = LOD_DEPTH):
+    """The image of :func:`fhm.render.render` through the binned compositor (module notes); ``lod``
+    is :func:`simplification`'s optical depth (None: every hair drawn)."""
     from ..pipeline import _background, _basis, _channels, _project, prepare_strands, segment_starts
 
     bins, chunk_points = int(bins), int(chunk_points)
@@ -275,7 +332,7 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
     if isinstance(obj, Groom) and not guides_only:
         if space not in ("screen", "object"):
             raise ValidationError(f"space must be 'screen' or 'object', got {space!r}", attribute="space")
-        source = _GroomSource(obj, camera, space, translate_axis, chunk_points)
+        source = _GroomSource(obj, camera, space, translate_axis, chunk_points, lod)
         by_guide_table = shading.shade_branches_by_guide
     else:
         strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
@@ -323,6 +380,8 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
         if chunk.n_points == 0:
             continue
         proj, hidden = _project(chunk, camera, occluder)
+        if aa and shading.line_width is not None:  # a diagram's lines, as the exact compositor draws them
+            proj[~np.isnan(proj[:, 0]), 3] = np.float32(shading.line_width)
         if by_guide_table:
             color_index = (np.repeat(chunk.bundle_id * np.int32(max(p - 1, 1)), p).reshape(-1, p)
                            + within).ravel()

@@ -39,7 +39,7 @@ from .._kernels import INLINE, OPAQUE, TILE, _compose, _line_aliased, _segment_a
 
 BOX_TEST = 64
 """Largest bounding box (pixels) of a segment that is tested against the pixels' cuts before it is drawn."""
-CUT_EVERY = 2.0
+CUT_EVERY = 8.0
 """A tile walks its pixels' bins to update their cuts after this much coverage per pixel."""
 
 
@@ -69,7 +69,7 @@ def _bin_of(edges, z):
 
 
 @numba.njit(**INLINE)
-def _all_cut(cut, front, scale, stride, tw, th, ox, oy, x0, y0, x1, y1, w, zm):
+def _all_cut(cut, front, scale, bins, stride, tw, th, ox, oy, x0, y0, x1, y1, w, zm):
     """True when the segment (centre line, or its strips when wider than a pixel) would fall
     behind the cut in every pixel of its bounding box (so none of its fragments could be taken);
     False too when the box is larger than :data:`BOX_TEST` pixels (not worth the test)."""
@@ -83,8 +83,8 @@ def _all_cut(cut, front, scale, stride, tw, th, ox, oy, x0, y0, x1, y1, w, zm):
     for y in range(by0, by1 + 1):
         for x in range(bx0, bx1 + 1):
             q = (y + 1) * stride + x + 1
-            if int(math.floor((zm - front[q]) * scale)) + 1 <= cut[q]:
-                return False
+            if min(int(math.floor((zm - front[q]) * scale)) + 1, bins - 1) <= cut[q]:
+                return False  # (a depth behind the tile's range goes into its last bin)
     return True
 
 
@@ -180,10 +180,10 @@ def accumulate(proj, color_index, values, tile_start, tile_segs, tile_order, wid
             if zmin >= far:
                 continue  # entirely behind the head wherever it falls in this tile
             zm = 0.5 * (z0 + z1)
-            if aa and int(math.floor((zm - back) * s_t)) + 1 > tile_cut[t]:
-                continue  # its bin is behind every pixel's cut
+            if aa and min(int(math.floor((zm - back) * s_t)) + 1, bins - 1) > tile_cut[t]:
+                continue  # its bin (the last for a depth behind the tile's range) is behind every pixel's cut
             w = 0.5 * (proj[a, 3] + proj[a + 1, 3])
-            if aa and _all_cut(c_t, f_t, s_t, stride, tw, th, ox, oy, x0, y0, x1, y1, w, zm):
+            if aa and _all_cut(c_t, f_t, s_t, bins, stride, tw, th, ox, oy, x0, y0, x1, y1, w, zm):
                 continue  # behind the cut in every pixel it could touch
             row = color_index[a]
             val = values[row]
