@@ -27,9 +27,11 @@ Cases (after JIT warm-up, which is reported separately as ``warmup_s``):
 
 - ``binned/paper-512``: the streaming compositor (``--composite binned``, issue 21) against the
   exact one on the paper frame from the Groom, alternated (A B A B), with the RMSE between them;
-- ``binned/N``: ``paper(hairs=N)`` at 512 x 512 through each compositor in a fresh process (the
-  second render timed, peak resident memory VmHWM of the whole process): N = 1,000,000 both,
-  N = 10,000,000 binned only (the exact compositor needs about 10 GB there); not in ``--quick``.
+- ``binned/N``: ``paper(hairs=N)`` at 512 x 512 through each compositor in a fresh process (after a
+  small warm-up render, one render timed, peak resident memory VmHWM of the whole process):
+  N = 1,000,000 both, N = 10^7 and 10^8 binned only (the exact compositor needs about 10 GB at
+  10^7; 10^8 raises ``fhm.model.limits`` by assignment, as that module says to); ``drawn_hairs``
+  is what the binned compositor's simplification draws of them; not in ``--quick``.
 
 Every case with a peer times ours and the peer alternately (A B A B), after warm-up, and records
 min / median / max and runs of each, and whether the two ranges overlap (``overlap``: then the
@@ -180,6 +182,8 @@ def mitsuba_1spp(*, runs: int = 3, size: int = 256) -> dict:
 _SCALE = """
 import json, sys, time, fhm
 hairs, mode = int(sys.argv[1]), sys.argv[2]
+fhm.model.limits.MAX_HAIRS = max(fhm.model.limits.MAX_HAIRS, hairs + 1722)  # as the limits module says: by
+fhm.model.limits.MAX_POINTS = max(fhm.model.limits.MAX_POINTS, 20 * (hairs + 1722))  # assignment, for 10^8
 g = fhm.generate.paper(seed=0, hairs=hairs)
 cam = fhm.camera.Camera.paper()
 fhm.render.render(fhm.generate.paper(seed=0, hairs=20_000), cam, composite=mode)  # JIT out of the timing
@@ -187,7 +191,8 @@ t = time.perf_counter()
 fhm.render.render(g, cam, composite=mode)
 s = time.perf_counter() - t
 hwm = next(int(x.split()[1]) for x in open("/proc/self/status") if x.startswith("VmHWM:"))
-print(json.dumps({"s": s, "peak_bytes": hwm * 1024}))
+kept = fhm.render.binned.simplification(g)[0] if mode == "binned" else g.branch_count
+print(json.dumps({"s": s, "peak_bytes": hwm * 1024, "drawn": int(kept.sum()) + g.n_bundles}))
 """
 
 
@@ -210,13 +215,14 @@ def binned_cases(*, runs: int, scale: bool) -> list[dict]:
     cases = [{**with_peer({"name": "binned/paper-512", "hairs": groom.total_hairs, **spread(times["binned"])},
                           "the exact compositor, same frame", times["exact"]), "rmse": rmse}]
     if scale:
-        for hairs, modes in ((1_000_000, ("binned", "exact")), (10_000_000, ("binned",))):
+        for hairs, modes in ((1_000_000, ("binned", "exact")), (10_000_000, ("binned",)), (100_000_000, ("binned",))):
             for mode in modes:
                 out = subprocess.run([sys.executable, "-c", _SCALE, str(hairs), mode], capture_output=True,
                                      text=True, check=True)
                 doc = json.loads(out.stdout.strip().splitlines()[-1])
                 cases.append({"name": f"{mode}/{hairs:,}", "hairs": hairs, "median_s": doc["s"], "runs": 1,
-                              "peak_bytes": doc["peak_bytes"], "input_bytes": hairs * 20 * 12})
+                              "peak_bytes": doc["peak_bytes"], "input_bytes": hairs * 20 * 12,
+                              "drawn_hairs": doc["drawn"]})
     return cases
 
 

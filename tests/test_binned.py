@@ -228,7 +228,9 @@ def test_simplification_keeps_the_papers_grooms_whole_and_the_coverage_of_dense_
     kept, scale = binned.simplification(dense)
     n = dense.branch_count.astype(np.int64)
     assert (kept < n).mean() > 0.9 and kept.sum() < 0.6 * n.sum()
-    assert np.allclose(kept * scale, n, rtol=1e-6)  # every bundle keeps its hairs' total width
+    # every bundle keeps its hairs' total width, up to the optical depth past which nothing shows
+    cap = binned.LOD_OPAQUE / binned.LOD_DEPTH
+    assert np.allclose(kept * scale, np.minimum(n, kept * cap), rtol=1e-6) and scale.max() <= cap
     # the optical depth of what is drawn stays at the cap: kept hairs x their width over the bundle's
     deeper, _ = binned.simplification(dense, 2 * binned.LOD_DEPTH)
     assert np.all(deeper >= kept) and np.all(deeper[kept < n] <= np.ceil(2 * kept[kept < n]) + 1)

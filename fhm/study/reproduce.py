@@ -160,7 +160,46 @@ def _scale(out: Path, quick: bool) -> str:
         f"{_growth(sl.get('bytes_strands'))}; expansion time {_growth(sl.get('generate_s'))} and render time "
         f"{_growth(sl.get('render_s'))}.", "",
         "Command: `fhm bench scale --json scale.json`",
+        *_streaming_rows(out),
     ])
+
+
+def _streaming_rows(out: Path) -> list[str]:
+    """The scale study's rows of the streaming (binned) compositor, from the Timings' bench-render.json."""
+    import json
+
+    path = out / "bench-render.json"
+    cases = json.loads(path.read_text())["cases"] if path.is_file() else []
+    rows = [c for c in cases if c["name"].split("/")[0] in ("binned", "exact") and "peak_bytes" in c]
+    if not rows:
+        return ["", "The streaming compositor's rows (10^6 to 10^8 hairs) are measured by the full `fhm bench render`, "
+                "not in this run."]
+    lines = ["", "### The streaming compositor at 10^6 to 10^8 hairs", "",
+             "`paper(hairs=N)` (1722 bundles) at 512 x 512 through each compositor, each in a fresh process (after a "
+             "small warm-up render, one render timed; peak resident memory of the whole process, VmHWM). The binned "
+             "compositor draws a bundle denser than optical depth "
+             f"{_binned_depth():g} with fewer, wider hairs (`fhm.render.binned.simplification`): the drawn column. "
+             "10^8 hairs exceed `fhm.model.limits.MAX_HAIRS`, which the benchmark raises by assignment. Data: "
+             "[bench-render.json](bench-render.json).", "",
+             "| hairs | compositor | hairs drawn | time (s) | peak memory (GiB) |", "|---:|---|---:|---:|---:|"]
+    for c in rows:
+        mode = c["name"].split("/")[0]
+        lines.append(f"| {c['hairs']:,} | {mode} | {c.get('drawn_hairs', c['hairs']):,} | {c['median_s']:.2f} | "
+                     f"{c['peak_bytes'] / 2**30:.2f} |")
+    binned = [c for c in rows if c["name"].startswith("binned/")]
+    if len(binned) >= 2:
+        lo, hi = binned[0], binned[-1]
+        lines += ["", f"From {lo['hairs']:,} to {hi['hairs']:,} hairs the binned compositor's time goes from "
+                  f"{lo['median_s']:.2f} s to {hi['median_s']:.2f} s and its peak memory from "
+                  f"{lo['peak_bytes'] / 2**30:.2f} to {hi['peak_bytes'] / 2**30:.2f} GiB (one run each). Issue 21's "
+                  "targets at 10^7 hairs are 3 s and 1.5 GB."]
+    return lines
+
+
+def _binned_depth() -> float:
+    from ..render.binned import LOD_DEPTH
+
+    return LOD_DEPTH
 
 
 SCHEDULER: list[str | None] = [None]

@@ -48,7 +48,7 @@ from ..pipeline import _Hairs as _Chunk
 from ..shading import Segments, ShadingModel
 from . import _kernels as B
 
-__all__ = ["BINS", "CHUNK_POINTS", "SAMPLE_BRANCHES", "ACCUMULATOR_BUDGET", "LOD_DEPTH", "accumulator_bytes",
+__all__ = ["BINS", "CHUNK_POINTS", "SAMPLE_BRANCHES", "ACCUMULATOR_BUDGET", "LOD_DEPTH", "LOD_OPAQUE", "accumulator_bytes",
            "render_binned", "simplification"]
 
 BINS = 32
@@ -62,7 +62,9 @@ DEPTH_MARGIN = 0.02
 ACCUMULATOR_BUDGET = 2 << 30
 """Bytes the depth bins may take; an image that would need more is refused with a message."""
 LOD_DEPTH = 4.0
-"""Optical depth a bundle is drawn to at most (stochastic simplification, module notes)."""
+"""Optical depth above which a bundle is drawn with fewer, wider hairs (stochastic simplification, module notes)."""
+LOD_OPAQUE = 32.0
+"""Optical depth a simplified bundle is drawn with at most (its transmittance e^-32 ~ 1e-14: opaque)."""
 SHADOW_HAIRS = 32768
 """Hairs a model's context (shadow maps) is made of at most (as :data:`fhm.render.shadow.MAX_HAIRS`)."""
 
@@ -90,7 +92,9 @@ def simplification(groom: Groom, depth: float | None = LOD_DEPTH) -> tuple[np.nd
     almost nothing but the cost: its first ``ceil(N depth / tau)`` branches are drawn, each
     N / kept times as wide, so that its coverage is kept (Cook et al. 2007, "Stochastic
     simplification of aggregate detail"; branch k depends only on the seed, the bundle and k, so
-    the first branches are an unbiased sample of all). ``depth=None`` keeps every branch, and so
+    the first branches are an unbiased sample of all) - but at most ``LOD_OPAQUE / depth`` times
+    as wide: a bundle drawn to an optical depth of :data:`LOD_OPAQUE` is as opaque as one drawn to
+    any more, and the wider hairs would cost fragments in proportion to the hair count. ``depth=None`` keeps every branch, and so
     does a groom with shape modes (their spread is not in s).
     """
     n = groom.branch_count.astype(np.int64)
@@ -111,8 +115,10 @@ def simplification(groom: Groom, depth: float | None = LOD_DEPTH) -> tuple[np.nd
     tau = n * w / (4.0 * s_bar)
     kept = np.where(tau > depth, np.ceil(n * depth / np.maximum(tau, 1e-300)), n).astype(np.int64)
     kept = np.clip(kept, np.minimum(n, 1), n)
-    scale = np.where(kept > 0, n / np.maximum(kept, 1), 1.0).astype(np.float32)
-    return kept, scale
+    # as wide as it takes to keep the bundle's coverage, but no wider than an optical depth of
+    # LOD_OPAQUE needs: past it, more width only costs fragments that cannot show
+    scale = np.where(kept > 0, np.minimum(n / np.maximum(kept, 1), max(LOD_OPAQUE / depth, 1.0)), 1.0)
+    return kept, scale.astype(np.float32)
 
 
 class _GroomSource:
