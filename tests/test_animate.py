@@ -711,3 +711,45 @@ def test_mesh_head_sdf_argument(small, mesh_groom, mesh_sdf):
     with pytest.raises(ValidationError) as info:
         simulate(small, frames=2, sdf=mesh_sdf)  # an ellipsoid head collides analytically
     assert info.value.attribute == "sdf"
+
+
+def _branch_samples(points, spacing=0.005, most=15):
+    """Every point and the interior segment samples the branch collision tests (t = k / (n + 1)) of
+    (N, P, 3) polylines, as (M, 3)."""
+    pts = np.asarray(points, np.float64)
+    a, b = pts[:, :-1], pts[:, 1:]
+    n = np.clip(np.ceil(np.linalg.norm(b - a, axis=-1) / spacing).astype(np.int64) - 1, 1, most)
+    out = [pts.reshape(-1, 3)] + [(a + (k / (n + 1.0))[..., None] * (b - a))[k <= n] for k in range(1, most + 1)]
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("space", ["object", "screen"])
+def test_no_branch_hair_inside_the_mesh_head(space, mesh_head, mesh_sdf, mesh_groom):
+    """Issue 19: the branch hairs that rendering generates around each guide stay out of a mesh head, at rest
+    and in a gale (frames 10, 20 and 39). Counted on every point and segment sample: by the head's field at
+    its guide's root level, and with the exact inside test of tests/naive.py; without collision they go in."""
+    from fhm.generate.expansion import hair_offsets
+
+    cam = fhm.camera.auto(mesh_groom, 256, 256)
+    anim = simulate(mesh_groom, frames=40, wind=(12.0, 0.0, -2.0), sdf=mesh_sdf)
+    v, f = mesh_head.vertices, mesh_head.faces
+    for groom in (mesh_groom, anim.frame(10), anim.frame(20), anim.frame(39)):
+        hairs = fhm.generate.expand_points(groom, space=space, camera=cam)
+        off = hair_offsets(groom)
+        level = mesh_sdf.distance(hairs[off[:-1], 0])  # each guide's root
+        branch = np.ones(len(hairs), bool)
+        branch[off[:-1]] = False
+        per_hair = np.repeat(level, np.diff(off))[branch]
+        samples = _branch_samples(hairs[branch])
+        reps = len(samples) // int(branch.sum())
+        pts_level = np.repeat(per_hair, hairs.shape[1])
+        seg_level = np.concatenate([np.repeat(per_hair[:, None], hairs.shape[1] - 1, axis=1)[
+            k <= np.clip(np.ceil(np.linalg.norm(np.diff(hairs[branch].astype(np.float64), axis=1), axis=-1)
+                                 / 0.005).astype(np.int64) - 1, 1, 15)] for k in range(1, 16)])
+        want = np.concatenate([pts_level, seg_level])
+        assert len(want) == len(samples) and reps >= hairs.shape[1]
+        d = mesh_sdf.distance(samples)
+        assert (d < want - 2e-6).sum() == 0
+        assert naive.inside_mesh(samples, v, f).sum() <= 0.0005 * len(samples)  # the field's trilinear error
+    free = fhm.generate.expand_points(anim.frame(20), space=space, camera=cam, collide=False)
+    assert naive.inside_mesh(_branch_samples(free), v, f).sum() > 500

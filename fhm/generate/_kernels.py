@@ -1172,3 +1172,100 @@ def sdf_lookup_many(grid, origin, spacing, points, distance, gradient):
         gradient[n, 0] = gx
         gradient[n, 1] = gy
         gradient[n, 2] = gz
+
+
+# -- branch collision against a mesh head (its signed distance field) ---------------------------------------
+
+MESH_SAMPLE_SPACING = 0.005
+"""Interior samples of a branch segment tested against a mesh head: one per this many metres (at least 1)."""
+MESH_MAX_SAMPLES = 15
+"""Most interior samples of one segment."""
+MESH_PUSH_ITERATIONS = 8
+"""Pushes of one point (or of a segment's tip-side point) before the sweep moves on."""
+MESH_PUSH_SLACK = 1e-6
+"""Metres a push goes past the level (the trilinear field's gradient jumps across cells: an exact push lands short)."""
+
+
+@njit(**JIT)
+def _push_out(grid, origin, spacing, x, i, level):
+    """Move point i of ``x`` (P, 3) along the field's gradient until its distance is at least ``level``."""
+    for _ in range(MESH_PUSH_ITERATIONS):
+        d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, x[i, 0], x[i, 1], x[i, 2])
+        if d >= level:
+            return
+        g = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if g <= 0.0:
+            return
+        s = (level - d + MESH_PUSH_SLACK) / g
+        x[i, 0] += s * gx / g
+        x[i, 1] += s * gy / g
+        x[i, 2] += s * gz / g
+
+
+@njit(**PARALLEL)
+def collide_mesh_branches(points, first_hair, hairs, grid, origin, spacing):
+    """Keep every branch hair out of a mesh head (issue 19), in place: ``points`` (N, P, 3) float32 are
+    the hairs of consecutive bundles, bundle j's at ``first_hair[j] .. + hairs[j]`` (its guide first,
+    never moved).
+
+    The collision surface of a bundle is the field's level through its guide's root (as the
+    ellipsoid's level surface is for an ellipsoid head). Per branch, root -> tip: the root is moved
+    along the gradient onto that level (as the ellipsoid moves it radially), each later point pushed
+    out along the gradient to it, then the segment behind it tested at ``ceil(length /
+    MESH_SAMPLE_SPACING) - 1`` interior samples (1 to MESH_MAX_SAMPLES, at t = k / (n + 1)): a
+    sample below the level by delta moves the tip-side point by delta / t along the sample's
+    gradient (which moves the sample by about delta), up to MESH_PUSH_ITERATIONS times. Points already
+    outside are never moved, so a branch that stays outside is bit-identical to no collision.
+    """
+    p_count = points.shape[1]
+    for j in prange(first_hair.shape[0]):
+        x = np.empty((p_count, 3))
+        o = first_hair[j]
+        r = points[o, 0]
+        level, _, _, _ = sdf_lookup_xyz(grid, origin, spacing, float(r[0]), float(r[1]), float(r[2]))
+        for h in range(o + 1, o + hairs[j]):
+            for i in range(p_count):
+                for c in range(3):
+                    x[i, c] = points[h, i, c]
+            moved = False
+            for _ in range(MESH_PUSH_ITERATIONS):  # the root onto the bundle's level, from either side
+                d, gx, gy, gz = sdf_lookup_xyz(grid, origin, spacing, x[0, 0], x[0, 1], x[0, 2])
+                g = math.sqrt(gx * gx + gy * gy + gz * gz)
+                if (level <= d <= level + MESH_PUSH_SLACK) or g <= 0.0:
+                    break
+                s = (level - d + 0.5 * MESH_PUSH_SLACK) / g
+                x[0, 0] += s * gx / g
+                x[0, 1] += s * gy / g
+                x[0, 2] += s * gz / g
+                moved = True
+            for i in range(1, p_count):
+                d, _, _, _ = sdf_lookup_xyz(grid, origin, spacing, x[i, 0], x[i, 1], x[i, 2])
+                if d < level:
+                    _push_out(grid, origin, spacing, x, i, level)
+                    moved = True
+                for _ in range(MESH_PUSH_ITERATIONS):
+                    e0, e1, e2 = x[i, 0] - x[i - 1, 0], x[i, 1] - x[i - 1, 1], x[i, 2] - x[i - 1, 2]
+                    n = int(math.ceil(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) / MESH_SAMPLE_SPACING)) - 1
+                    n = min(max(n, 1), MESH_MAX_SAMPLES)  # from the segment as it is now (a push changes it)
+                    worst, wt, wx, wy, wz = 0.0, 1.0, 0.0, 0.0, 0.0
+                    for k in range(1, n + 1):
+                        t = k / (n + 1.0)
+                        ds, sx, sy, sz = sdf_lookup_xyz(grid, origin, spacing, x[i - 1, 0] + t * (x[i, 0] - x[i - 1, 0]),
+                                                        x[i - 1, 1] + t * (x[i, 1] - x[i - 1, 1]),
+                                                        x[i - 1, 2] + t * (x[i, 2] - x[i - 1, 2]))
+                        if level - ds > worst:
+                            worst, wt, wx, wy, wz = level - ds, t, sx, sy, sz
+                    if worst <= 0.0:
+                        break
+                    g = math.sqrt(wx * wx + wy * wy + wz * wz)
+                    if g <= 0.0:
+                        break
+                    s = (worst + MESH_PUSH_SLACK) / (wt * g)
+                    x[i, 0] += s * wx / g
+                    x[i, 1] += s * wy / g
+                    x[i, 2] += s * wz / g
+                    moved = True
+            if moved:
+                for i in range(p_count):
+                    for c in range(3):
+                        points[h, i, c] = x[i, c]

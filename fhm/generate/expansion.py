@@ -25,7 +25,10 @@ What the bundle attributes mean here (both spaces read the same four):
 
 The guide is always hair 0 of its bundle, bit-identical to ``groom.guides[b]``.
 
-Collision (``collide``, default on, ellipsoid heads only) keeps every branch point and every branch
+Collision (``collide``, default on) on a mesh head pushes every branch point and segment sample out of
+the level of the head's signed distance field through the guide's root, along the field's gradient,
+after the expansion kernel (``_kernels.collide_mesh_branches``, in both spaces; a screen-space point
+may then leave its pixel by the push). On an ellipsoid head it keeps every branch point and every branch
 segment out of the *collision surface*: the level surface of the head ellipsoid through the guide's
 root (``Head.ellipsoid_level``; on the paper head the roots sit 0.2 mm off the skin, so that is the
 margin over the head). Object space turns points and segments in 3-D (see :func:`expand`). Screen
@@ -224,6 +227,11 @@ class Expander:
         self.center = head.ellipsoid_center.astype(np.float64) if self.ell else np.zeros(3)
         self.radii = head.ellipsoid_radii.astype(np.float64) if self.ell else np.ones(3)
         self.collide = bool(collide and self.ell)
+        self.mesh_field = None  # a mesh head: branches pushed out through its distance field after the kernel
+        if collide and head is not None and not self.ell:
+            from .sdf import field_of
+
+            self.mesh_field = field_of(head)
         self.rand = groom.randomness.astype(np.float64)
         if space == "object":
             self.frames = _object_frames(groom, translate_axis)
@@ -260,6 +268,10 @@ class Expander:
             self.impl.expand_screen(groom.guides, px, depth, count, self.rand, tu, tw, sel, off, seed, cam.basis,
                                     float(cam.focal_px), float(cam.cx), float(cam.cy), self.center, self.radii,
                                     self.collide, out)
+        if self.mesh_field is not None:
+            grid, origin, spacing = self.mesh_field.arrays
+            _kernels.collide_mesh_branches(out, np.ascontiguousarray(off[:-1], np.int64),
+                                           (count[sel].astype(np.int64) + 1), grid, origin, spacing)
         if groom.shape is not None:  # the fractional-shape extension: branch deviations along the length
             from .shape import deviations
 

@@ -45,8 +45,8 @@ from ..errors import LimitError, ValidationError
 from ..model import Head
 from . import _kernels
 
-__all__ = ["SignedDistanceField", "signed_distance_field", "DEFAULT_CELLS", "DEFAULT_PADDING", "MAX_SDF_CELLS",
-           "SDF_BAND"]
+__all__ = ["SignedDistanceField", "signed_distance_field", "field_of", "DEFAULT_CELLS", "DEFAULT_PADDING",
+           "MAX_SDF_CELLS", "SDF_BAND"]
 
 DEFAULT_CELLS = 96
 """Grid points along the longest side of the head's bounding box when no ``spacing`` is given (2 mm
@@ -174,3 +174,20 @@ def signed_distance_field(head: Head, spacing: float | None = None, *, padding: 
     origin = origin.copy()
     origin.setflags(write=False)
     return SignedDistanceField(grid, origin, spacing)
+
+
+_FIELDS: dict[int, SignedDistanceField] = {}
+
+
+def field_of(head: Head) -> SignedDistanceField:
+    """:func:`signed_distance_field` of ``head`` at the defaults, built once per head object (kept while
+    the head lives): branch expansion on a mesh head needs it at every render of the groom."""
+    import weakref
+
+    key = id(head)
+    field = _FIELDS.get(key)
+    if field is None:
+        field = signed_distance_field(head)
+        _FIELDS[key] = field
+        weakref.finalize(head, _FIELDS.pop, key, None)
+    return field
