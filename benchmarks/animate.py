@@ -90,11 +90,10 @@ def run(quick: bool = False) -> dict:
     cases = []
 
     # JIT warm-up: the first frame of a fresh process (numba's cache on disk)
-    warm = fresh_process_seconds(
+    warm = [fresh_process_seconds(
         "import numpy as np, fhm\nfrom fhm.animate import prepare\ng = fhm.generate.fig1('f')\n"
-        "d = prepare(g)\no = np.empty(g.guides.shape, np.float32)", "d.step(o)")
-    cases.append({"name": "JIT warm-up (first frame, fresh process)", "median_s": warm, "min_s": warm, "max_s": warm,
-                  "runs": 1})
+        "d = prepare(g)\no = np.empty(g.guides.shape, np.float32)", "d.step(o)") for _ in range(1 if quick else 3)]
+    cases.append(_case("JIT warm-up (first frame, fresh process)", warm))
 
     # one frame, kernel vs NumPy, from the same state (a few frames into the wind), ellipsoid then mesh head
     runs = 3 if quick else 21

@@ -26,7 +26,7 @@ import tracemalloc
 
 import numpy as np
 
-from ._common import bench_main, fresh_process_seconds, generic_table, result, timed_case
+from ._common import bench_main, fresh_process_seconds, generic_table, result, spread, timed_case
 
 
 def _floor_fn(shape):
@@ -66,9 +66,11 @@ def run(quick: bool = False) -> dict:
     numpy_runs = {"peer_runs": 1, "peer_warmup": 0} if quick else {}  # the reference takes seconds a call
     cases: list[dict] = []
 
-    t0 = time.perf_counter()
-    groom = G.paper(seed=0)
-    paper_s = time.perf_counter() - t0
+    paper_t = []
+    for _ in range(1 if quick else 3):
+        t0 = time.perf_counter()
+        groom = G.paper(seed=0)
+        paper_t.append(time.perf_counter() - t0)
     cam = Camera.paper()
     shape = (groom.total_hairs, groom.points_per_guide, 3)
     out_bytes = int(np.prod(shape)) * 4
@@ -76,14 +78,14 @@ def run(quick: bool = False) -> dict:
     # JIT warm-up: the first call of each kernel in a fresh process (numba's cache on disk)
     for space, kernel in (("object", _kernels.expand_object_parallel), ("screen", _kernels.expand_screen_parallel)):
         G.expand_points(groom.with_(branch_count=np.minimum(groom.branch_count, 1)), space=space, camera=cam)
-        warm = fresh_process_seconds(
+        warm = [fresh_process_seconds(
             "import fhm\nfrom fhm.render import Camera\ng = fhm.generate.fig1('f')\nc = Camera.fig1()",
-            f"fhm.generate.expand_points(g, space={space!r}, camera=c)")
-        cases.append({"name": f"jit_warmup/{space}", "median_s": warm, "runs": 1,
+            f"fhm.generate.expand_points(g, space={space!r}, camera=c)") for _ in range(1 if quick else 3)]
+        cases.append({"name": f"jit_warmup/{space}", **spread(warm),
                       "cache_hits": int(sum(kernel.stats.cache_hits.values())),
                       "cache_misses": int(sum(kernel.stats.cache_misses.values())),
                       "note": "first call: loads cached machine code (cache hit) or compiles it"})
-    cases.append({"name": "paper_groom", "median_s": paper_s, "runs": 1, "bundles": groom.n_bundles,
+    cases.append({"name": "paper_groom", **spread(paper_t), "bundles": groom.n_bundles,
                   "hairs": groom.total_hairs, "note": "fhm.generate.paper(seed=0): roots, styling, attributes"})
 
     buf = np.empty(shape, np.float32)

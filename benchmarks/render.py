@@ -49,7 +49,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import alternated, bench_main, fresh_process_seconds, ratio_text, result, seconds, spread, with_peer
+from ._common import (
+    alternated,
+    bench_main,
+    fresh_process_seconds,
+    ratio_text,
+    result,
+    seconds,
+    spread,
+    timeit,
+    with_peer,
+)
 
 
 def _vtk_frame(strands, camera, size: int):
@@ -240,9 +250,10 @@ def run(*, quick: bool = False, reference=None) -> dict:
     cam = Camera.paper()
     cases = []
 
-    warmup = fresh_process_seconds(
+    warmups = [fresh_process_seconds(
         "import fhm\nfrom fhm.render import Camera, render\ng = fhm.generate.fig1('f')",
-        "render(g, camera=Camera.fig1(), width=32, height=32)")
+        "render(g, camera=Camera.fig1(), width=32, height=32)") for _ in range(1 if quick else 3)]
+    warmup = float(np.median(warmups))
     render(fhm.generate.fig1("f"), camera=Camera.fig1(), width=32, height=32, aa=False)
 
     for size in (512,) if quick else (512, 1024):
@@ -274,12 +285,11 @@ def run(*, quick: bool = False, reference=None) -> dict:
         render(big_strands, camera=cam, width=512, height=512)
         release_workspace()  # count the renderer's reusable buffers in the peak, as a first render would
         tracemalloc.start()
-        t = time.perf_counter()
         render(big_strands, camera=cam, width=512, height=512)
-        elapsed = time.perf_counter() - t
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
-        cases.append({"name": "million/strands", "median_s": elapsed, "runs": 1, "hairs": big_strands.n_strands,
+        _, big_t = timeit(lambda: render(big_strands, camera=cam, width=512, height=512), runs=3, warmup=0)
+        cases.append({"name": "million/strands", **spread(big_t), "hairs": big_strands.n_strands,
                       "peak_bytes": peak, "input_bytes": int(big_strands.flat_points.nbytes)})
     cases += binned_cases(runs=3 if quick else 7, scale=not quick)
     if quick:
@@ -290,7 +300,7 @@ def run(*, quick: bool = False, reference=None) -> dict:
     else:
         cases.append(physical_vs_mitsuba(runs=3, reference=reference))
         cases.append(mitsuba_1spp(runs=3))
-    return result("render", cases, warmup_s=warmup)
+    return result("render", cases, warmup_s=warmup, warmup_runs_s=warmups)
 
 
 def table(doc: dict) -> str:

@@ -367,3 +367,41 @@ def test_simulated_animation_exports_time_sampled(tmp_path, target):
     assert (stage.GetStartTimeCode(), stage.GetEndTimeCode(), stage.GetTimeCodesPerSecond()) == (0.0, 3.0, 24.0)
     hair = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Groom/Hair"))
     assert list(hair.GetPointsAttr().GetTimeSamples()) == [0.0, 1.0, 2.0, 3.0]
+
+
+@pytest.fixture(scope="module")
+def mesh_subset():
+    """A small groom on the real mesh head of tests/data/heads (issue 19: export of mesh heads)."""
+    from pathlib import Path
+
+    head = fhm.model.load_head(Path(__file__).parent / "data" / "heads" / "head.ply")
+    return fhm.generate.mesh_groom(head, seed=1, bundles=60, hairs=600)
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_a_mesh_head_groom_exports_conform_with_its_head_and_reads_back(tmp_path, mesh_subset, target):
+    """Every target writes the mesh head as the Head prim (its vertices in the target's units and axes, its
+    triangles as they are), the expanded hairs collided with it (no branch point inside the mesh), and
+    load_groom gives the bundles and the head back."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import naive
+
+    path = ux.export(mesh_subset, tmp_path / f"mesh_{target}.usdc", target)
+    assert ux.errors(ux.check(path, target)) == []
+    stage = Usd.Stage.Open(str(path))
+    head = UsdGeom.Mesh(stage.GetPrimAtPath(f"/{T.ROOT}/{T.HEAD}"))
+    tgt = ux.get_target(target)
+    np.testing.assert_allclose(np.array(head.GetPointsAttr().Get()), to_target_points(mesh_subset.head.vertices, tgt),
+                               rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(np.array(head.GetFaceVertexIndicesAttr().Get()), mesh_subset.head.faces.reshape(-1))
+    back = ux.load_groom(path)
+    np.testing.assert_allclose(back.guides, mesh_subset.guides, rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(back.branch_count, mesh_subset.branch_count)
+    assert back.head is not None and len(back.head.faces) == len(mesh_subset.head.faces)
+    hairs = fhm.io.load(path)  # the exported hairs, back in fhm's metres and Y up
+    branches = hairs.flat_points[np.repeat(~hairs.is_guide, hairs.counts)]
+    head = mesh_subset.head
+    assert naive.inside_mesh(branches.astype(np.float64), head.vertices, head.faces).sum() <= 2e-4 * len(branches)

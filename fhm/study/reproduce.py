@@ -64,7 +64,7 @@ def _timings(out: Path, quick: bool) -> str:
     import platform
 
     from benchmarks import animate, generate, io, render
-    from benchmarks._common import machine, ratio_text, seconds, write_json
+    from benchmarks._common import machine, ratio_text, seconds, spread, write_json
 
     rows = ["| benchmark | case | fhm min / median / max (s) | runs | peer | peer min / median / max (s) | peer runs | "
             "ratio (peer / fhm) |", "|---|---|---:|---:|---|---:|---:|---:|"]
@@ -108,15 +108,16 @@ def _timings(out: Path, quick: bool) -> str:
                f"{c['peer_skipped']}" for n, d in docs.items() for c in d["cases"] if "skipped" in c or "peer_skipped" in c]
     if quick and skipped:
         lines += ["", "Not measured in this run:", "", *skipped]
-    extra = {n: d.get("warmup_s") for n, d in docs.items() if "warmup_s" in d}
+    extra = {n: d.get("warmup_runs_s") or [d["warmup_s"]] for n, d in docs.items() if "warmup_s" in d}
     if extra:
         lines += ["", "JIT warm-up (a fresh process loading the numba cache): "
-                  + ", ".join(f"{n} {v:.2f} s" for n, v in extra.items()) + "."]
+                  + ", ".join(f"{n} {seconds(spread(v))} s" + (f" (min / median / max of {len(v)} processes)"
+                                                                if len(v) > 1 else "") for n, v in extra.items()) + "."]
     big = [c for c in docs["render"]["cases"] if c["name"] == "million/strands"]
     if big:
         c = big[0]
-        lines += ["", f"1,000,000 explicit hairs (a Strands object, expanded before the timing; one run) render at "
-                  f"512 x 512 in {c['median_s']:.2f} s, peak traced memory {c['peak_bytes'] / 2**20:.0f} MiB for "
+        lines += ["", f"1,000,000 explicit hairs (a Strands object, expanded before the timing) render at "
+                  f"512 x 512 in {seconds(c, digits=2)} s ({c['runs']} run{'s' if c['runs'] > 1 else ''}), peak traced memory {c['peak_bytes'] / 2**20:.0f} MiB for "
                   f"{c['input_bytes'] / 2**20:.0f} MiB of input points. The scale study below renders the 1,000,000-"
                   "hair groom instead, its branches expanded inside each timed render."]
     return "\n".join(lines)
