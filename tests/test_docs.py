@@ -157,8 +157,7 @@ NOT_RUN: dict[tuple[str, str], str] = {
 
 KNOWN_PICTURES: dict[tuple[str, str], str] = {
     ("README.md", "docs/mesh_head.png"): "made by a command this file runs only with FHM_DOCS_ALL=1 (HEAVY)",
-    ("README.md", "docs/inspector.png"): "README.md's picture is stale: `fhm inspect paper.usdc --screenshot "
-                                         "docs/inspector.png --size 1024,768` now differs from it in about 100 pixels",
+    ("README.md", "docs/inspector.png"): "made by a command this file runs only with FHM_DOCS_ALL=1 (HEAVY)",
 }
 """(page, picture): why it is not compared with what the page's commands make."""
 
