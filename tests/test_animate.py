@@ -538,8 +538,9 @@ def _min_segment_levels(points, center, radii):
 
 @pytest.mark.slow
 def test_no_rendered_hair_inside_the_head(paper):
-    """Issue 19: no segment of any guide (every frame) or object-space branch hair (frames 10, 20, 60, 100) of the
-    paper groom has a point inside the head ellipsoid, in the default wind and in a gale, 100 frames."""
+    """Issue 19: no segment of any guide (every frame), object-space branch hair (frames 10, 20, 60, 100) or
+    screen-space branch hair (frames 40, 70, 100) of the paper groom has a point inside the head ellipsoid, in
+    the default wind and in a gale, 100 frames."""
     c = paper.head.ellipsoid_center.astype(np.float64)
     r = paper.head.ellipsoid_radii.astype(np.float64)
     for wind in (None, (12.0, 0.0, -2.0)):
@@ -549,6 +550,9 @@ def test_no_rendered_hair_inside_the_head(paper):
         for f in (10, 20, 60, 100):
             hairs = fhm.generate.expand_points(anim.frame(f))
             assert (_min_segment_levels(hairs, c, r) < 1.0).sum() == 0, f
+        for f in (40, 70, 100):  # the paper's screen-space branches too, beyond Figs. 7-9's frames 10 and 20
+            hairs = fhm.generate.expand_points(anim.frame(f), space="screen", camera=fhm.camera.Camera.paper())
+            assert (_min_segment_levels(hairs, c, r) < 1.0).sum() == 0, ("screen", f)
     # the check itself sees what the point-only collision let through: chords between points
     free = fhm.generate.expand_points(anim.frame(100), collide=False)
     assert (_min_segment_levels(free, c, r) < 1.0).sum() > 1000
