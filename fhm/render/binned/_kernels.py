@@ -48,8 +48,9 @@ def _front_to_back(acc, px, bins, q, upto):
     """Transmittance in front of and through bins ``0..upto`` of pixel q, walked front to back:
     returns ``(b, T)``, b the first bin at which T < OPAQUE (``upto + 1`` if none) and T there."""
     tr = np.float32(1.0)
+    npad = acc.shape[0] // (bins * px)
     for b in range(upto + 1):
-        tr = tr * acc[(q * bins + b) * px]
+        tr = tr * acc[(b * npad + q) * px]
         if tr < OPAQUE:
             return b, tr
     return upto + 1, tr
@@ -137,7 +138,7 @@ def setup_tiles(width, height, head_depth, head_cover, aa, bins, px, acc, cut, t
                 zb[t, q] = np.inf
                 if aa:
                     for b in range(bins):
-                        a[(q * bins + b) * px] = 1.0
+                        a[(b * cut.shape[1] + q) * px] = 1.0
                 else:
                     a[q * px] = 1.0
         head_far[t] = far
@@ -212,6 +213,7 @@ def resolve(acc, cut, bins, aa, width, height, background, base_rgb, value_rgb, 
         th, tw = min(TILE, height - oy), min(TILE, width - ox)
         stride = tw + 2
         a = acc[t]
+        npad = a.shape[0] // (bins * px) if aa else 0
         pix = scratch[me]
         for i in range(th):
             for j in range(tw):
@@ -221,7 +223,7 @@ def resolve(acc, cut, bins, aa, width, height, background, base_rgb, value_rgb, 
                         pix[1 + k] = 0.0
                     tr = np.float32(1.0)
                     for b in range(bins):
-                        base = (q * bins + b) * px
+                        base = (b * npad + q) * px
                         wsum = a[base + 1]
                         if wsum > 0.0:
                             f = tr * (1.0 - a[base]) / wsum
