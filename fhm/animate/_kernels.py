@@ -39,6 +39,10 @@ SEGMENT_ITERATIONS = 4
 MAX_SEGMENT_SAMPLES = 15
 """Most interior samples of one segment (mesh heads)."""
 
+SAMPLE_T = np.array([[k / (n + 1.0) for k in range(MAX_SEGMENT_SAMPLES + 1)] for n in range(MAX_SEGMENT_SAMPLES + 1)])
+"""``SAMPLE_T[n, k] = k / (n + 1)``: where sample k of a segment's n interior samples sits (:func:`segment_samples`;
+the same division, done once here instead of at every sample of every substep)."""
+
 SDF_LIPSCHITZ = 2.0
 """Bound on how fast the collision field changes (per metre moved) used to skip its look-ups far from the
 head: a distance changes at rate 1, its trilinear interpolant at most sqrt(3) (and the conservative
@@ -290,7 +294,7 @@ def _mesh_lanes(st, i, lanes, n_lanes, samples, flat, ni, nj, nk, origin, spacin
             skipped = math.inf
             e0 = e
             for k in range(1, n + 1):
-                t = k / (n + 1.0)
+                t = SAMPLE_T[n, k]
                 bound = max(da - t * L, df - (1.0 - t) * L)
                 if bound >= margin:
                     skipped = min(skipped, bound)
@@ -472,7 +476,7 @@ def _step_chunk(c, x, v, pack, wind, table, dt, bend_stiffness, ftl_damping, dec
     c0, c1, c2 = center[0], center[1], center[2]
     ir0, ir1, ir2 = inv_radii[0], inv_radii[1], inv_radii[2]
     w0, w1, w2 = wind[0], wind[1], wind[2]
-    near = margin + sdf_spacing
+    near = margin  # a bound at or above the collision surface rules the point out
     margin2 = 2.0 * margin
     dt2 = dt * dt
     inv_dt = 1.0 / dt
