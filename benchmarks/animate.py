@@ -13,7 +13,10 @@ What is compared, in one process:
   its ellipsoid attributes, so the collision goes through its signed distance field (goal: under
   10 ms). The field is built once, in ``prepare``; its build time is its own case, not part of the
   frame. Ours and the peer are timed **alternately** (ours, peer, ours, peer, ...) so that noise
-  from other processes hits both; every case reports min / median / max and the runs.
+  from other processes hits both; every case reports min / median / max and the runs. The frame
+  cases also record numba's threading layer and OpenMP wait policy (``threading_layer``,
+  ``omp_wait_policy``): fhm lets idle OpenMP threads sleep (:mod:`fhm._numba`), which is what users
+  get and what is timed, unless the environment says otherwise.
 - ``simulate(paper, frames=100)`` - the public call (validation, wind field, 99 stepped frames,
   randomness schedule, the :class:`fhm.model.Animation`), then ``fhm.io.save`` of it to a
   time-sampled .usdc, and the two together.
@@ -279,8 +282,19 @@ def _frame_case(name: str, groom, *, runs: int, goal: float, peer: bool = True, 
     else:
         _, ours = timeit(lambda: dyn.step(out), runs=runs)
         case = _case(name, ours, peer_skipped=QUICK_PEER_SKIPPED)
-    case.update(goal_s=goal, meets_goal=case["median_s"] < goal, points=int(groom.guides.shape[0] * groom.guides.shape[1]))
+    case.update(goal_s=goal, meets_goal=case["median_s"] < goal, points=int(groom.guides.shape[0] * groom.guides.shape[1]),
+                **threading())
     return case, dyn
+
+
+def threading() -> dict:
+    """How numba's threads ran: its threading layer and, for OpenMP, the wait policy of idle threads
+    (``OMP_WAIT_POLICY``, PASSIVE unless the environment set it: :mod:`fhm._numba`)."""
+    import os
+
+    import numba
+
+    return {"threading_layer": numba.threading_layer(), "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")}
 
 
 def run(quick: bool = False) -> dict:
