@@ -594,7 +594,6 @@ def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
             math.sqrt(dx * dx + dy * dy) * abs(inv_du))
 
 
-@numba.njit(**INLINE)
 def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
     """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
@@ -608,37 +607,71 @@ def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0
     the part ``hv`` of the pixel the head leaves uncovered (0 behind a fully covered pixel, between
     0 and 1 at the head's anti-aliased silhouette). Returns the coverage (w x the clipped length).
     """
-    t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep, per_u = _walk(
-        stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
-    if t0 >= t1:
-        return 0.0
-    per_u *= w  # coverage per unit of u: w x (centre-line length per unit u)
-    c0 = max(ua, float(col))
-    r0 = int(off + c0 * slope) - 1024
-    base = stride + 1
-    while col <= last:
-        c1 = min(ub, float(col + 1))
-        r1 = int(off + c1 * slope) - 1024
-        if c1 > c0:
-            i0 = base + col * ustep + r0 * vstep
-            zc = zoff + 0.5 * (c0 + c1) * dz
-            if r0 == r1:
-                vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
-                if vis > 0.0:
-                    _sink_put(sink, i0, (c1 - c0) * per_u * vis, val, zc)
-            else:  # the centre line crosses into the next row inside this column, at u = uc
-                uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
-                i1 = base + col * ustep + r1 * vstep
-                vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
-                if vis > 0.0:
-                    _sink_put(sink, i0, (uc - c0) * per_u * vis, val, zc)
-                vis = hv[i1] if test_head and zc >= hd[i1] else 1.0
-                if vis > 0.0:
-                    _sink_put(sink, i1, (c1 - uc) * per_u * vis, val, zc)
-        c0 = c1
-        r0 = r1
-        col += 1
-    return per_u * (ub - ua)
+
+
+@overload(_line_aa, inline="always")
+def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+    # The exact compositor's deposit (:func:`_put`) is written out in the walk, on the sink's buffer
+    # taken out of the tuple once per strip: passing the buffer to an inlined helper at every
+    # fragment made numba count references to it each time (an atomic increment and decrement
+    # per fragment, not pruned around the helper's branch), which cost about 15% of the paper frame.
+    exact = len(sink) == 2
+
+    def line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+        t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep, per_u = _walk(
+            stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
+        if t0 >= t1:
+            return 0.0
+        buf, px = sink[0], sink[1]
+        per_u *= w  # coverage per unit of u: w x (centre-line length per unit u)
+        c0 = max(ua, float(col))
+        r0 = int(off + c0 * slope) - 1024
+        base = stride + 1
+        while col <= last:
+            c1 = min(ub, float(col + 1))
+            r1 = int(off + c1 * slope) - 1024
+            if c1 > c0:
+                i0 = base + col * ustep + r0 * vstep
+                zc = zoff + 0.5 * (c0 + c1) * dz
+                if r0 == r1:
+                    vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
+                    if vis > 0.0:
+                        if exact:  # _put
+                            tr = buf[px * i0]
+                            if tr >= OPAQUE:
+                                wgt = tr * min((c1 - c0) * per_u * vis, 1.0)
+                                _deposit(buf, px * i0 + 1, wgt, val)
+                                buf[px * i0] = tr - wgt
+                        else:
+                            _sink_put(sink, i0, (c1 - c0) * per_u * vis, val, zc)
+                else:  # the centre line crosses into the next row inside this column, at u = uc
+                    uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
+                    i1 = base + col * ustep + r1 * vstep
+                    vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
+                    if vis > 0.0:
+                        if exact:  # _put
+                            tr = buf[px * i0]
+                            if tr >= OPAQUE:
+                                wgt = tr * min((uc - c0) * per_u * vis, 1.0)
+                                _deposit(buf, px * i0 + 1, wgt, val)
+                                buf[px * i0] = tr - wgt
+                        else:
+                            _sink_put(sink, i0, (uc - c0) * per_u * vis, val, zc)
+                    vis = hv[i1] if test_head and zc >= hd[i1] else 1.0
+                    if vis > 0.0:
+                        if exact:  # _put
+                            tr = buf[px * i1]
+                            if tr >= OPAQUE:
+                                wgt = tr * min((c1 - uc) * per_u * vis, 1.0)
+                                _deposit(buf, px * i1 + 1, wgt, val)
+                                buf[px * i1] = tr - wgt
+                        else:
+                            _sink_put(sink, i1, (c1 - uc) * per_u * vis, val, zc)
+            c0 = c1
+            r0 = r1
+            col += 1
+        return per_u * (ub - ua)
+    return line_aa
 
 
 @numba.njit(**INLINE)
