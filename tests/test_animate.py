@@ -685,6 +685,21 @@ def test_mesh_kernel_matches_numpy_reference(mesh_head, mesh_sdf, mesh_groom):
     assert naive.inside_mesh(_kernel_samples(fast.x[None]), mesh_head.vertices, mesh_head.faces).sum() == 0
 
 
+def test_mesh_segment_turns_aim_just_above_the_collision_surface(mesh_groom, mesh_sdf):
+    """A turned segment's deepest sample is aimed SEGMENT_LIFT (1 um) above the collision surface, so that
+    rounding does not leave it just below and turn it again: far below the margin, and the hair still rests on
+    the head (hundreds of samples within 2 um of the surface in a gale), none below it."""
+    assert _kernels.SEGMENT_LIFT <= DEFAULT_COLLISION_MARGIN / 100
+    dyn = prepare(mesh_groom, wind=(12.0, 0.0, -2.0), sdf=mesh_sdf)
+    out = np.empty(mesh_groom.guides.shape, np.float32)
+    for _ in range(10):
+        dyn.step(out)
+    field = fhm.generate.SignedDistanceField(dyn.sdf_grid, mesh_sdf.origin, mesh_sdf.spacing)
+    above = field.distance(_kernel_samples(dyn.x)) - DEFAULT_COLLISION_MARGIN
+    assert above.min() >= 0.0
+    assert (above <= 2 * _kernels.SEGMENT_LIFT).sum() >= 100
+
+
 @pytest.mark.parametrize("wind", [None, (12.0, 0.0, -2.0)], ids=["default", "gale"])
 def test_no_guide_point_or_segment_sample_inside_the_mesh_head(wind, mesh_head, mesh_sdf, mesh_groom):
     """Issue 19 on a real mesh (5120 triangles): 40 frames in the default wind and in a gale. Counted with the

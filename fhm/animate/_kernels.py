@@ -36,6 +36,14 @@ SDF_PUSH_ITERATIONS = 3
 SEGMENT_ITERATIONS = 4
 """Turns of a segment about its root-side point towards clearing all its samples (mesh heads)."""
 
+SEGMENT_LIFT = 1e-6
+"""How far above the collision surface (m) a segment's turn aims its deepest sample (mesh heads): at the
+surface exactly, float rounding and the re-extension to the rest length (which lowers the sample by a
+second-order amount) left most turned segments just below it, and they took a second and third turn (and
+sampling round); 1 micrometre (a hundredth of the default margin, below the field's accuracy) clears most
+at the first. Counted on the paper groom on the 50k-triangle head (frames 8-27, default wind): 33.0k ->
+13.9k turns and 155k -> 119k sample look-ups a frame."""
+
 MAX_SEGMENT_SAMPLES = 15
 """Most interior samples of one segment (mesh heads)."""
 
@@ -340,8 +348,9 @@ def _mesh_lanes(st, i, lanes, n_lanes, samples, flat, ni, nj, nk, origin, spacin
             g = math.sqrt(wx * wx + wy * wy + wz * wz)
             if g <= 0.0:
                 continue
-            # lift the deepest sample by its shortfall: the end point moves 1 / t as far (a turn about a)
-            k = (margin - work[1, q]) / (wt * g)
+            # lift the deepest sample by its shortfall (and SEGMENT_LIFT): the end point moves 1 / t as far
+            # (a turn about a)
+            k = (margin + SEGMENT_LIFT - work[1, q]) / (wt * g)
             f0, f1, f2, _ = _at_length(a0, a1, a2, f0 + k * wx, f1 + k * wy, f2 + k * wz, st[i, _SL, j])
             st[i + 1, _P, j] = f0
             st[i + 1, _P + 1, j] = f1

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import DENSITY_FLOOR, MAX_SEGMENT_SAMPLES, SDF_PUSH_ITERATIONS, SEGMENT_ITERATIONS
+from ._kernels import DENSITY_FLOOR, MAX_SEGMENT_SAMPLES, SDF_PUSH_ITERATIONS, SEGMENT_ITERATIONS, SEGMENT_LIFT
 
 
 def _dot(a, b):
@@ -151,7 +151,7 @@ def _mesh_collide(a, da, f, length, grid, origin, spacing, margin, iterations, s
         if not active.any():
             break
         with np.errstate(divide="ignore", invalid="ignore"):
-            k = ((margin - worst) / (wt * gn))[:, None]
+            k = np.where(active, (margin + SEGMENT_LIFT - worst) / (wt * gn), 0.0)[:, None]
         moved, _n = _extend(a, f + k * wg, length)
         f = np.where(active[:, None], moved, f)
         turned |= active

@@ -72,8 +72,10 @@ inextensibility (Müller et al. 2012, "Fast simulation of inextensible hair and 
    :data:`~fhm.animate._kernels.MAX_SEGMENT_SAMPLES`, at ``t = k / (n + 1)``; 3 on the paper's
    18 mm segments) are looked up; while the deepest is below the margin (up to
    :data:`~fhm.animate._kernels.SEGMENT_ITERATIONS` times) the segment is **turned about point i**
-   so as to lift that sample by its shortfall along its gradient (the end point moves ``1 / t`` as
-   far, then back at ``l_i``); if the turn left the end point inside, 4b''s final pushes lift it.
+   so as to lift that sample by its shortfall along its gradient, aiming 1 micrometre above the
+   surface (:data:`~fhm.animate._kernels.SEGMENT_LIFT`, so that rounding does not leave it just below
+   and turn it again; the end point moves ``1 / t`` as far, then back at ``l_i``); if the turn left
+   the end point inside, 4b''s final pushes lift it.
    Skipped when the ends rule contact out: a distance is 1-Lipschitz, so nothing of the segment is
    below ``(phi_i + phi_{i+1} - l_i) / 2``, and no sample at t below ``phi_i - t l_i`` or
    ``phi_{i+1} - (1 - t) l_i`` (such a sample is not looked up: it cannot be the deepest). Look-ups far from the head are skipped too, on a lower
