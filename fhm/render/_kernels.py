@@ -488,67 +488,36 @@ def _ov_compose(out, y, x, buf, j, tr, base_rgb, value_rgb, background):
     return scalar
 
 
-@numba.njit(**INLINE)
-def _put(buf, px, i, c, val):
-    """Front-to-back ("under") compositing of a fragment of coverage c and values val into pixel i.
+def _sink_parts(sink):
+    """The parts of a tile's fragment sink, as ``(buf, px, bins, cut, front, scale, zm)``.
 
-    A pixel is ``px`` floats of ``buf`` from ``px i``: the transmittance T left for what lies
-    behind, then the ``px - 1`` accumulated channels (one scalar for the paper's shading, RGB for
-    others); the fragment adds T c val[k] to channel k and leaves T (1 - c). An opaque pixel
-    (T < OPAQUE) takes no more fragments.
+    The exact compositor's sink is ``(buf, px)``: a pixel is ``px`` floats of ``buf`` from
+    ``px i``, the transmittance T left for what lies behind, then the ``px - 1`` accumulated
+    channels (one scalar for the paper's shading, RGB for others); fragments arrive near to far
+    and are composited front to back ("under"): a fragment of coverage c adds T c val[k] to
+    channel k and leaves T (1 - c); an opaque pixel (T < OPAQUE) takes no more (the padding ring
+    is opaque too). Its other parts are placeholders.
+
+    The binned compositor's is ``(acc, px, bins, cut, front, scale, zm)``, fragments in any order:
+    ``acc`` holds ``bins`` depth bins per pixel, each ``px`` floats from ``px (b npad + i)``
+    (bin-major, npad the tile's padded pixel count ``cut.shape[0]``, so that a segment's
+    fragments, which share a bin, fall on neighbouring floats; 30% faster on the paper frame than
+    pixel-major): the product of (1 - coverage) of its fragments (its transmittance), the sum of
+    their coverages, then the coverage-weighted sums of their channels (order-independent inside
+    a bin). A segment's fragments all go into the bin of its mean depth zm, ``(zm - front[i])
+    scale + 1`` clamped to the tile's bins. A fragment in a bin behind ``cut[i]`` (the bin at
+    which the pixel became opaque, see :mod:`fhm.render.binned._kernels`) can no longer show and
+    is dropped; the padding ring has cut -1, so it takes nothing. A bin that becomes opaque by
+    itself becomes the pixel's cut at once (the front-to-back transmittance through it is below
+    its own).
     """
-    tr = buf[px * i]
-    if tr < OPAQUE:  # opaque: nothing behind can show (the padding ring is opaque too)
-        return
-    wgt = tr * min(c, 1.0)
-    _deposit(buf, px * i + 1, wgt, val)
-    buf[px * i] = tr - wgt
 
 
-@numba.njit(**INLINE)
-def _put_binned(acc, px, bins, cut, front, scale, z, i, c, val):
-    """Deposit a fragment of coverage c, channels val and depth z into pixel i's depth bin.
-
-    ``acc`` holds ``bins`` depth bins per pixel, each ``px`` floats from ``px (b npad + i)`` (bin-major,
-    npad the tile's padded pixel count ``cut.shape[0]``, so that a segment's fragments, which share
-    a bin, fall on neighbouring floats; 30% faster on the paper frame than pixel-major): the
-    product of (1 - coverage) of its fragments (its transmittance), the sum of their coverages,
-    then the coverage-weighted sums of their channels (order-independent inside a bin). The bin
-    of depth z is ``(z - lo) scale``, clamped to the tile's bins. A fragment in a bin behind
-    ``cut[i]`` (the bin at which the pixel became opaque, see :mod:`fhm.render.binned._kernels`) can no
-    longer show and is dropped; the padding ring has cut -1, so it takes nothing. A bin that
-    becomes opaque by itself becomes the pixel's cut at once (the front-to-back transmittance
-    through it is below its own).
-    """
-    b = min(max(int(math.floor((z - front[i]) * scale)) + 1, 0), bins - 1)
-    if b > cut[i]:
-        return
-    j = (b * cut.shape[0] + i) * px  # bin-major: a segment's fragments, which share a bin, are contiguous
-    cc = min(c, 1.0)
-    tr = acc[j] * (1.0 - cc)
-    acc[j] = tr
-    acc[j + 1] += cc
-    _deposit(acc, j + 2, cc, val)
-    if tr < OPAQUE:  # the bin alone is opaque: nothing behind it can show
-        cut[i] = b
-
-
-def _sink_put(sink, i, c, val, z):
-    """Deposit a fragment into a tile's pixel i: ``sink`` is ``(buf, px)`` for the exact compositor
-    (:func:`_put`, fragments arriving near to far) or ``(acc, px, bins, cut, lo, scale)`` for the
-    binned one (:func:`_put_binned`, fragments in any order)."""
-
-
-@overload(_sink_put, inline="always")
-def _ov_sink_put(sink, i, c, val, z):
+@overload(_sink_parts, inline="always")
+def _ov_sink_parts(sink):
     if len(sink) == 2:
-        def exact(sink, i, c, val, z):
-            _put(sink[0], sink[1], i, c, val)
-        return exact
-
-    def binned(sink, i, c, val, z):
-        _put_binned(sink[0], sink[1], sink[2], sink[3], sink[4], sink[5], sink[6], i, c, val)
-    return binned
+        return lambda sink: (sink[0], sink[1], 0, sink[0], sink[0], 0.0, 0.0)
+    return lambda sink: (sink[0], sink[1], sink[2], sink[3], sink[4], sink[5], sink[6])
 
 
 @numba.njit(**INLINE)
@@ -598,7 +567,7 @@ def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0
     """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
     ``sink`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer
-    (see :func:`_sink_put`: the exact compositor's pixels of transmittance and channels, or the
+    (see :func:`_sink_parts`: the exact compositor's pixels of transmittance and channels, or the
     binned one's depth bins), ``val`` the fragment's channels; its one-pixel ring is opaque, so
     fragments that rounding puts just outside the tile do nothing. (ox, oy) is the tile origin in pixels. The centre line is
     clipped to the tile and walked along its major axis one pixel column (or row) at a time;
@@ -611,10 +580,11 @@ def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0
 
 @overload(_line_aa, inline="always")
 def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
-    # The exact compositor's deposit (:func:`_put`) is written out in the walk, on the sink's buffer
-    # taken out of the tuple once per strip: passing the buffer to an inlined helper at every
-    # fragment made numba count references to it each time (an atomic increment and decrement
-    # per fragment, not pruned around the helper's branch), which cost about 15% of the paper frame.
+    # Both sinks' deposits are written out in the walk, on the sink's arrays taken out of its tuple
+    # once per strip: passing them to an inlined helper at every fragment made numba count
+    # references to them each time (an atomic increment and decrement per array per fragment, not
+    # pruned around the helper's branches), about 19% of the exact compositor's paper frame and
+    # 20% of the binned one's render at 10^6 hairs. ``exact`` is a constant of each specialisation.
     exact = len(sink) == 2
 
     def line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
@@ -622,7 +592,7 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
             stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
         if t0 >= t1:
             return 0.0
-        buf, px = sink[0], sink[1]
+        buf, px, bins, cut, front, scale, zm = _sink_parts(sink)
         per_u *= w  # coverage per unit of u: w x (centre-line length per unit u)
         c0 = max(ua, float(col))
         r0 = int(off + c0 * slope) - 1024
@@ -630,46 +600,38 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
         while col <= last:
             c1 = min(ub, float(col + 1))
             r1 = int(off + c1 * slope) - 1024
-            if c1 > c0:
-                i0 = base + col * ustep + r0 * vstep
-                zc = zoff + 0.5 * (c0 + c1) * dz
-                if r0 == r1:
-                    vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
-                    if vis > 0.0:
-                        if exact:  # _put
-                            tr = buf[px * i0]
-                            if tr >= OPAQUE:
-                                wgt = tr * min((c1 - c0) * per_u * vis, 1.0)
-                                _deposit(buf, px * i0 + 1, wgt, val)
-                                buf[px * i0] = tr - wgt
-                        else:
-                            _sink_put(sink, i0, (c1 - c0) * per_u * vis, val, zc)
-                else:  # the centre line crosses into the next row inside this column, at u = uc
-                    uc = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
-                    i1 = base + col * ustep + r1 * vstep
-                    vis = hv[i0] if test_head and zc >= hd[i0] else 1.0
-                    if vis > 0.0:
-                        if exact:  # _put
-                            tr = buf[px * i0]
-                            if tr >= OPAQUE:
-                                wgt = tr * min((uc - c0) * per_u * vis, 1.0)
-                                _deposit(buf, px * i0 + 1, wgt, val)
-                                buf[px * i0] = tr - wgt
-                        else:
-                            _sink_put(sink, i0, (uc - c0) * per_u * vis, val, zc)
-                    vis = hv[i1] if test_head and zc >= hd[i1] else 1.0
-                    if vis > 0.0:
-                        if exact:  # _put
-                            tr = buf[px * i1]
-                            if tr >= OPAQUE:
-                                wgt = tr * min((c1 - uc) * per_u * vis, 1.0)
-                                _deposit(buf, px * i1 + 1, wgt, val)
-                                buf[px * i1] = tr - wgt
-                        else:
-                            _sink_put(sink, i1, (c1 - uc) * per_u * vis, val, zc)
-            c0 = c1
-            r0 = r1
-            col += 1
+            # the part of the column in row r0: all of it, or up to where the centre line crosses
+            # into the next row (u = ce); then the rest of the column is walked as a part of its own
+            ce = c1 if r0 == r1 else min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
+            if ce > c0:
+                i = base + col * ustep + r0 * vstep
+                # the depth at the middle of the whole column (max(ua, col) is where it begins)
+                zc = zoff + 0.5 * (max(ua, float(col)) + c1) * dz
+                vis = hv[i] if test_head and zc >= hd[i] else 1.0
+                if vis > 0.0:
+                    c = (ce - c0) * per_u * vis
+                    if exact:  # under: T c val into the channels, T (1 - c) left
+                        tr = buf[px * i]
+                        if tr >= OPAQUE:
+                            wgt = tr * min(c, 1.0)
+                            _deposit(buf, px * i + 1, wgt, val)
+                            buf[px * i] = tr - wgt
+                    else:  # into the bin of zm, unless it lies behind the pixel's cut
+                        b = min(max(int(math.floor((zm - front[i]) * scale)) + 1, 0), bins - 1)
+                        if b <= cut[i]:
+                            j = (b * cut.shape[0] + i) * px
+                            cc = min(c, 1.0)
+                            tr = buf[j] * (1.0 - cc)
+                            buf[j] = tr
+                            buf[j + 1] += cc
+                            _deposit(buf, j + 2, cc, val)
+                            if tr < OPAQUE:
+                                cut[i] = b
+            c0 = ce
+            if r0 != r1:
+                r0 = r1  # the rest of this column, in the next row
+            else:
+                col += 1
         return per_u * (ub - ua)
     return line_aa
 

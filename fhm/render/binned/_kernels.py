@@ -8,7 +8,7 @@ order of depth, and keeps per tile pixel a fixed number of depth bins instead:
   outside goes into the first or the last);
 - inside a bin, fragments accumulate order-independently: the product of ``(1 - c)`` (the bin's
   transmittance), the sum of their coverages ``c`` and the coverage-weighted sums of their
-  channels (:func:`fhm.render._kernels._put_binned`);
+  channels (:func:`fhm.render._kernels._sink_parts`);
 - at the end, bins are composited front to back exactly: bin b adds ``T (1 - T_b) mean_b`` (T
   the transmittance of the bins in front, mean_b its coverage-weighted mean channels), and the
   walk stops once T < OPAQUE.
