@@ -277,3 +277,18 @@ def test_matches_mitsuba_hair_bsdf():
         np.testing.assert_allclose(m, f, rtol=0.01, atol=1e-6)
         errors.append(np.max(np.abs(m - f) / np.maximum(f, 1e-6)))
     assert np.median(errors) < 1e-3
+
+
+def test_back_scattering_is_zinkes_series():
+    """Zinke et al. 2008's local back-scattering A_b = A_1 + A_3 against the series it sums: light
+    back-scattered once after 2k forward scatterings there and back (A_1 = a_b sum_k>=1 a_f^2k), and
+    three times (A_3 = a_b^3 a_f^2 sum_k C(k + 2, 2) a_f^2k); no absorption, no series (0)."""
+    from math import comb
+
+    rng = np.random.default_rng(0)
+    a_f, a_b = rng.uniform(0.0, 0.9, 50), rng.uniform(0.0, 0.1, 50)
+    k = np.arange(400)[:, None]
+    a1 = a_b * (a_f ** (2 * (k + 1))).sum(0)
+    a3 = a_b**3 * a_f**2 * (np.array([comb(int(j) + 2, 2) for j in k[:, 0]])[:, None] * a_f ** (2 * k)).sum(0)
+    np.testing.assert_allclose(hair.back_scattering(a_f, a_b), a1 + a3, rtol=1e-10)
+    assert hair.back_scattering(1.0, 0.3) == 0.0

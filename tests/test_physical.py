@@ -152,16 +152,31 @@ def test_the_sky_is_seen_through_the_hair():
         assert info.value.attribute == "environment_directions"
 
 
+def _at(table, theta, sin_t):
+    """``table[0, :, c]`` (nodes ``theta``) at asin(sin_t), linear, channel by channel: (..., 3)."""
+    return np.stack([np.interp(np.arcsin(np.clip(sin_t, -1, 1)), theta, table[0, :, c]) for c in range(3)], -1)
+
+
+def _lobe(t, w, v):
+    """1 + cos phi, phi the azimuth between the unit directions w (..., 3) and v (S, 3) about the unit
+    tangents t (S, 3), w broadcasting as (S, K, 3) or (K, 3)."""
+    wp = w - (w * t[:, None]).sum(-1, keepdims=True) * t[:, None]
+    vp = v - (v * t).sum(-1, keepdims=True) * t
+    return 1 + (wp * vp[:, None]).sum(-1) / np.linalg.norm(wp, axis=-1) / np.linalg.norm(vp, axis=-1)[:, None]
+
+
 def test_the_sky_term_is_its_formula():
     """The environment kernel against a NumPy oracle of its formula: inside a grid of constant optical
-    depth tau, sum_k w (D response_k + (T_k - D) d_f albedo / 4 pi), D = exp(-tau),
-    T_k = exp(-tau (1 - a_f(theta_k)))."""
+    depth tau, sum_k w (D r_k + d_f (T_k - D) r_k + d_b T_k (1 - D) A_b(theta_k) (1 + cos phi_k) / 4 pi),
+    D = exp(-tau), T_k = exp(-tau (1 - a_f(theta_k))) (Zinke et al. 2008's dual scattering per direction;
+    the back-scattering weighed by the hair behind, here the same tau)."""
     from fhm.render.hair import _kernels as HK
     from fhm.render.shadow import sphere_directions
 
     rng = np.random.default_rng(3)
     k, tau = 10, 1.7
     dirs = sphere_directions(k)
+    opposite = np.argmin(dirs @ dirs.T, axis=1)
     pts = rng.uniform(0.3, 0.7, (8, 3)).astype(np.float32)  # four segments inside the unit box
     seg_a = np.array([0, 2, 4, 6])
     grid = np.full((k, 12, 12, 12), tau)
@@ -169,21 +184,78 @@ def test_the_sky_term_is_its_formula():
     resp = rng.uniform(0, 0.2, (4, k, 3)).astype(np.float32)
     theta = np.linspace(-np.pi / 2, np.pi / 2, 9)
     forward = np.stack([0.5 + 0.2 * np.cos(theta)[:, None] * np.array([1.0, 0.8, 0.6])])
-    albedo = forward + 0.1
+    back = forward * 0.1
     eye = np.array([0.5, 0.5, 5.0])
     out = np.empty((4, 3))
-    HK.environment_guides(pts, seg_a, eye, resp, dirs, 4 * np.pi / k, grid, lo, inv_cell, False, np.zeros(3),
-                          np.ones(3), 1e-3, np.zeros(4, np.int32), forward, albedo, 1.0, 0.7, out)
+    HK.environment_guides(pts, seg_a, eye, resp, dirs, opposite, 4 * np.pi / k, grid, lo, inv_cell, False,
+                          np.zeros(3), np.ones(3), 1e-3, np.zeros(4, np.int32), forward, back, 1.0, 0.7, 0.6, out)
     t = pts[seg_a + 1] - pts[seg_a]
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     v = eye - 0.5 * (pts[seg_a] + pts[seg_a + 1])
     v /= np.linalg.norm(v, axis=1, keepdims=True)
-    at = lambda table, s: np.stack([np.interp(np.arcsin(s), theta, table[0, :, c]) for c in range(3)], -1)  # noqa: E731
-    alb = at(albedo, (t * v).sum(1))
-    a_f = at(forward, t @ dirs.T)  # (4, k, 3)
+    a_f, a_b = _at(forward, theta, t @ dirs.T), _at(back, theta, t @ dirs.T)  # (4, k, 3)
     direct = np.exp(-tau)
-    oracle = (4 * np.pi / k) * (direct * resp + (np.exp(-tau * (1 - a_f)) - direct) * 0.7 * alb[:, None] / (4 * np.pi))
+    tf = np.exp(-tau * (1 - a_f))
+    local = 0.6 * tf * (1 - direct) * a_b * _lobe(t, dirs, v)[..., None] / (4 * np.pi)
+    oracle = (4 * np.pi / k) * (direct * resp + 0.7 * (tf - direct) * resp + local)
     np.testing.assert_allclose(out, oracle.sum(1), rtol=1e-6)
+
+
+def test_the_lights_dual_scattering_is_its_formula(small):
+    """The light's kernels (light_rows, light_dual) against a NumPy oracle of Zinke et al. 2008's dual
+    scattering: E v (D r + m (d_f (T - D) r_G + d_b T (1 - exp(-tau_b)) A_b (1 + cos phi) / 4 pi)), tau
+    the deep opacity map's optical depth at the segment (its own look-up, ``optical_depth``), tau_b
+    that of the hair behind it, v the head's ray test; and a lone fibre (no hair around it) is lit by
+    its response alone: no hair scatters light forward to it or back."""
+    from fhm.render.hair import _kernels as HK
+    from fhm.render.shadow import DeepOpacityMap, head_visibility, stack_packed
+
+    hair = fhm.generate.expand(small)
+    light = np.array([-0.2, 0.55, 0.85]) / np.linalg.norm([-0.2, 0.55, 0.85])
+    dom = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light, size=64, head=small.head)
+    rng = np.random.default_rng(5)
+    hairs = rng.choice(hair.n_strands, 40, replace=False)
+    seg_a = hair.offsets[hairs] + rng.integers(0, np.diff(hair.offsets)[hairs] - 1)  # a segment of each
+    pts = hair.flat_points
+    n = len(seg_a)
+    eye = np.array([0.0, 0.1, 1.0])
+    theta = np.linspace(-np.pi / 2, np.pi / 2, 9)
+    forward = np.stack([0.5 + 0.2 * np.cos(theta)[:, None] * np.array([1.0, 0.8, 0.6])])
+    back = forward * 0.1
+    resp = rng.uniform(0, 0.2, (n, 1, 3)).astype(np.float32)
+    spread = rng.uniform(0, 0.1, (n, 1, 3)).astype(np.float32)
+    coef = np.empty((n, 1, 3, 3), np.float32)
+    af = np.empty((n, 1, 3), np.float32)
+    HK.light_rows(pts, seg_a, eye, light[None], np.zeros(n, np.int32), forward, back, resp, spread, 1.0, 0.7, 0.6,
+                  coef, af)
+    out = np.empty((n, 3), np.float32)
+    c, r = small.head.ellipsoid_center.astype(np.float64), small.head.ellipsoid_radii.astype(np.float64)
+    band = 2 * dom.texel / r.min()
+    HK.light_dual(pts, seg_a, coef, af, np.arange(n, dtype=np.int32), light[None], np.array([3.0]),
+                  *stack_packed([dom]), True, c, r, np.array([band]), out)
+    mid = 0.5 * (pts[seg_a] + pts[seg_a + 1])
+    t = pts[seg_a + 1] - pts[seg_a]
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    v = eye - mid
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    tau = dom.optical_depth(mid).astype(np.float64)
+    behind = np.maximum(dom.optical_depth(mid - 10.0 * light) - tau, 0.0)  # far behind: the texels' totals
+    vis = head_visibility(mid, light, small.head, soft=2 * dom.texel).astype(np.float64)
+    a_f, a_b = _at(forward, theta, t @ light), _at(back, theta, t @ light)
+    d, tf = np.exp(-tau)[:, None], np.exp(-tau[:, None] * (1 - a_f))
+    lobe = _lobe(t, light[None], v)[:, 0, None]
+    oracle = 3.0 * vis[:, None] * (d * resp[:, 0] + 0.7 * (tf - d) * spread[:, 0]
+                                   + 0.6 * tf * (1 - np.exp(-behind))[:, None] * a_b * lobe / (4 * np.pi))
+    assert (tau > 0.1).sum() > 5 and (vis < 1).any()  # some segments in shadow, of hair and of the head
+    np.testing.assert_allclose(out, oracle, rtol=2e-5, atol=1e-7)
+    lone = fhm.Strands(np.array([[[0, 0, 0], [0, -0.01, 0]]], np.float32))
+    other = fhm.Strands(np.array([[[0.5, 0, 0], [0.5, -0.01, 0]]], np.float32))  # a hair half a metre away
+    alone = DeepOpacityMap(other.flat_points, other.widths, other.offsets, light, size=16)
+    HK.light_rows(lone.flat_points, np.array([0]), eye, light[None], np.zeros(1, np.int32), forward, back,
+                  resp[:1], spread[:1], 1.0, 0.7, 0.6, coef[:1], af[:1])
+    HK.light_dual(lone.flat_points, np.array([0]), coef[:1], af[:1], np.zeros(1, np.int32), light[None],
+                  np.array([1.0]), *stack_packed([alone]), False, c, r, np.array([band]), out[:1])
+    np.testing.assert_allclose(out[0], resp[0, 0], rtol=1e-6)
 
 
 def test_the_physical_mode_is_near_the_path_traced_reference(small):
@@ -281,3 +353,34 @@ def test_branches_take_their_guides_fibre_response_and_keep_their_own_shadows(sm
     a = fhm.render.render(loose, width=48, height=48, shading=PhysicalShading())
     b = fhm.render.render(loose, width=48, height=48, shading=PhysicalShading(response_by_guide=False))
     np.testing.assert_array_equal(a, b)
+
+
+def test_the_forward_scattered_response_keeps_the_fibres_energy_and_spreads_it():
+    """The fibre's response to forward-scattered light (Zinke et al.'s f_s^G, shading._forward_tables):
+    integrated over the incident directions it is the fibre's albedo at every view (the spread moves
+    light, it does not add or remove it), it is smoother in azimuth than the response itself, and at
+    each azimuth it is the mean of the response over the half circle about it (brute force, before
+    the longitudinal spread: with that spread set to nothing)."""
+    from fhm.render import shading as S
+
+    c, params = ((0.5, 0.8, 1.5),), (0.3, 0.3, 2.0, 1.55, 8)
+    t = S._fiber_table(c[0], *params)
+    g = S._forward_tables(c, *params)[0].astype(np.float64)
+    w_theta, w_phi, phi = S._table_weights()
+    own = np.einsum("i,iopc,p->oc", w_theta, t, w_phi)
+    np.testing.assert_allclose(np.einsum("i,iopc,p->oc", w_theta, g, w_phi), own, rtol=1e-5)
+    assert np.ptp(g, axis=2).mean() < 0.5 * np.ptp(t, axis=2).mean()
+    old = S.FORWARD_SPREAD
+    try:
+        S.FORWARD_SPREAD = 1e-9
+        S._forward_tables.cache_clear()
+        flat = S._forward_tables(c, *params)[0].astype(np.float64)
+    finally:
+        S.FORWARD_SPREAD = old
+        S._forward_tables.cache_clear()
+    fine = np.linspace(-np.pi, np.pi, 4001)
+    i, o, ch = 30, 20, 0
+    for p in (0, 24, 48, 72, 96):
+        window = np.abs(np.angle(np.exp(1j * (fine - phi[p])))) <= np.pi / 2
+        brute = np.interp(np.abs(fine[window]), phi, t[i, o, :, ch]).mean()
+        assert flat[i, o, p, ch] == pytest.approx(brute, rel=0.02), p

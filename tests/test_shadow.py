@@ -140,3 +140,33 @@ def test_the_sweep_is_the_march_and_the_sky_is_open_outside():
         np.testing.assert_allclose(swept[:, c[0], c[1], c[2]], m, rtol=0.15, atol=0.3)
     assert (grid.optical_depth(np.array([[0.0, 0.0, 1.0]]), dirs) == 0).all()  # far outside: no hair
     assert np.array_equal(swept, grid.sweep(dirs))  # deterministic
+
+
+def test_the_packed_map_is_looked_up_as_the_map_itself():
+    """The physical light kernel's packed layout (each texel's front and layers together, stack_packed)
+    gives the map's own optical depth (DeepOpacityMap.optical_depth) at any point, and the hair behind
+    a point is the map's total there less it: the slab's total below its top, nothing below it."""
+    import numba
+
+    from fhm.render.hair._kernels import dom_packed
+    from fhm.render.shadow import stack_packed
+
+    hair, total = _slab(seed=6)
+    dom = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0.2, 1, 0.1), size=40, layers=8)
+    frames, origins, inv_texels, packed, layer_depths, biases = stack_packed([dom])
+
+    @numba.njit
+    def look(q):
+        out = np.empty((len(q), 2))
+        for i in range(len(q)):
+            out[i, 0], out[i, 1] = dom_packed(q[i, 0], q[i, 1], q[i, 2], frames[0], origins[0], inv_texels[0],
+                                              packed[0], layer_depths[0], biases[0])
+        return out
+
+    q = np.random.default_rng(7).uniform([-0.06, -0.06, -0.06], [0.06, 0.02, 0.06], (600, 3))
+    got = look(q)
+    np.testing.assert_allclose(got[:, 0], dom.optical_depth(q), rtol=2e-5, atol=1e-6)
+    light = np.array([0.2, 1, 0.1]) / np.linalg.norm([0.2, 1, 0.1])
+    np.testing.assert_allclose(got[:, 0] + got[:, 1], dom.optical_depth(q - 1.0 * light), rtol=2e-5, atol=1e-6)
+    top = look(np.array([[0.0, 0.05, 0.0], [0.0, -0.2, 0.0]]))
+    assert top[0, 0] == 0.0 and top[0, 1] == pytest.approx(total, rel=0.3) and top[1, 1] == 0.0

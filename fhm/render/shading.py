@@ -282,11 +282,13 @@ class PhysicalShading(ShadingModel):
     concentrations. Light comes from directional lights (by default the one ``light`` of irradiance
     ``light_irradiance`` on a plane facing it; ``lights`` gives any number) and a constant
     environment of radiance ``environment`` (also the background, as a path tracer sees it); hair
-    shadows hair and the head through a deep opacity map from each light; the environment is seen
-    through the hair (its density grid, from ``environment_directions`` directions, each scattered by
-    the dual scattering of Zinke et al. 2008: what arrives directly by the fibre's lobes, what the
-    hair forward-scatters on the way spread), and a cheap multiple-scattering term of each light
-    keeps dense hair from going black. Per-bundle colour: a groom's ``displayColor`` sets that bundle's
+    shadows hair and the head through a deep opacity map from each light. Multiple scattering is the
+    dual scattering of Zinke et al. 2008, for each light and for the environment seen through the hair
+    (its density grid, from ``environment_directions`` directions, each scattered as a light): what
+    arrives unscattered lit by the fibre's lobes, what the hair forward-scattered on the way (Zinke et
+    al.'s global transmittance, from the light's deep opacity map or the grid) by the fibre's response
+    to it spread (:func:`_forward_tables`), and what the hair about the fibre scatters back (their
+    local term, A_b, where there is hair behind it). Per-bundle colour: a groom's ``displayColor`` sets that bundle's
     absorption (the colour the hair would have, by Chiang et al.'s fit), instead of the melanin.
 
     eumelanin, pheomelanin : melanin concentrations (Chiang et al. 2016: about 8 black, 1.3 brown,
@@ -300,7 +302,7 @@ class PhysicalShading(ShadingModel):
     environment : radiance of the constant environment (linear RGB).
     shadows : hair shadows hair and the head (deep opacity map) when True.
     shadow_size, shadow_layers : the deep opacity map's resolution and layer count.
-    multiple_scattering : weight of the multiple-scattering term (0: single scattering only).
+    multiple_scattering : weight of the dual scattering's scattered terms (0: single scattering only).
     fiber_samples : quadrature points across each fibre (the offset h in [-1, 1]).
     environment_directions : the environment is seen through the hair from this many directions
         (:func:`fhm.render.shadow.sphere_directions`), each scattered as a light by the dual
@@ -350,14 +352,8 @@ class PhysicalShading(ShadingModel):
     D_F: ClassVar[float] = 0.7
     """Zinke et al. 2008's forward-scattering density factor d_f (their value; 0.6 to 0.8)."""
 
-    DIFFUSION: ClassVar[float] = 5.0
-    """Rate at which the light diffused through the hair volume fades with its optical depth
-    towards the light. A constant fitted to the path-traced reference of the paper head at 256 x 256,
-    not derived from a model (masked FLIP 0.314, 0.299, 0.289, 0.279, 0.273, 0.273 at rates 1, 1.5,
-    2, 3, 5, 10, and 0.296 with the term on the lit surface only, all measured with the former flat
-    environment term, before the sky was seen through the hair); so it lights mostly the outer
-    fibres. Replacing it by the light's dual scattering (Zinke et al. 2008), as the sky term does,
-    is issue 18's open work: a first try darkened the light-only image to 0.69 of the reference."""
+    D_B: ClassVar[float] = 0.7
+    """Zinke et al. 2008's backward-scattering density factor d_b (their value; 0.6 to 0.8)."""
 
     def absorption(self, colors=None) -> np.ndarray:
         """(K, 3) absorption coefficients: one row from the melanin, or one per row of ``colors``
@@ -433,7 +429,7 @@ class PhysicalShading(ShadingModel):
         return rgba, depth, alpha
 
     def shade(self, segments: Segments) -> np.ndarray:
-        from .shadow import stack
+        from .shadow import stack_packed
 
         seg_a = np.ascontiguousarray(segments.seg_a, np.int64)
         n = len(seg_a)
@@ -475,12 +471,25 @@ class PhysicalShading(ShadingModel):
         environment = np.asarray(self.environment, np.float64)
         k = int(self.environment_directions)
         sky = k > 0 and (environment > 0).any()
-        # single scattering of each light, shadowed; each light diffused through the volume, its
-        # colour fading with the depth into it; and (environment_directions 0) the environment
-        # scattered by the volume as a whole (its colour, Chiang et al.'s fit)
-        K.physical_shade(points, seg_a, response, response_row, dirs, power, *stack(maps), head, center, radii,
-                         bands, index, volume_color(sigma, self.beta_n), np.zeros(3) if sky else environment,
-                         float(self.multiple_scattering), float(self.DIFFUSION), out)
+        from .hair import _kernels as HK
+
+        # Zinke et al. 2008's dual scattering of each light: the parts that depend on the light's
+        # direction at the looked-up segments, then each segment's own optical depth towards it
+        spread = np.empty_like(response)
+        K.fiber_responses(points, np.ascontiguousarray(looked, np.int64), eye, dirs,
+                          _forward_tables(tuple(map(tuple, centres)), *params), group.astype(np.int32), looked_index,
+                          spread)
+        forward, back = _fraction_tables(tuple(map(tuple, centres)), *params)
+        coef = np.empty((len(looked), len(dirs), 3, 3), np.float32)
+        af = np.empty((len(looked), len(dirs), 3), np.float32)
+        HK.light_rows(points, np.ascontiguousarray(looked, np.int64), eye, dirs,
+                      np.ascontiguousarray(group[looked_index], np.int32), forward, back, response, spread,
+                      float(self.multiple_scattering), float(self.D_F), float(self.D_B), coef, af)
+        HK.light_dual(points, seg_a, coef, af, response_row, dirs, power, *stack_packed(maps), head, center, radii, bands,
+                      out)
+        if not sky and n:  # the environment scattered by the volume as a whole (its colour, Chiang et al.'s fit)
+            out += (float(self.multiple_scattering) * volume_color(sigma, self.beta_n)[index] * environment).astype(
+                np.float32)
         if sky and n:
             self._sky(segments, looked, response_row, looked_index, group, centres, params, head, center, radii,
                       environment, out)
@@ -507,13 +516,14 @@ class PhysicalShading(ShadingModel):
         K.fiber_responses(segments.points, np.ascontiguousarray(looked, np.int64), eye, dirs,
                           _environment_tables(tuple(map(tuple, centres)), *params, k), group.astype(np.int32),
                           looked_index, resp)
-        forward, albedo = _fraction_tables(tuple(map(tuple, centres)), *params)
+        forward, back = _fraction_tables(tuple(map(tuple, centres)), *params)
         band = max(density.cell / float(radii.min()), 1e-9)
         rows = np.empty((len(looked), 3), np.float64)
-        HK.environment_guides(segments.points, np.ascontiguousarray(looked, np.int64), eye, resp, dirs,
+        opposite = np.argmin(dirs @ dirs.T, axis=1).astype(np.int64)  # the direction most nearly opposite each
+        HK.environment_guides(segments.points, np.ascontiguousarray(looked, np.int64), eye, resp, dirs, opposite,
                               4.0 * np.pi / k, sky, density.lo, 1.0 / density.cell, head, center, radii, band,
-                              np.ascontiguousarray(group[looked_index], np.int32), forward, albedo,
-                              float(self.multiple_scattering), float(self.D_F), rows)
+                              np.ascontiguousarray(group[looked_index], np.int32), forward, back,
+                              float(self.multiple_scattering), float(self.D_F), float(self.D_B), rows)
         HK.add_rows(out, np.ascontiguousarray(response_row, np.int32), rows, environment)
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
@@ -601,17 +611,56 @@ def _table_weights():
 
 @lru_cache(maxsize=4)
 def _fraction_tables(centres: tuple, *params) -> tuple[np.ndarray, np.ndarray]:
-    """``(forward, albedo)`` (G, To, 3) float64 over theta in [-pi/2, pi/2] of each absorption: the
+    """``(forward, back)`` (G, To, 3) float64 over theta in [-pi/2, pi/2] of each absorption: the
     fraction of the light a fibre scatters into the forward half of azimuths (``|phi| > pi/2``, Zinke
-    et al. 2008's a_f) and in all (its albedo), the integrals of :func:`_fiber_table` over the
-    incident directions (by reciprocity, what light arriving at that theta scatters)."""
+    et al. 2008's a_f), the integral of :func:`_fiber_table` over those incident directions (by
+    reciprocity, what light arriving at that theta scatters), and Zinke et al.'s local back-scattering
+    A_b (:func:`fhm.render.hair.back_scattering`) of a_f and the rest of the albedo, a_b."""
+    from .hair import back_scattering
+
     w_theta, w_phi, phi = _table_weights()
-    fwd, alb = [], []
+    fwd, back = [], []
     for c in centres:
         t = _fiber_table(tuple(c), *params)
-        alb.append(np.einsum("i,iopc,p->oc", w_theta, t, w_phi))
+        albedo = np.einsum("i,iopc,p->oc", w_theta, t, w_phi)
         fwd.append(np.einsum("i,iopc,p->oc", w_theta, t, w_phi * (phi > 0.5 * np.pi)))
-    return np.ascontiguousarray(np.stack(fwd)), np.ascontiguousarray(np.stack(alb))
+        back.append(back_scattering(fwd[-1], np.maximum(albedo - fwd[-1], 0.0)))
+    return np.ascontiguousarray(np.stack(fwd)), np.ascontiguousarray(np.stack(back))
+
+
+FORWARD_SPREAD = 0.25
+"""Standard deviation (radians) over theta of the light forward-scattered on its way through the hair,
+as :func:`_forward_tables` spreads it: Zinke et al. 2008's ``sigma_f^2 = n beta_f^2`` for the TT lobe
+(variance 0.021 at beta_m 0.3) over n of about 3 fibres crossed. One spread for every point (theirs
+grows with n), chosen from that formula, not fitted to the path-traced reference (no other value was
+tried against it)."""
+
+
+@lru_cache(maxsize=4)
+def _forward_tables(centres: tuple, beta_m, beta_n, alpha, eta, fiber_samples) -> np.ndarray:
+    """(G, Ti, To, P, 3) float32: the fibre's response to light that has been forward-scattered on its
+    way, Zinke et al. 2008's ``f_s^G``: :func:`_fiber_table` averaged over the incident azimuths within
+    pi/2 of the light's (forward scattering leaves light anywhere in the forward half of azimuths) and
+    blurred over theta_i by a Gaussian of :data:`FORWARD_SPREAD`, scaled back to the fibre's albedo at
+    every theta_o (the spread moves light, it neither adds nor removes it)."""
+    from scipy.ndimage import convolve1d, gaussian_filter1d
+
+    ni, _, nphi = TABLE_SIZE
+    w_theta, w_phi, _ = _table_weights()
+    half = nphi - 1  # nodes over [0, pi): the circle has 2 half of them
+    out = []
+    for c in centres:
+        t = _fiber_table(tuple(c), beta_m, beta_n, alpha, eta, fiber_samples)
+        circle = np.concatenate([t[:, :, :0:-1], t[:, :, :-1]], axis=2)  # phi = -pi + j pi / half, j < 2 half
+        box = np.ones(half + 1)  # the trapezoid rule over [phi - pi/2, phi + pi/2]
+        box[[0, -1]] = 0.5
+        avg = convolve1d(circle, box / box.sum(), axis=2, mode="wrap")
+        b = np.concatenate([avg[:, :, half:], avg[:, :, :1]], axis=2)  # back to phi in [0, pi]
+        b = gaussian_filter1d(b, FORWARD_SPREAD / (np.pi / (ni - 1)), axis=0, mode="nearest")
+        own = np.einsum("i,iopc,p->oc", w_theta, t, w_phi)
+        spread = np.einsum("i,iopc,p->oc", w_theta, b, w_phi)
+        out.append(b * (own / np.maximum(spread, 1e-300))[None, :, None, :])
+    return np.ascontiguousarray(np.stack(out), np.float32)
 
 
 @lru_cache(maxsize=4)

@@ -30,14 +30,17 @@ import numpy as np
 from ..errors import ValidationError
 from . import _kernels as K
 
-__all__ = ["DeepOpacityMap", "HairDensity", "head_visibility", "stack", "sphere_directions", "BIAS_TEXELS", "MAX_HAIRS",
+__all__ = ["DeepOpacityMap", "HairDensity", "head_visibility", "stack", "stack_packed", "sphere_directions", "BIAS_TEXELS", "MAX_HAIRS",
            "DENSITY_CELLS", "DENSITY_HAIRS"]
 
 BIAS_TEXELS = 1.25
 """How far towards the light (in texels of the map) a point's optical depth is looked up."""
 
-MAX_HAIRS = 32768
-"""Hairs a deep opacity map is made of, at most about (see ``max_hairs``)."""
+MAX_HAIRS = 16384
+"""Hairs a deep opacity map is made of, at most about (see ``max_hairs``). Half the former 32768: on
+the paper head (76,619 hairs, every 5th instead of every 3rd) the map splats 40% fewer, and the
+physical mode's masked FLIP against the path-traced reference moved 0.2221 -> 0.2227 (11000 hairs,
+every 7th: 0.2180; the shadow's sampling noise, not a trend)."""
 
 
 DENSITY_CELLS = 48
@@ -47,9 +50,10 @@ SPLAT_CHUNKS = 4
 """Chunks of hairs a :class:`HairDensity` is splatted in, in parallel (a fixed number: the grid is the
 same whatever the threads)."""
 
-DENSITY_HAIRS = 8192
+DENSITY_HAIRS = 4096
 """Hairs a :class:`HairDensity` is made of, at most about (every k-th hair with k times its area, as
-a deep opacity map's ``max_hairs``)."""
+a deep opacity map's ``max_hairs``). Half the former 8192: the paper head's masked FLIP 0.2232 ->
+0.2229, splatting half the hairs."""
 
 
 def _frame(light) -> np.ndarray:
@@ -153,6 +157,19 @@ def stack(maps) -> tuple:
             np.array([m.inv_texel for m in maps]), np.ascontiguousarray(np.stack([m.front for m in maps])),
             np.ascontiguousarray(np.stack([m.cumulative for m in maps])), np.array([m.layer_depth for m in maps]),
             np.array([m.bias for m in maps]))
+
+
+def stack_packed(maps) -> tuple:
+    """:func:`stack` with each map's texels packed for a look-up that reads one texel's depths together:
+    ``(frames, origins, inv_texels, packed (L, S, S, 1 + K), layer_depths, biases)``, ``packed[l, y, x]``
+    the front depth of texel (x, y) of light l then its K cumulative optical depths (the layout of
+    :func:`fhm.render.hair._kernels.dom_packed`: a texel's 17 numbers in one or two cache lines instead of
+    17 lines a layer apart); no maps give empty stacks."""
+    frames, origins, inv_texels, fronts, cumulatives, layer_depths, biases = stack(maps)
+    packed = np.empty((*fronts.shape, cumulatives.shape[1] + 1), np.float32)
+    packed[..., 0] = fronts
+    packed[..., 1:] = cumulatives.transpose(0, 2, 3, 1)
+    return frames, origins, inv_texels, packed, layer_depths, biases
 
 
 def head_visibility(points, light, head, *, soft: float = 0.0) -> np.ndarray:

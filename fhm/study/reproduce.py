@@ -670,9 +670,9 @@ def _physical(out: Path, quick: bool) -> str:
              "millimetres so that it is head-sized; fhm's own "
              "framing). The physical mode is the fibre scattering model of Chiang et al. 2016 lit by a directional "
              "light and a constant environment, with a deep opacity map for hair-on-hair and hair-on-head shadows; "
-             "the environment is seen through the hair (a density grid, 12 sky directions, each scattered by Zinke "
-             "et al. 2008's dual scattering), and the light's multiple scattering is a term fitted to this reference "
-             "(`PhysicalShading.DIFFUSION`), not derived (README, Render). Data: "
+             "multiple scattering is Zinke et al. 2008's dual scattering, of the light (its forward-scattered light "
+             "from the deep opacity map, the hair's local back-scattering) and of the environment seen through the "
+             "hair (a density grid, 12 sky directions, each scattered as a light) (README, Render). Data: "
              "[physical.json](physical.json).", "",
              "| subject | shading | masked FLIP (HDR) | SSIM | median s | min-max s | runs |",
              "|---|---|---:|---:|---:|---:|---:|"]

@@ -77,7 +77,7 @@ import numpy as np
 
 __all__ = ["P_MAX", "EUMELANIN_SIGMA_A", "PHEOMELANIN_SIGMA_A", "sigma_a_from_melanin", "sigma_a_from_color",
            "color_from_sigma_a",
-           "longitudinal_variances", "azimuthal_scale", "offsets", "fsum", "fiber_response", "albedo",
+           "longitudinal_variances", "azimuthal_scale", "offsets", "fsum", "fiber_response", "albedo", "back_scattering",
            "albedo_table"]
 
 P_MAX = 3
@@ -362,6 +362,23 @@ def fiber_response(wo, wi, tangent, sigma_a, beta_m: float, beta_n: float, alpha
     tangent = np.asarray(tangent, np.float64)[..., None, :]
     sigma_a = np.asarray(sigma_a, np.float64)[..., None, :]
     return fsum(wo, wi, tangent, h, sigma_a, beta_m, beta_n, alpha_deg, eta).mean(axis=-2)
+
+
+def back_scattering(a_f, a_b):
+    """Zinke et al. 2008's local back-scattering A_b (elementwise) of fibres that scatter the fraction
+    ``a_f`` of the light reaching them forward and ``a_b`` backward: ``A_1 + A_3``, the light
+    back-scattered once and three times after any number of forward scatterings on the way there and
+    back, ``A_1 = a_b a_f^2 / (1 - a_f^2)`` and ``A_3 = a_b^3 a_f^2 / (1 - a_f^2)^3``; 0 where
+    ``a_f >= 1`` (a medium that does not absorb).
+
+    >>> round(float(back_scattering(0.5, 0.1)), 6)  # 0.1 0.25 / 0.75 + 0.001 0.25 / 0.421875
+    0.033926
+    """
+    a_f, a_b = np.asarray(a_f, np.float64), np.asarray(a_b, np.float64)
+    q = 1.0 - a_f * a_f
+    ok = q > 1e-6
+    q = np.where(ok, q, 1.0)
+    return np.where(ok, a_b * a_f * a_f / q + a_b ** 3 * a_f * a_f / q ** 3, 0.0)
 
 
 def albedo(theta_o: float, sigma_a, beta_m: float, beta_n: float, alpha_deg: float, eta: float, n_h: int = 8,

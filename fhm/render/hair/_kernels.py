@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from ..._numba import FAST, JIT, PARALLEL
-from .._kernels import _head_vis_dir
+from .._kernels import _head_vis_dir, _segment_frame
 from . import _I0_ASYMPTOTIC, _I0_SERIES, _LOG_I0_SWITCH, _SQRT_PI_OVER_8, _TINY, P_MAX
 
 INLINE = {**JIT, "inline": "always"}
@@ -51,6 +51,7 @@ offset is ``e / (1 + e)^2``, ``e = exp(phi / s) exp(-Phi_p / s)`` times a wrap f
 so a light costs one exp instead of 3 n_h; every factor stays below exp(3 pi / s) < 1e205. Below it,
 one exp per logistic (:func:`_logistic`)."""
 _WRAPS = 5
+
 """Wraps q in [-2, 2] of the lobe centres Phi_p (in (-3 pi, 5 pi)) into [-pi, pi)."""
 
 
@@ -433,47 +434,33 @@ def _interp_theta(table, g, sin_t, c):
 
 
 @numba.njit(**FAST)
-def environment_guides(points, seg_a, eye, response, dirs, weight, tau_grid, lo, inv_cell, head, center, radii, band,
-                       group, forward, albedo, multiple, d_f, out):
+def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau_grid, lo, inv_cell, head, center,
+                       radii, band, group, forward, back, multiple, d_f, d_b, out):
     """The radiance per unit sky radiance of segments ``points[a] -> points[a + 1]``, ``a = seg_a[s]``,
     under a uniform environment seen through the hair, by Zinke et al. 2008's dual scattering applied
-    to each of the directions ``dirs`` (K, 3) (solid angle ``weight`` each) as a directional light:
+    to each of the directions ``dirs`` (K, 3) (solid angle ``weight`` each) as a directional light,
+    the sum of :func:`light_dual`'s terms (the fibre's response to each direction standing for its
+    response to the light forward-scattered from about that direction too, as the environment's
+    tables are already spread over a direction's patch of sky, wider than the forward spread):
 
-    ``out[s] = sum_k weight v_k (D_k response[s, k] + multiple (T_k - D_k) d_f albedo(theta_o) / (4 pi))``
+    ``out[s] = sum_k weight v_k (D_k r_k + m (d_f (T_k - D_k) r_k + d_b T_k B_k A_b(theta_k) (1 + cos phi_k) / (4 pi)))``
+
+    with ``B_k = 1 - exp(-tau_j)`` the hair behind the fibre to scatter direction k's light back, tau_j
+    the optical depth along ``dirs[opposite[k]]``, the direction most nearly opposite k's;
 
     ``D_k = exp(-tau_k)`` is the direct fraction (tau_k the expected number of fibres crossed: the
     optical depth along ``dirs[k]`` from a cell beyond the midpoint, trilinear in ``tau_grid[k]``,
     :func:`sweep_optical_depth`; ``lo`` and ``inv_cell`` place its cells); ``T_k = exp(-tau_k (1 -
     a_f(theta_k)))`` the global forward-scattering transmittance (Zinke et al.'s ``a_f^n``, averaged
-    over a Poisson number n of crossings of mean tau_k), ``d_f`` their density factor, and the
-    forward-scattered light is taken to arrive isotropically (its spread n beta_f^2 is wider than the
-    lobes), so the fibre returns its albedo over 4 pi of it. ``forward`` and ``albedo`` (G, T, 3) are
-    the fibre's a_f and albedo over theta in [-pi/2, pi/2] of absorption group ``group[s]``; ``v_k``
-    the head's visibility (when ``head``); ``response[s, k]`` the fibre's response to direction k
-    (its patch of sky). The local back-scattering term is left out (its A_b is a few per cent here)."""
-    inv_4pi = 0.25 / math.pi
+    over a Poisson number n of crossings of mean tau_k), ``d_f`` and ``d_b`` their density factors,
+    ``A_b`` the local back-scattering (:func:`fhm.render.hair.back_scattering`). ``forward`` and ``back``
+    (G, T, 3) are the fibre's a_f and A_b over theta in [-pi/2, pi/2] of absorption group ``group[s]``; ``v_k``
+    the head's visibility (when ``head``); ``r_k = response[s, k]`` the fibre's response to direction k
+    (its patch of sky)."""
     for s in numba.prange(seg_a.shape[0]):
-        a = seg_a[s]
-        tx = np.float64(points[a + 1, 0]) - points[a, 0]
-        ty = np.float64(points[a + 1, 1]) - points[a, 1]
-        tz = np.float64(points[a + 1, 2]) - points[a, 2]
-        tl = math.sqrt(tx * tx + ty * ty + tz * tz)
-        if tl > 0.0:
-            tx, ty, tz = tx / tl, ty / tl, tz / tl
-        else:
-            tx, ty, tz = 0.0, 1.0, 0.0
-        mx = 0.5 * (np.float64(points[a, 0]) + points[a + 1, 0])
-        my = 0.5 * (np.float64(points[a, 1]) + points[a + 1, 1])
-        mz = 0.5 * (np.float64(points[a, 2]) + points[a + 1, 2])
-        vx, vy, vz = eye[0] - mx, eye[1] - my, eye[2] - mz
-        vl = math.sqrt(vx * vx + vy * vy + vz * vz)
-        sin_o = (tx * vx + ty * vy + tz * vz) / vl if vl > 0.0 else 0.0
+        mx, my, mz, tx, ty, tz, vx, vy, vz = _segment_frame(points, seg_a[s], eye)
+        sin_o = tx * vx + ty * vy + tz * vz
         g = group[s]
-        spread = inv_4pi * d_f * multiple
-        io, fo = _theta_node(albedo.shape[1], sin_o)
-        alb0 = ((1.0 - fo) * albedo[g, io, 0] + fo * albedo[g, io + 1, 0]) * spread
-        alb1 = ((1.0 - fo) * albedo[g, io, 1] + fo * albedo[g, io + 1, 1]) * spread
-        alb2 = ((1.0 - fo) * albedo[g, io, 2] + fo * albedo[g, io + 1, 2]) * spread
         r0 = r1 = r2 = 0.0
         for k in range(dirs.shape[0]):
             dx, dy, dz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
@@ -486,13 +473,19 @@ def environment_guides(points, seg_a, eye, response, dirs, weight, tau_grid, lo,
             tau = _trilinear(tau_grid[k], (mx - lo[0]) * inv_cell + dx - 0.5, (my - lo[1]) * inv_cell + dy - 0.5,
                              (mz - lo[2]) * inv_cell + dz - 0.5)
             direct = math.exp(-tau)
-            ik, fk = _theta_node(forward.shape[1], tx * dx + ty * dy + tz * dz)
-            t0 = max(math.exp(-tau * (1.0 - (1.0 - fk) * forward[g, ik, 0] - fk * forward[g, ik + 1, 0])) - direct, 0.0)
-            t1 = max(math.exp(-tau * (1.0 - (1.0 - fk) * forward[g, ik, 1] - fk * forward[g, ik + 1, 1])) - direct, 0.0)
-            t2 = max(math.exp(-tau * (1.0 - (1.0 - fk) * forward[g, ik, 2] - fk * forward[g, ik + 1, 2])) - direct, 0.0)
-            r0 += v * (direct * response[s, k, 0] + t0 * alb0)
-            r1 += v * (direct * response[s, k, 1] + t1 * alb1)
-            r2 += v * (direct * response[s, k, 2] + t2 * alb2)
+            sin_k = tx * dx + ty * dy + tz * dz
+            lobe = _azimuth_lobe(tx, ty, tz, sin_k, dx, dy, dz, sin_o, vx, vy, vz)
+            ik, fk = _theta_node(forward.shape[1], sin_k)
+            j = opposite[k]  # the hair behind the fibre seen from direction k, to scatter its light back
+            lobe *= 1.0 - math.exp(-_trilinear(tau_grid[j], (mx - lo[0]) * inv_cell + dirs[j, 0] - 0.5,
+                                               (my - lo[1]) * inv_cell + dirs[j, 1] - 0.5,
+                                               (mz - lo[2]) * inv_cell + dirs[j, 2] - 0.5))
+            r0 += v * _dual(0, g, ik, fk, forward, back, tau, direct, response[s, k, 0], response[s, k, 0], lobe,
+                            multiple, d_f, d_b)
+            r1 += v * _dual(1, g, ik, fk, forward, back, tau, direct, response[s, k, 1], response[s, k, 1], lobe,
+                            multiple, d_f, d_b)
+            r2 += v * _dual(2, g, ik, fk, forward, back, tau, direct, response[s, k, 2], response[s, k, 2], lobe,
+                            multiple, d_f, d_b)
         out[s, 0] = r0
         out[s, 1] = r1
         out[s, 2] = r2
@@ -505,3 +498,152 @@ def add_rows(out, rows, table, scale):
         r = rows[s]
         for c in range(out.shape[1]):
             out[s, c] += scale[c] * table[r, c]
+
+
+@numba.njit(**INLINE)
+def _dual(c, g, ik, fk, forward, back, tau, direct, response, spread, lobe, multiple, d_f, d_b):
+    """Channel c of the dual-scattering sum for one light, per unit irradiance reaching the point:
+    ``D response + m (d_f (T - D) spread + d_b T A_b lobe / (4 pi))`` (:func:`light_rows`)."""
+    af = (1.0 - fk) * forward[g, ik, c] + fk * forward[g, ik + 1, c]
+    t = math.exp(-tau * (1.0 - af))
+    ab = (1.0 - fk) * back[g, ik, c] + fk * back[g, ik + 1, c]
+    return direct * response + multiple * (d_f * max(t - direct, 0.0) * spread + d_b * t * ab * lobe * (0.25 / math.pi))
+
+
+@numba.njit(**INLINE)
+def _azimuth_lobe(tx, ty, tz, sin_i, lx, ly, lz, sin_o, vx, vy, vz):
+    """``1 + cos phi``, phi the azimuth between the unit directions l and v about the unit tangent t
+    (sin_i = l.t, sin_o = v.t): the back-scattered light's cosine lobe about the light's side, mean 1."""
+    px, py, pz = lx - sin_i * tx, ly - sin_i * ty, lz - sin_i * tz
+    qx, qy, qz = vx - sin_o * tx, vy - sin_o * ty, vz - sin_o * tz
+    nn = math.sqrt((px * px + py * py + pz * pz) * (qx * qx + qy * qy + qz * qz))
+    return 1.0 + ((px * qx + py * qy + pz * qz) / nn if nn > 1e-12 else 0.0)
+
+
+@numba.njit(**PARALLEL)
+def light_rows(points, seg_a, eye, lights, group, forward, back, response, spread, multiple, d_f, d_b, coef, af_out):
+    """The light-direction parts of Zinke et al. 2008's dual scattering of each light at segments
+    ``seg_a`` (the looked-up rows: each bundle guide's, or every segment's), what :func:`light_dual`
+    combines with each segment's own optical depth tau towards the light:
+
+    ``D response + m (d_f (T - D) spread + d_b T A_b (1 + cos phi) / (4 pi))
+    = D coef[.., 0] + T (coef[.., 1] + coef[.., 2])``
+
+    with ``D = exp(-tau)`` the light arriving unscattered, ``T = exp(-tau (1 - a_f))`` the global
+    forward-scattering transmittance (Zinke et al.'s ``a_f^n`` averaged over a Poisson number n of
+    fibres crossed, of mean tau), ``response`` (R, L, 3) the fibre's response to the light,
+    ``spread`` (R, L, 3) its response to the light forward-scattered on its way (Zinke et al.'s
+    ``f_s^G``), ``A_b`` the local back-scattering of the fibres about the point (Zinke et al.'s
+    ``d_b f_back``, :func:`fhm.render.hair.back_scattering`) returned to the light's side of the fibre (a cosine lobe in
+    the azimuth phi between light and eye about the fibre, mean 1), and ``m`` the multiple-scattering
+    weight. ``forward`` and ``back`` (G, T, 3) are a_f and A_b over theta in [-pi/2, pi/2] of the
+    absorption group ``group[r]``, looked up at the light's theta. Writes ``coef`` (R, L, 3, 3) (the
+    local back-scattering apart, for :func:`light_dual` to weigh by the hair behind the point) and
+    ``af_out`` (R, L, 3) (a_f)."""
+    for r in numba.prange(seg_a.shape[0]):
+        _, _, _, tx, ty, tz, vx, vy, vz = _segment_frame(points, seg_a[r], eye)
+        sin_o = tx * vx + ty * vy + tz * vz
+        g = group[r]
+        for li in range(lights.shape[0]):
+            lx, ly, lz = lights[li, 0], lights[li, 1], lights[li, 2]
+            sin_i = tx * lx + ty * ly + tz * lz
+            lobe = _azimuth_lobe(tx, ty, tz, sin_i, lx, ly, lz, sin_o, vx, vy, vz)
+            ik, fk = _theta_node(forward.shape[1], sin_i)
+            for c in range(3):
+                sp = multiple * d_f * spread[r, li, c]
+                coef[r, li, 0, c] = response[r, li, c] - sp
+                coef[r, li, 1, c] = sp
+                coef[r, li, 2, c] = multiple * d_b * (0.25 / math.pi) * lobe * (
+                    (1.0 - fk) * back[g, ik, c] + fk * back[g, ik + 1, c])
+                af_out[r, li, c] = (1.0 - fk) * forward[g, ik, c] + fk * forward[g, ik + 1, c]
+
+
+@numba.njit(**INLINE)
+def dom_packed(px, py, pz, frame, origin, inv_texel, packed, layer_depth, bias):
+    """Optical depth towards the light at world point (px, py, pz) of a deep opacity map packed by
+    :func:`fhm.render.shadow.stack_packed` (``packed`` (S, S, 1 + K): each texel's front depth, then
+    its K cumulative layers): the look-up of :func:`fhm.render._kernels._dom_bilinear` (the point moved
+    ``bias`` towards the light, bilinear over texels, texel centres at +0.5, linear within a layer,
+    the last layer's total beyond it) reading each texel's numbers from one place. Returns ``(tau,
+    behind)``: also the optical depth of the hair behind the point, away from the light (the
+    texels' totals less tau)."""
+    size = packed.shape[0]
+    layers = packed.shape[2] - 1
+    dx = px - bias * frame[2, 0] - origin[0]
+    dy = py - bias * frame[2, 1] - origin[1]
+    dz = pz - bias * frame[2, 2] - origin[2]
+    x = (dx * frame[0, 0] + dy * frame[0, 1] + dz * frame[0, 2]) * inv_texel - 0.5
+    y = (dx * frame[1, 0] + dy * frame[1, 1] + dz * frame[1, 2]) * inv_texel - 0.5
+    z = dx * frame[2, 0] + dy * frame[2, 1] + dz * frame[2, 2]
+    ix, iy = int(math.floor(x)), int(math.floor(y))
+    fx, fy = x - ix, y - iy
+    inv_depth = 1.0 / layer_depth
+    acc = 0.0
+    total = 0.0
+    for oy in range(2):
+        jy = iy + oy
+        if jy < 0 or jy >= size:
+            continue
+        for ox in range(2):
+            jx = ix + ox
+            if jx < 0 or jx >= size:  # outside the map: no hair
+                continue
+            texel = packed[jy, jx]
+            w = (fx if ox else 1.0 - fx) * (fy if oy else 1.0 - fy)
+            total += w * texel[layers]
+            if not z > texel[0]:
+                continue
+            u = (z - texel[0]) * inv_depth
+            k = int(u)
+            if k >= layers:
+                tau = texel[layers]
+            else:
+                before = texel[k] if k > 0 else 0.0
+                tau = before + (u - k) * (texel[k + 1] - before)
+            acc += w * tau
+    return acc, max(total - acc, 0.0)
+
+
+@numba.njit(**FAST)
+def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames, origins, inv_texels, packed,
+               layer_depths, biases, head, center, radii, bands, out):
+    """The directional lights' radiance of segments ``points[a] -> points[a + 1]``, ``a = seg_a[s]``, at
+    the segment's midpoint, by Zinke et al. 2008's dual scattering, summed over ``lights`` (L, 3) (unit,
+    towards the light) of ``irradiance`` (L,): ``sum_l E_l v_l (D coef[r, l, 0] + T (coef[r, l, 1] +
+    (1 - exp(-tau_b)) coef[r, l, 2]))`` (:func:`light_rows`; r = ``response_row[s]``, the segment's own
+    row or its bundle guide's), with ``D = exp(-tau)``, ``T = exp(-tau (1 - af[r, l]))``, tau the
+    optical depth of light l's deep opacity map at the segment and tau_b that of the hair behind it
+    (the local back-scattering needs hair there to scatter the light back) (:func:`dom_packed`; stacked by :func:`fhm.render.shadow.stack_packed`,
+    ``frames`` (L, 3, 3) ... ``biases`` (L,); no stack, no shadow); ``v_l`` the light the ellipsoid
+    head lets through (when ``head``; ``bands`` (L,) its soft edge)."""
+    shadowed = packed.shape[0] > 0
+    for s in numba.prange(seg_a.shape[0]):
+        a = seg_a[s]
+        mx = 0.5 * (points[a, 0] + points[a + 1, 0])
+        my = 0.5 * (points[a, 1] + points[a + 1, 1])
+        mz = 0.5 * (points[a, 2] + points[a + 1, 2])
+        rr = response_row[s]
+        r0 = r1 = r2 = 0.0
+        for li in range(lights.shape[0]):
+            v = irradiance[li]
+            if head:
+                v *= _head_vis_dir(mx, my, mz, lights[li, 0], lights[li, 1], lights[li, 2], center, radii, bands[li])
+            if v <= 0.0:
+                continue
+            tau = 0.0
+            behind = 0.0
+            if shadowed:
+                tau, behind = dom_packed(mx, my, mz, frames[li], origins[li], inv_texels[li], packed[li],
+                                         layer_depths[li], biases[li])
+            t32 = np.float32(tau)  # float32 exponentials: the coefficients are float32
+            direct = math.exp(-t32)
+            near = np.float32(1.0) - math.exp(-np.float32(behind))  # hair there to scatter it back
+            r0 += v * (direct * coef[rr, li, 0, 0] + math.exp(t32 * (af[rr, li, 0] - np.float32(1.0))) * (
+                coef[rr, li, 1, 0] + near * coef[rr, li, 2, 0]))
+            r1 += v * (direct * coef[rr, li, 0, 1] + math.exp(t32 * (af[rr, li, 1] - np.float32(1.0))) * (
+                coef[rr, li, 1, 1] + near * coef[rr, li, 2, 1]))
+            r2 += v * (direct * coef[rr, li, 0, 2] + math.exp(t32 * (af[rr, li, 2] - np.float32(1.0))) * (
+                coef[rr, li, 1, 2] + near * coef[rr, li, 2, 2]))
+        out[s, 0] = r0
+        out[s, 1] = r1
+        out[s, 2] = r2
