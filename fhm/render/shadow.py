@@ -165,11 +165,17 @@ def stack_packed(maps) -> tuple:
     the front depth of texel (x, y) of light l then its K cumulative optical depths (the layout of
     :func:`fhm.render.hair._kernels.dom_packed`: a texel's 17 numbers in one or two cache lines instead of
     17 lines a layer apart); no maps give empty stacks."""
-    frames, origins, inv_texels, fronts, cumulatives, layer_depths, biases = stack(maps)
-    packed = np.empty((*fronts.shape, cumulatives.shape[1] + 1), np.float32)
-    packed[..., 0] = fronts
-    packed[..., 1:] = cumulatives.transpose(0, 2, 3, 1)
-    return frames, origins, inv_texels, packed, layer_depths, biases
+    maps = list(maps)
+    if not maps:
+        frames, origins, inv_texels, _, _, layer_depths, biases = stack(())
+        return frames, origins, inv_texels, np.zeros((0, 1, 1, 2), np.float32), layer_depths, biases
+    packed = np.empty((len(maps), maps[0].size, maps[0].size, maps[0].layers + 1), np.float32)
+    for m, out in zip(maps, packed):  # straight from each map: no stacked copy in between
+        out[..., 0] = m.front
+        out[..., 1:] = m.cumulative.transpose(1, 2, 0)
+    return (np.stack([m.frame for m in maps]), np.stack([m.origin for m in maps]),
+            np.array([m.inv_texel for m in maps]), packed, np.array([m.layer_depth for m in maps]),
+            np.array([m.bias for m in maps]))
 
 
 def head_visibility(points, light, head, *, soft: float = 0.0) -> np.ndarray:

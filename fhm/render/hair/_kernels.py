@@ -457,29 +457,31 @@ def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau
     (G, T, 3) are the fibre's a_f and A_b over theta in [-pi/2, pi/2] of absorption group ``group[s]``; ``v_k``
     the head's visibility (when ``head``); ``r_k = response[s, k]`` the fibre's response to direction k
     (its patch of sky)."""
+    n_dirs = dirs.shape[0]
     for s in numba.prange(seg_a.shape[0]):
         mx, my, mz, tx, ty, tz, vx, vy, vz = _segment_frame(points, seg_a[s], eye)
         sin_o = tx * vx + ty * vy + tz * vz
         g = group[s]
+        # the grid's optical depth a cell out along each direction (the fibre's own cell left behind)
+        taus = np.empty(n_dirs)
+        for k in range(n_dirs):
+            taus[k] = _trilinear(tau_grid[k], (mx - lo[0]) * inv_cell + dirs[k, 0] - 0.5,
+                                 (my - lo[1]) * inv_cell + dirs[k, 1] - 0.5, (mz - lo[2]) * inv_cell + dirs[k, 2] - 0.5)
         r0 = r1 = r2 = 0.0
-        for k in range(dirs.shape[0]):
+        for k in range(n_dirs):
             dx, dy, dz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
             v = weight
             if head:
                 v *= _head_vis_dir(mx, my, mz, dx, dy, dz, center, radii, band)
             if v <= 0.0:
                 continue
-            # the grid's optical depth a cell out along the direction (the fibre's own cell left behind)
-            tau = _trilinear(tau_grid[k], (mx - lo[0]) * inv_cell + dx - 0.5, (my - lo[1]) * inv_cell + dy - 0.5,
-                             (mz - lo[2]) * inv_cell + dz - 0.5)
+            tau = taus[k]
             direct = math.exp(-tau)
             sin_k = tx * dx + ty * dy + tz * dz
-            lobe = _azimuth_lobe(tx, ty, tz, sin_k, dx, dy, dz, sin_o, vx, vy, vz)
+            # back-scattered by the hair behind the fibre seen from direction k (that along the opposite one)
+            lobe = _azimuth_lobe(tx, ty, tz, sin_k, dx, dy, dz, sin_o, vx, vy, vz) * (
+                1.0 - math.exp(-taus[opposite[k]]))
             ik, fk = _theta_node(forward.shape[1], sin_k)
-            j = opposite[k]  # the hair behind the fibre seen from direction k, to scatter its light back
-            lobe *= 1.0 - math.exp(-_trilinear(tau_grid[j], (mx - lo[0]) * inv_cell + dirs[j, 0] - 0.5,
-                                               (my - lo[1]) * inv_cell + dirs[j, 1] - 0.5,
-                                               (mz - lo[2]) * inv_cell + dirs[j, 2] - 0.5))
             r0 += v * _dual(0, g, ik, fk, forward, back, tau, direct, response[s, k, 0], response[s, k, 0], lobe,
                             multiple, d_f, d_b)
             r1 += v * _dual(1, g, ik, fk, forward, back, tau, direct, response[s, k, 1], response[s, k, 1], lobe,
