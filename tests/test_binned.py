@@ -136,12 +136,12 @@ def test_kernels_against_a_numpy_oracle_on_random_dense_layers():
     proj[1::2] = np.stack([x1, rows + 0.5, z, cov], 1)
     hidden = np.zeros(2 * n, np.uint8)
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
-    start, segs = K.bin_segments(proj, hidden, offsets, w, h, 1)
+    color_index = np.repeat(np.arange(n, dtype=np.int32), 2)
+    start, records, seg_rows = K.bin_segment_records(proj, hidden, offsets, w, h, 1, color_index)
     state = binned._State(w, h, bins, True, 3, None, None)
     front = np.full((1, (K.TILE + 2) ** 2), 1.0, np.float32)
     scale = np.full(1, (bins - 1) / 1.0, np.float32)
-    color_index = np.repeat(np.arange(n, dtype=np.int32), 2)
-    B.accumulate(proj, color_index, val, start, segs, K.balanced_tile_order(start, K.threads()), w, h, front, scale,
+    B.accumulate(records, seg_rows, val, start, K.balanced_tile_order(start, K.threads()), w, h, front, scale,
                  True, bins, 3, *state.arrays())
     bg = np.zeros((h, w, 4), np.float32)
     bg[..., :3] = (0.2, 0.3, 0.4)

@@ -270,14 +270,10 @@ def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges):
     return counts
 
 
-@numba.njit(**PARALLEL)
-def bin_fill(ranges, point_bounds, ntx, counts, out):
-    """Second pass: segments per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
-
-    ``out[tile_start[t]:tile_start[t + 1]]`` are the segments (first point indices) touching
-    tile t, in increasing order: chunk c (points ``point_bounds[c]:point_bounds[c + 1]``) fills
-    its own slots.
-    """
+@numba.njit(**INLINE)
+def _fill_starts(counts):
+    """Where each tile's list starts, ``(T + 1,)``, and where chunk c's part of tile t's list starts,
+    ``(chunks, T)``: chunk after chunk within a tile, so that a tile's list is in segment order."""
     chunks, nt = counts.shape
     start = np.zeros(nt + 1, np.int64)
     fill = np.empty((chunks, nt), np.int64)
@@ -288,7 +284,19 @@ def bin_fill(ranges, point_bounds, ntx, counts, out):
             fill[c, t] = total
             total += counts[c, t]
     start[nt] = total
-    for c in numba.prange(chunks):
+    return start, fill
+
+
+@numba.njit(**PARALLEL)
+def bin_fill(ranges, point_bounds, ntx, counts, out):
+    """Second pass: segments per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
+
+    ``out[tile_start[t]:tile_start[t + 1]]`` are the segments (first point indices) touching
+    tile t, in increasing order: chunk c (points ``point_bounds[c]:point_bounds[c + 1]``) fills
+    its own slots.
+    """
+    start, fill = _fill_starts(counts)
+    for c in numba.prange(counts.shape[0]):
         for a in range(point_bounds[c], point_bounds[c + 1]):
             r = ranges[a]
             if r < 0:
@@ -299,6 +307,41 @@ def bin_fill(ranges, point_bounds, ntx, counts, out):
                     t = ty * ntx + tx
                     out[fill[c, t]] = a
                     fill[c, t] += 1
+    return start
+
+
+RECORD_FIELDS = 7
+"""Floats of a segment's record in a tile list (:func:`bin_records`): x0, y0, x1, y1, z0, z1, w."""
+
+
+@numba.njit(**PARALLEL)
+def bin_records(ranges, point_bounds, ntx, counts, proj, color_index, records, rows):
+    """:func:`bin_fill` writing each segment's record instead of its index: the tile lists are
+    ``records`` (sum(counts), :data:`RECORD_FIELDS`) float32 (x0, y0, x1, y1, z0, z1 and the mean
+    of the two ends' widths, from ``proj``) and ``rows`` (sum(counts),) int32 (``color_index`` of
+    the segment); returns tile_start (T + 1,). The projected points are read in order here, once,
+    instead of at random by every tile that walks the lists (a cache miss per segment and tile)."""
+    start, fill = _fill_starts(counts)
+    for c in numba.prange(counts.shape[0]):
+        for a in range(point_bounds[c], point_bounds[c + 1]):
+            r = ranges[a]
+            if r < 0:
+                continue
+            tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
+            w = np.float32(0.5) * (proj[a, 3] + proj[a + 1, 3])
+            for ty in range(ty0, ty1 + 1):
+                for tx in range(tx0, tx1 + 1):
+                    t = ty * ntx + tx
+                    e = fill[c, t]
+                    records[e, 0] = proj[a, 0]
+                    records[e, 1] = proj[a, 1]
+                    records[e, 2] = proj[a + 1, 0]
+                    records[e, 3] = proj[a + 1, 1]
+                    records[e, 4] = proj[a, 2]
+                    records[e, 5] = proj[a + 1, 2]
+                    records[e, 6] = w
+                    rows[e] = color_index[a]
+                    fill[c, t] = e + 1
     return start
 
 
@@ -335,6 +378,27 @@ def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=
         ranges = np.empty(proj.shape[0], np.int64)
     counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
     return fill_bins(ranges, offsets, hair_bounds, width, counts, out)
+
+
+def bin_segment_records(proj, hidden, offsets, width, height, chunks, color_index, ranges=None, records=None,
+                        rows=None):
+    """Screen tiles of the segments of hairs ``offsets`` as records: ``(tile_start (T + 1,), records,
+    rows)``, see :func:`bin_records`. ``ranges`` ((P,) int64), ``records`` and ``rows`` may be
+    reusable buffers (grown when too small; the returned records and rows are views of them)."""
+    offsets = np.asarray(offsets, np.int64)
+    hair_bounds = hair_chunks(offsets, chunks)
+    if ranges is None or ranges.size < proj.shape[0]:
+        ranges = np.empty(proj.shape[0], np.int64)
+    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
+    total = int(counts.sum())
+    if records is None or records.shape[0] < total:
+        records = np.empty((total, RECORD_FIELDS), np.float32)
+    if rows is None or rows.shape[0] < total:
+        rows = np.empty(total, np.int32)
+    records, rows = records[:total], rows[:total]
+    start = bin_records(ranges, offsets[hair_bounds], (width + TILE - 1) >> TILE_SHIFT, counts, proj,
+                        np.ascontiguousarray(color_index, np.int32), records, rows)
+    return start, records, rows
 
 
 OPAQUE = 1.0 / 2048.0

@@ -384,7 +384,7 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
         table = _channels(shading, Segments(s.flat_points, shaded, s.offsets, s.bundle_id, camera, bundle_color,
                                             head=occluder, context=context, is_guide=s.is_guide))
     threads = K.threads()
-    from ..pipeline import _chunks, _fill, _workspace
+    from ..pipeline import _WORK, _chunks, _workspace
 
     for chunk in ([only] if only is not None else source.chunks()):
         if chunk.n_points == 0:
@@ -408,12 +408,12 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
                                                  bundle_color, head=occluder, context=context,
                                                  is_guide=chunk.is_guide))
         n = chunk.n_points
-        ranges = _workspace("tile_ranges", (n,), np.int64)
-        bounds = K.hair_chunks(chunk.offsets, _chunks(n))
-        counts = K.bin_count(proj, hidden, chunk.offsets, bounds, w, h, ranges)
-        start, segs = _fill(ranges, chunk.offsets, bounds, w, counts)
-        B.accumulate(proj, np.ascontiguousarray(color_index, np.int32), values, start, segs,
-                     K.balanced_tile_order(start, threads), w, h, front, scale, bool(aa), bins, px, *state.arrays())
+        start, records, rows = K.bin_segment_records(proj, hidden, chunk.offsets, w, h, _chunks(n), color_index,
+                                                     _workspace("tile_ranges", (n,), np.int64),
+                                                     getattr(_WORK, "records", None), getattr(_WORK, "rows", None))
+        _WORK.records, _WORK.rows = records.base, rows.base  # kept for the next chunk and render
+        B.accumulate(records, rows, values, start, K.balanced_tile_order(start, threads), w, h, front, scale, bool(aa),
+                     bins, px, *state.arrays())
     out = np.empty((h, w, 4), np.float32)
     B.resolve(state.acc, state.cut, bins, bool(aa), w, h, np.ascontiguousarray(background, np.float32), np.asarray(base, np.float64),
               np.ascontiguousarray(value_rgb, np.float64), np.zeros((threads, channels + 1), np.float32), out)

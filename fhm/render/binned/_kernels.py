@@ -157,12 +157,12 @@ def setup_tiles(width, height, head_depth, head_cover, aa, bins, px, acc, cut, t
 
 
 @numba.njit(**FAST)
-def accumulate(proj, color_index, values, tile_start, tile_segs, tile_order, width, height, front, scale, aa, bins,
+def accumulate(records, rows, values, tile_start, tile_order, width, height, front, scale, aa, bins,
                px, acc, cut, tile_cut, since, hd, hv, head_far, head_near, zb, zcut):
-    """Deposit one chunk's binned segments (``tile_segs``, see :func:`fhm.render._kernels.bin_fill`)
-    into the persistent per-tile state (:func:`setup_tiles`); segment a carries the channels
-    ``values[color_index[a]]``. ``edges`` (T, bins - 1) are each tile's inner bin edges (increasing):
-    a segment goes into the bin of its mean depth (:func:`_bin_of`), all its fragments with it."""
+    """Deposit one chunk's binned segments (the tile lists of ``records`` and ``rows``, see
+    :func:`fhm.render._kernels.bin_records`) into the persistent per-tile state
+    (:func:`setup_tiles`); entry e carries the channels ``values[rows[e]]``. A segment goes into the
+    bin of its mean depth, all its fragments with it."""
     ntx = (width + TILE - 1) // TILE
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
@@ -181,23 +181,22 @@ def accumulate(proj, color_index, values, tile_start, tile_segs, tile_order, wid
                 back = max(back, f_t[q])
         far, near = head_far[t], head_near[t]
         for i in range(n):
-            a = tile_segs[tile_start[t] + i]
+            e = tile_start[t] + i
             if aa and since[t] > CUT_EVERY * npx:
                 tile_cut[t] = _update_cut(a_t, px, bins, c_t, stride, tw, th, f_t, s_t, zcut[t])
                 since[t] = 0.0
-            x0, y0, x1, y1 = proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1]
-            z0, z1 = proj[a, 2], proj[a + 1, 2]
+            x0, y0, x1, y1 = records[e, 0], records[e, 1], records[e, 2], records[e, 3]
+            z0, z1 = records[e, 4], records[e, 5]
             zmin = min(z0, z1)
             if zmin >= far:
                 continue  # entirely behind the head wherever it falls in this tile
             zm = 0.5 * (z0 + z1)
             if aa and min(int(math.floor((zm - back) * s_t)) + 1, bins - 1) > tile_cut[t]:
                 continue  # its bin (the last for a depth behind the tile's range) is behind every pixel's cut
-            w = 0.5 * (proj[a, 3] + proj[a + 1, 3])
+            w = records[e, 6]
             if aa and _blocks_cut(zcut[t], tw, th, ox, oy, x0, y0, x1, y1, w, zm):
                 continue  # behind the cut in every pixel it could touch
-            row = color_index[a]
-            val = values[row]
+            val = values[rows[e]]
             test_head = max(z0, z1) >= near
             if aa:
                 since[t] += _segment_aa((a_t, px, bins, c_t, f_t, s_t, zm), hd_t, hv_t, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
