@@ -270,7 +270,7 @@ def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges):
     return counts
 
 
-@numba.njit(**INLINE)
+@numba.njit(**JIT)
 def _fill_starts(counts):
     """Where each tile's list starts, ``(T + 1,)``, and where chunk c's part of tile t's list starts,
     ``(chunks, T)``: chunk after chunk within a tile, so that a tile's list is in segment order."""
@@ -287,7 +287,44 @@ def _fill_starts(counts):
     return start, fill
 
 
+@numba.njit(**INLINE)
+def _record(dst, e, proj, a):
+    """``dst[e, :7]`` = segment a's x0, y0, x1, y1, z0, z1 and the mean of its two ends' widths."""
+    dst[e, 0] = proj[a, 0]
+    dst[e, 1] = proj[a, 1]
+    dst[e, 2] = proj[a + 1, 0]
+    dst[e, 3] = proj[a + 1, 1]
+    dst[e, 4] = proj[a, 2]
+    dst[e, 5] = proj[a + 1, 2]
+    dst[e, 6] = np.float32(0.5) * (proj[a, 3] + proj[a + 1, 3])
+
+
 @numba.njit(**PARALLEL)
+def _fill_lists(ranges, point_bounds, ntx, counts, out, proj, color_index, records):
+    """The fill pass of :func:`bin_fill` and :func:`bin_records`: entry e of a tile's list gets the
+    segment's index in ``out[e]``, or, when ``records`` has rows, its record in ``records[e]`` and its
+    colour row in ``out[e]``."""
+    start, fill = _fill_starts(counts)
+    as_records = records.shape[0] > 0
+    for c in numba.prange(counts.shape[0]):
+        for a in range(point_bounds[c], point_bounds[c + 1]):
+            r = ranges[a]
+            if r < 0:
+                continue
+            tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
+            for ty in range(ty0, ty1 + 1):
+                for tx in range(tx0, tx1 + 1):
+                    t = ty * ntx + tx
+                    e = fill[c, t]
+                    fill[c, t] = e + 1
+                    if not as_records:
+                        out[e] = a
+                        continue
+                    _record(records, e, proj, a)
+                    out[e] = color_index[a]
+    return start
+
+
 def bin_fill(ranges, point_bounds, ntx, counts, out):
     """Second pass: segments per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
 
@@ -295,54 +332,23 @@ def bin_fill(ranges, point_bounds, ntx, counts, out):
     tile t, in increasing order: chunk c (points ``point_bounds[c]:point_bounds[c + 1]``) fills
     its own slots.
     """
-    start, fill = _fill_starts(counts)
-    for c in numba.prange(counts.shape[0]):
-        for a in range(point_bounds[c], point_bounds[c + 1]):
-            r = ranges[a]
-            if r < 0:
-                continue
-            tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
-            for ty in range(ty0, ty1 + 1):
-                for tx in range(tx0, tx1 + 1):
-                    t = ty * ntx + tx
-                    out[fill[c, t]] = a
-                    fill[c, t] += 1
-    return start
+    return _fill_lists(ranges, point_bounds, ntx, counts, out, np.zeros((0, PROJ_FIELDS), np.float32),
+                       np.zeros(0, np.int32), np.zeros((0, RECORD_FIELDS), np.float32))
 
 
 RECORD_FIELDS = 7
 """Floats of a segment's record in a tile list (:func:`bin_records`): x0, y0, x1, y1, z0, z1, w."""
 
 
-@numba.njit(**PARALLEL)
 def bin_records(ranges, point_bounds, ntx, counts, proj, color_index, records, rows):
     """:func:`bin_fill` writing each segment's record instead of its index: the tile lists are
     ``records`` (sum(counts), :data:`RECORD_FIELDS`) float32 (x0, y0, x1, y1, z0, z1 and the mean
     of the two ends' widths, from ``proj``) and ``rows`` (sum(counts),) int32 (``color_index`` of
     the segment); returns tile_start (T + 1,). The projected points are read in order here, once,
     instead of at random by every tile that walks the lists (a cache miss per segment and tile)."""
-    start, fill = _fill_starts(counts)
-    for c in numba.prange(counts.shape[0]):
-        for a in range(point_bounds[c], point_bounds[c + 1]):
-            r = ranges[a]
-            if r < 0:
-                continue
-            tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
-            w = np.float32(0.5) * (proj[a, 3] + proj[a + 1, 3])
-            for ty in range(ty0, ty1 + 1):
-                for tx in range(tx0, tx1 + 1):
-                    t = ty * ntx + tx
-                    e = fill[c, t]
-                    records[e, 0] = proj[a, 0]
-                    records[e, 1] = proj[a, 1]
-                    records[e, 2] = proj[a + 1, 0]
-                    records[e, 3] = proj[a + 1, 1]
-                    records[e, 4] = proj[a, 2]
-                    records[e, 5] = proj[a + 1, 2]
-                    records[e, 6] = w
-                    rows[e] = color_index[a]
-                    fill[c, t] = e + 1
-    return start
+    if len(records) == 0:  # nothing to draw: no records, which the fill would take for "indices"
+        return _fill_starts(counts)[0]
+    return _fill_lists(ranges, point_bounds, ntx, counts, rows, proj, color_index, records)
 
 
 def hair_chunks(offsets, chunks: int) -> np.ndarray:
@@ -751,13 +757,7 @@ def _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0
 @numba.njit(**INLINE)
 def _gather(loc, pos, proj, a, color_index, values):
     """Row ``pos`` of the tile's segment table: segment a's x0, y0, x1, y1, z0, z1, width, channels."""
-    loc[pos, 0] = proj[a, 0]
-    loc[pos, 1] = proj[a, 1]
-    loc[pos, 2] = proj[a + 1, 0]
-    loc[pos, 3] = proj[a + 1, 1]
-    loc[pos, 4] = proj[a, 2]
-    loc[pos, 5] = proj[a + 1, 2]
-    loc[pos, 6] = 0.5 * (proj[a, 3] + proj[a + 1, 3])
+    _record(loc, pos, proj, a)
     _gather_channels(loc, pos, color_index[a], values)
 
 
@@ -1176,17 +1176,24 @@ def _dom_tau(front, cumulative, layer_depth, ix, iy, z):
 
 
 @numba.njit(**INLINE)
-def _dom_bilinear(px, py, pz, frame, origin, inv_texel, front, cumulative, layer_depth, bias):
-    """Optical depth towards the light at world point (px, py, pz) moved ``bias`` towards the light
-    (against shadow acne: a surface fibre must not shadow itself through its texel's neighbours),
-    bilinear over texels (texel centres at +0.5)."""
-    size = front.shape[0]
+def _map_coords(px, py, pz, frame, origin, inv_texel, bias):
+    """World point (px, py, pz), moved ``bias`` towards the light, in a deep opacity map's frame:
+    ``(x, y, z)``, x and y in texels from the first texel's centre, z the depth along the light."""
     dx = px - bias * frame[2, 0] - origin[0]
     dy = py - bias * frame[2, 1] - origin[1]
     dz = pz - bias * frame[2, 2] - origin[2]
     x = (dx * frame[0, 0] + dy * frame[0, 1] + dz * frame[0, 2]) * inv_texel - 0.5
     y = (dx * frame[1, 0] + dy * frame[1, 1] + dz * frame[1, 2]) * inv_texel - 0.5
-    z = dx * frame[2, 0] + dy * frame[2, 1] + dz * frame[2, 2]
+    return x, y, dx * frame[2, 0] + dy * frame[2, 1] + dz * frame[2, 2]
+
+
+@numba.njit(**INLINE)
+def _dom_bilinear(px, py, pz, frame, origin, inv_texel, front, cumulative, layer_depth, bias):
+    """Optical depth towards the light at world point (px, py, pz) moved ``bias`` towards the light
+    (against shadow acne: a surface fibre must not shadow itself through its texel's neighbours),
+    bilinear over texels (texel centres at +0.5)."""
+    size = front.shape[0]
+    x, y, z = _map_coords(px, py, pz, frame, origin, inv_texel, bias)
     ix, iy = int(math.floor(x)), int(math.floor(y))
     fx, fy = x - ix, y - iy
     acc = 0.0

@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from ..._numba import FAST, JIT, PARALLEL
-from .._kernels import _head_vis_dir, _segment_frame
+from .._kernels import _head_vis_dir, _map_coords, _segment_frame
 from . import _I0_ASYMPTOTIC, _I0_SERIES, _LOG_I0_SWITCH, _SQRT_PI_OVER_8, _TINY, P_MAX
 
 INLINE = {**JIT, "inline": "always"}
@@ -571,12 +571,7 @@ def dom_packed(px, py, pz, frame, origin, inv_texel, packed, layer_depth, bias):
     texels' totals less tau)."""
     size = packed.shape[0]
     layers = packed.shape[2] - 1
-    dx = px - bias * frame[2, 0] - origin[0]
-    dy = py - bias * frame[2, 1] - origin[1]
-    dz = pz - bias * frame[2, 2] - origin[2]
-    x = (dx * frame[0, 0] + dy * frame[0, 1] + dz * frame[0, 2]) * inv_texel - 0.5
-    y = (dx * frame[1, 0] + dy * frame[1, 1] + dz * frame[1, 2]) * inv_texel - 0.5
-    z = dx * frame[2, 0] + dy * frame[2, 1] + dz * frame[2, 2]
+    x, y, z = _map_coords(px, py, pz, frame, origin, inv_texel, bias)
     ix, iy = int(math.floor(x)), int(math.floor(y))
     fx, fy = x - ix, y - iy
     inv_depth = 1.0 / layer_depth
