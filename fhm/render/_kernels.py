@@ -950,7 +950,7 @@ def head_ellipsoid_lit(basis, focal, cx, cy, center, radii, lights, skin_rgb, am
                        out_rgba, out_depth, out_alpha):
     """The ellipsoid head of the physical mode: a Lambert reflector (reflectance ``skin_rgb``) under
     directional ``lights`` (L, 3) of ``irradiance`` (L,) whose light the hair's deep opacity maps
-    (stacked, one per light: ``frames`` ... ``layer_depths``, see :func:`physical_shade`; none when
+    (stacked, one per light: ``frames`` ... ``layer_depths``, see :func:`fhm.render.shadow.stack`; none when
     ``fronts.shape[0] == 0``) attenuate, looked up ``softs[l]`` (a texel of light l's map) off the
     surface, plus a constant environment (``ambient`` x reflectance: a convex surface sees the whole
     environment's half).
@@ -1308,49 +1308,3 @@ def fiber_responses(points, seg_a, eye, lights, tables, group, index, out):
                             wp = fp if dp else 1.0 - fp
                             acc += wi * wo * wp * table[i0 + di, o0 + do, p0 + dp, c]
                 out[s, li, c] = acc
-
-
-@numba.njit(**FAST)
-def physical_shade(points, seg_a, response, response_row, lights, irradiance, frames, origins, inv_texels, fronts,
-                   cumulatives, layer_depths, biases, head, center, radii, bands, index, volume, environment,
-                   multiple, diffusion, out):
-    """The physical model's radiance of each segment ``points[a] -> points[a + 1]``, ``a = seg_a[s]``
-    (see :class:`fhm.render.shading.PhysicalShading`), at the segment's midpoint, summed over the
-    directional ``lights`` (L, 3) (unit, towards the light) of ``irradiance`` (L,):
-
-    ``sum_l E_l v_l (exp(-tau_l) response_l + m / pi volume exp(-diffusion tau_l)) + m env volume``
-
-    with ``tau_l`` the optical depth of light l's deep opacity map (stacked: ``frames`` (L, 3, 3) ...
-    ``biases`` (L,); an empty stack, ``fronts.shape[0] == 0``, is no shadow), ``v_l`` the light the
-    ellipsoid head lets through (when ``head``; ``bands`` (L,) its soft edge), ``response_l`` the
-    fibre's response ``response[response_row[s], l]`` (:func:`fiber_responses`: the segment's own,
-    or its bundle guide's) and ``volume[index[s]]`` the segment's hair volume colour."""
-    shadowed = fronts.shape[0] > 0
-    inv_pi = 1.0 / math.pi
-    for s in numba.prange(seg_a.shape[0]):
-        a = seg_a[s]
-        mx = 0.5 * (points[a, 0] + points[a + 1, 0])
-        my = 0.5 * (points[a, 1] + points[a + 1, 1])
-        mz = 0.5 * (points[a, 2] + points[a + 1, 2])
-        row = index[s]
-        rr = response_row[s]
-        r0 = r1 = r2 = 0.0
-        d0 = 0.0  # the diffused light, grey before the volume colour
-        for li in range(lights.shape[0]):
-            v = irradiance[li]
-            if head:
-                v *= _head_vis(mx, my, mz, lights[li], center, radii, bands[li])
-            if v <= 0.0:
-                continue
-            tau = 0.0
-            if shadowed:
-                tau = _dom_bilinear(mx, my, mz, frames[li], origins[li], inv_texels[li], fronts[li],
-                                    cumulatives[li], layer_depths[li], biases[li])
-            direct = v * math.exp(-tau)
-            r0 += direct * response[rr, li, 0]
-            r1 += direct * response[rr, li, 1]
-            r2 += direct * response[rr, li, 2]
-            d0 += multiple * inv_pi * v * math.exp(-diffusion * tau)
-        out[s, 0] = r0 + volume[row, 0] * (environment[0] * multiple + d0)
-        out[s, 1] = r1 + volume[row, 1] * (environment[1] * multiple + d0)
-        out[s, 2] = r2 + volume[row, 2] * (environment[2] * multiple + d0)

@@ -426,13 +426,6 @@ def _theta_node(n, sin_t):
     return i, u - i
 
 
-@numba.njit(**INLINE)
-def _interp_theta(table, g, sin_t, c):
-    """``table[g, :, c]`` (nodes uniform over theta in [-pi/2, pi/2]) at theta = asin(sin_t), linear."""
-    i, f = _theta_node(table.shape[1], sin_t)
-    return (1.0 - f) * table[g, i, c] + f * table[g, i + 1, c]
-
-
 @numba.njit(**FAST)
 def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau_grid, lo, inv_cell, head, center,
                        radii, band, group, forward, back, multiple, d_f, d_b, out):
