@@ -210,6 +210,20 @@ def test_render_is_deterministic(paper):
     np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("aa", [True, False])
+def test_tile_lists_as_records_or_as_indices_give_the_same_image(paper, monkeypatch, aa):
+    from fhm.render import pipeline
+
+    cam = Camera.paper().with_size(96, 96)
+    shadings = [None, "physical"] if aa else [None]
+    records = [render(paper, camera=cam, space="object", shading=s, aa=aa) for s in shadings]
+    monkeypatch.setattr(pipeline, "EXACT_RECORD_BYTES", 0)  # every list too big for records: indices
+    indices = [render(paper, camera=cam, space="object", shading=s, aa=aa) for s in shadings]
+    for a, b in zip(records, indices):
+        assert (a[..., 3] > 0.5).mean() > 0.2  # the frame has hair and head in it
+        np.testing.assert_array_equal(a, b)
+
+
 def _rmse(a, b):
     return float(np.sqrt(np.mean((a[..., :3] - b[..., :3]) ** 2)))
 

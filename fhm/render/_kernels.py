@@ -761,6 +761,26 @@ def _gather(loc, pos, proj, a, color_index, values):
     _gather_channels(loc, pos, color_index[a], values)
 
 
+@numba.njit(**INLINE)
+def _entry_key(e, as_records, records, proj, tile_segs):
+    """Twice the mean depth of tile-list entry e (a record, or a segment index into ``proj``)."""
+    if as_records:
+        return records[e, 4] + records[e, 5]
+    a = tile_segs[e]
+    return proj[a, 2] + proj[a + 1, 2]
+
+
+@numba.njit(**INLINE)
+def _entry_gather(loc, pos, e, as_records, records, rows, proj, tile_segs, color_index, values):
+    """Row ``pos`` of the tile's segment table from tile-list entry e (a record, or an index)."""
+    if as_records:
+        for k in range(RECORD_FIELDS):
+            loc[pos, k] = records[e, k]
+        _gather_channels(loc, pos, rows[e], values)
+    else:
+        _gather(loc, pos, proj, tile_segs[e], color_index, values)
+
+
 def balanced_tile_order(tile_start, threads):
     """A permutation of the tiles that gives each thread's contiguous share similar work.
 
@@ -773,13 +793,18 @@ def balanced_tile_order(tile_start, threads):
 
 
 @numba.njit(**FAST)
-def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, background, head_depth, head_cover,
-                 aa, base_rgb, value_rgb, scratch, out):
+def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows, tile_order, background, head_depth,
+                 head_cover, aa, base_rgb, value_rgb, scratch, out):
     """Rasterize binned segments tile by tile into ``out`` (H, W, 4) linear premultiplied RGBA.
 
-    ``proj`` is :func:`project_points`' output and ``tile_segs`` :func:`bin_segments`'; segment a
-    carries the channels ``values[color_index[a]]`` (a table, so that branches can share their
-    guide's shading without a per-segment copy). Each pixel composites its fragments' channels,
+    The tile lists are either indices or records. Indices: ``proj`` is :func:`project_points`'
+    output and ``tile_segs`` :func:`bin_segments`'; segment a carries the channels
+    ``values[color_index[a]]`` (a table, so that branches can share their guide's shading without
+    a per-segment copy); ``records`` has no rows. Records (``records`` has rows,
+    :func:`bin_segment_records`): entry e of the lists is the record ``records[e]`` with the
+    channels ``values[rows[e]]``, read in order instead of looked up in ``proj`` at random (a
+    cache miss per entry, twice: the sort key and the gather); ``proj``, ``color_index`` and
+    ``tile_segs`` are then unused. Both give the same image. Each pixel composites its fragments' channels,
     and its colour is ``base_rgb (1 - T) + acc @ value_rgb + T background`` (T its transmittance,
     acc its accumulated channels). Two specialisations, by the type of ``values``:
 
@@ -820,6 +845,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
     hd_scratch = np.empty((threads, padded), np.float32)
     hv_scratch = np.empty((threads, padded), np.float32)
     mask_scratch = np.zeros((threads, 2, tile), np.uint64)  # opaque pixels per row, per column
+    as_records = records.shape[0] > 0
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
         me = numba.get_thread_id()
@@ -848,15 +874,14 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 head_near = min(head_near, d)
                 buf[px * q] = 1.0
                 zb[q] = np.inf
-        ids = tile_segs[tile_start[t]:tile_start[t + 1]]
-        n = ids.shape[0]
+        e0 = tile_start[t]
+        n = tile_start[t + 1] - e0
         loc = scratch[me]
         if aa and n > 1:  # counting sort near to far, gathering straight into sorted order
             key, bucket, count = key_scratch[me], bucket_scratch[me], count_scratch[me]
             lo, hi = np.inf, -np.inf
             for i in range(n):
-                a = ids[i]
-                kz = proj[a, 2] + proj[a + 1, 2]
+                kz = _entry_key(e0 + i, as_records, records, proj, tile_segs)
                 key[i] = kz
                 lo = min(lo, kz)
                 hi = max(hi, kz)
@@ -871,11 +896,11 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, tile_order, b
                 count[b + 1] += count[b]
             for i in range(n):
                 b = bucket[i]
-                _gather(loc, count[b], proj, ids[i], color_index, values)
+                _entry_gather(loc, count[b], e0 + i, as_records, records, rows, proj, tile_segs, color_index, values)
                 count[b] += 1
         else:
             for i in range(n):
-                _gather(loc, i, proj, ids[i], color_index, values)
+                _entry_gather(loc, i, e0 + i, as_records, records, rows, proj, tile_segs, color_index, values)
         opaque = 0  # opaque pixels at the last scan
         since = 0.0  # coverage deposited since then
         for i in range(n):

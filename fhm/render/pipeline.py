@@ -298,7 +298,6 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
     ranges = _workspace("tile_ranges", (n,), np.int64)
     bounds = K.hair_chunks(strands.offsets, _chunks(n))
     counts = K.bin_count(proj, hidden, strands.offsets, bounds, camera.width, camera.height, ranges)
-    bins = _fill(ranges, strands.offsets, bounds, camera.width, counts)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
     else:
@@ -306,6 +305,7 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
         # the segment starting at point a of hair i is segment a - i (hairs' last points: unused)
         hair = np.repeat(np.arange(strands.n_strands), strands.counts)
         color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+    bins = _fill(ranges, strands.offsets, bounds, camera.width, counts, proj, color_index)
     values = _channels(shading, Segments(strands.flat_points, shaded, strands.offsets, strands.bundle_id, camera,
                                          bundle_color, head=occluder, context=context, is_guide=strands.is_guide))
     base, value_rgb = _basis(shading)
@@ -340,11 +340,27 @@ def _chunks(n_points: int) -> int:
     return max(1, min(4 * K.threads(), n_points // 4096 + 1))
 
 
-def _fill(ranges, offsets, bounds, width, counts):
-    """The tile lists from binned ranges, in this thread's reusable buffer."""
+EXACT_RECORD_BYTES = 1 << 30
+"""Largest tile lists (bytes) the exact compositor holds as records (:func:`fhm.render._kernels.bin_records`:
+32 bytes an entry, read in order by the raster) rather than as segment indices (4 bytes an entry, each
+looked up at random in the projected points); 1 GiB is about 1.5 million paper hairs. The image is the
+same either way."""
+
+
+def _fill(ranges, offsets, bounds, width, counts, proj, color_index):
+    """The tile lists from binned ranges, in this thread's reusable buffers: ``(tile_start, segs,
+    records, rows)``, the lists as records (``segs`` empty) when they fit :data:`EXACT_RECORD_BYTES`,
+    else as indices (``records`` and ``rows`` empty)."""
+    total = int(counts.sum())
+    if total * 4 * (K.RECORD_FIELDS + 1) <= EXACT_RECORD_BYTES:
+        records = _workspace("tile_records", (total, K.RECORD_FIELDS), np.float32)
+        rows = _workspace("tile_rows", (total,), np.int32)
+        start = K.bin_records(ranges, np.asarray(offsets, np.int64)[bounds], (width + K.TILE - 1) >> K.TILE_SHIFT,
+                              counts, proj, np.ascontiguousarray(color_index, np.int32), records, rows)
+        return start, np.zeros(0, np.int32), records, rows
     start, segs = K.fill_bins(ranges, offsets, bounds, width, counts, out=getattr(_WORK, "tile_segs", None))
     _WORK.tile_segs = segs.base if segs.base is not None else segs
-    return start, segs
+    return start, segs, np.zeros((0, K.RECORD_FIELDS), np.float32), np.zeros(0, np.int32)
 
 
 def _raster(proj, bins, color_index, values, width, height, background, head_depth, aa, base, value_rgb,
@@ -356,14 +372,16 @@ def _raster(proj, bins, color_index, values, width, height, background, head_dep
     if head_cover is None:  # an occluder given by its depth alone covers its pixels wholly
         head_cover = np.isfinite(head_depth).astype(np.float32)
     threads = K.threads()
-    start, segs = bins
+    if len(bins) == 2:  # (tile_start, indices): bin_segments' lists
+        bins = (*bins, np.zeros((0, K.RECORD_FIELDS), np.float32), np.zeros(0, np.int32))
+    start, segs, records, rows = bins
     out = np.empty((height, width, 4), np.float32)
     most = max(1, int(np.diff(start).max(initial=0)))
     values = np.ascontiguousarray(values, np.float32)  # (V,): the scalar path; (V, C): C channels
     channels = 1 if values.ndim == 1 else values.shape[1]
     value_rgb = np.ascontiguousarray(value_rgb, np.float64).reshape((3,) if values.ndim == 1 else (channels, 3))
     scratch = _workspace("raster_scratch", (threads, most, 7 + channels), np.float32)
-    K.raster_tiles(proj, np.ascontiguousarray(color_index), values, start, segs,
+    K.raster_tiles(proj, np.ascontiguousarray(color_index), values, start, segs, records, rows,
                    K.balanced_tile_order(start, threads), np.ascontiguousarray(background, np.float32),
                    np.ascontiguousarray(head_depth, np.float32), np.ascontiguousarray(head_cover, np.float32), bool(aa),
                    np.asarray(base, np.float64), value_rgb, scratch, out)
@@ -410,6 +428,7 @@ def raster(seg, seg_rgb, width: int, height: int, background=None, head_depth=No
     hidden = np.zeros(2 * n, np.uint8)
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
     index = np.repeat(np.arange(n, dtype=np.int32), 2)
-    bins = K.bin_segments(proj, hidden, offsets, width, height, _chunks(2 * n))
+    start, records, rows = K.bin_segment_records(proj, hidden, offsets, width, height, _chunks(2 * n), index)
+    bins = start, np.zeros(0, np.int32), records, rows
     values = np.ascontiguousarray(seg_rgb[color_index] if n else np.zeros((1, 3), np.float32), np.float32)
     return _raster(proj, bins, index, values, width, height, background, head_depth, aa, np.zeros(3), np.eye(3))
