@@ -156,7 +156,8 @@ def table(doc: dict) -> str:
 
 
 def plot(doc: dict, path: str | os.PathLike) -> Path:
-    """Log-log plots of time and bytes against hairs, with the fitted slopes, as a PNG."""
+    """Log-log plots of time (medians, bars from the fastest to the slowest run) and bytes against hairs,
+    with the fitted slopes, as a PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,12 +175,22 @@ def plot(doc: dict, path: str | os.PathLike) -> Path:
                 continue
             x, y = np.array(pts, float).T
             slope = f" (slope {s[key]:.2f})" if key in s else ""
-            ax.loglog(x, y, "o-", label=label + slope)
+            lo_key, hi_key = key[:-2] + "_min_s", key[:-2] + "_max_s"
+            if key.endswith("_s") and all(lo_key in c and hi_key in c for c in cases if key in c):
+                lo = np.array([c[lo_key] for c in cases if key in c])
+                hi = np.array([c[hi_key] for c in cases if key in c])
+                ax.errorbar(x, y, yerr=[y - lo, hi - y], fmt="o-", capsize=3, label=label + slope)
+            else:
+                ax.plot(x, y, "o-", label=label + slope)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
         ax.set_xlabel("hairs")
         ax.set_ylabel(ylabel)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    ax_t.set_title("time against hairs")
+    runs = sorted({c["runs"] for c in cases if "runs" in c})
+    ax_t.set_title("time against hairs" + (f" (median of {'/'.join(map(str, runs))} runs, bars: min to max)"
+                                           if runs else ""), fontsize=10)
     ax_b.set_title("file size against hairs")
     fig.tight_layout()
     path = Path(path)
