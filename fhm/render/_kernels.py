@@ -117,14 +117,22 @@ def occluder_frame(camera_basis, center, radii):
 
 
 @numba.njit(**INLINE)
-def _project_point(points, widths, p, basis, focal, cx, cy, occluder, near_head, o, inv_r, c, out, hidden):
-    """Project point p into ``out[p]`` (x, y, z, w) and set ``hidden[p]`` (see :func:`project_points`)."""
+def _view(points, p, basis):
+    """Point p seen by the camera ``basis`` (eye, right, up, forward rows): its offset from the eye
+    (dx, dy, dz) and its camera coordinates (x right, y up, z depth)."""
     dx = points[p, 0] - basis[0, 0]
     dy = points[p, 1] - basis[0, 1]
     dz = points[p, 2] - basis[0, 2]
     x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
     y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
     z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
+    return dx, dy, dz, x, y, z
+
+
+@numba.njit(**INLINE)
+def _project_point(points, widths, p, basis, focal, cx, cy, occluder, near_head, o, inv_r, c, out, hidden):
+    """Project point p into ``out[p]`` (x, y, z, w) and set ``hidden[p]`` (see :func:`project_points`)."""
+    dx, dy, dz, x, y, z = _view(points, p, basis)
     out[p, 2] = z
     if z > NEAR:
         scale = focal / z

@@ -10,7 +10,7 @@ import numba
 import numpy as np
 
 from ..._numba import JIT, PARALLEL
-from .._kernels import NEAR
+from .._kernels import NEAR, _view
 
 RASTER_TILE = 16
 """Side (pixels) of the screen tiles the rasterizer bins triangles into and runs in parallel over."""
@@ -28,12 +28,7 @@ def _project_vertices(vertices, basis, focal, cx, cy, out):
     (Serial, like :func:`_triangle_boxes`: a fraction of a millisecond for a 50k-face head, less
     than waking the threads costs on a busy machine.)"""
     for p in range(vertices.shape[0]):
-        dx = vertices[p, 0] - basis[0, 0]
-        dy = vertices[p, 1] - basis[0, 1]
-        dz = vertices[p, 2] - basis[0, 2]
-        x = dx * basis[1, 0] + dy * basis[1, 1] + dz * basis[1, 2]
-        y = dx * basis[2, 0] + dy * basis[2, 1] + dz * basis[2, 2]
-        z = dx * basis[3, 0] + dy * basis[3, 1] + dz * basis[3, 2]
+        _, _, _, x, y, z = _view(vertices, p, basis)
         out[p, 2] = z
         if z > NEAR:
             scale = focal / z
