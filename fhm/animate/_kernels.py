@@ -520,9 +520,10 @@ def _step_chunk(c, x, v, pack, wind, table, dt, bend_stiffness, ftl_damping, dec
                 nr = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
                 ok = nr > 0.0
                 k = bend_stiffness * (nr - st[0, _BL, j]) / nr
-                st[2, _P, j] = st[2, _P, j] - k * r0 if ok else st[2, _P, j]
-                st[2, _P + 1, j] = st[2, _P + 1, j] - k * r1 if ok else st[2, _P + 1, j]
-                st[2, _P + 2, j] = st[2, _P + 2, j] - k * r2 if ok else st[2, _P + 2, j]
+                k = k if ok else 0.0  # coincident points: no move (see below)
+                st[2, _P, j] = st[2, _P, j] - k * r0
+                st[2, _P + 1, j] = st[2, _P + 1, j] - k * r1
+                st[2, _P + 2, j] = st[2, _P + 2, j] - k * r2
             for i in range(1, n_pts - 2):
                 for j in range(W):
                     r0 = st[i + 2, _P, j] - st[i, _P, j]
@@ -532,12 +533,16 @@ def _step_chunk(c, x, v, pack, wind, table, dt, bend_stiffness, ftl_damping, dec
                     ok = nr > 0.0
                     k = bend_stiffness * (nr - st[i, _BL, j]) / nr
                     k *= 0.5
-                    st[i, _P, j] = st[i, _P, j] + k * r0 if ok else st[i, _P, j]
-                    st[i, _P + 1, j] = st[i, _P + 1, j] + k * r1 if ok else st[i, _P + 1, j]
-                    st[i, _P + 2, j] = st[i, _P + 2, j] + k * r2 if ok else st[i, _P + 2, j]
-                    st[i + 2, _P, j] = st[i + 2, _P, j] - k * r0 if ok else st[i + 2, _P, j]
-                    st[i + 2, _P + 1, j] = st[i + 2, _P + 1, j] - k * r1 if ok else st[i + 2, _P + 1, j]
-                    st[i + 2, _P + 2, j] = st[i + 2, _P + 2, j] - k * r2 if ok else st[i + 2, _P + 2, j]
+                    # coincident points (nr = 0, so r = 0): k = 0 leaves them where they are. The select is
+                    # on k, not on the stored points: LLVM turns "store the old value unless ok" into
+                    # masked stores (vmaskmovpd), which are slow on AMD cores; the points are the same
+                    k = k if ok else 0.0
+                    st[i, _P, j] = st[i, _P, j] + k * r0
+                    st[i, _P + 1, j] = st[i, _P + 1, j] + k * r1
+                    st[i, _P + 2, j] = st[i, _P + 2, j] + k * r2
+                    st[i + 2, _P, j] = st[i + 2, _P, j] - k * r0
+                    st[i + 2, _P + 1, j] = st[i + 2, _P + 1, j] - k * r1
+                    st[i + 2, _P + 2, j] = st[i + 2, _P + 2, j] - k * r2
         # 4. one sweep root -> tip: inextensibility and collision of point i + 1 given the final point i
         for i in range(n_pts - 1):
             for j in range(W):
@@ -764,12 +769,14 @@ def splat_slab(x, v, origin, inv_h, box, grid, velocity, xlo, xhi):
         grid[k, 3] = 0.0
     for b in range(x.shape[0]):
         for i in range(x.shape[1]):
-            k, t0, t1, t2, sx, sy = _stencil(x[b, i, 0], x[b, i, 1], x[b, i, 2], origin, inv_h, box)
-            ix = k // sx
+            # the stencil's x layer first (as _stencil has it, without its integer division), so that a
+            # slab's scan passes over the points of the other slabs before their whole stencil
+            ix = int(math.floor((x[b, i, 0] - origin[0]) * inv_h)) - box[0]
             near = xlo <= ix < xhi  # the stencil's two x layers: ix, ix + 1
             far = xlo <= ix + 1 < xhi
             if not (near or far):
                 continue
+            k, t0, t1, t2, sx, sy = _stencil(x[b, i, 0], x[b, i, 1], x[b, i, 2], origin, inv_h, box)
             s0 = 1.0 - t0
             s1 = 1.0 - t1
             s2 = 1.0 - t2
