@@ -231,8 +231,9 @@ def test_the_lights_dual_scattering_is_its_formula(small):
     out = np.empty((n, 3), np.float32)
     c, r = small.head.ellipsoid_center.astype(np.float64), small.head.ellipsoid_radii.astype(np.float64)
     band = 2 * dom.texel / r.min()
+    no_cull = (False, eye, np.zeros(3), np.ones(3), 1.0, np.zeros((0, 3)), np.zeros(3))  # nor sky rows to add
     HK.light_dual(pts, seg_a, coef, af, np.arange(n, dtype=np.int32), light[None], np.array([3.0]),
-                  *stack_packed([dom]), True, c, r, np.array([band]), out)
+                  *stack_packed([dom]), True, c, r, np.array([band]), *no_cull, out)
     mid = 0.5 * (pts[seg_a] + pts[seg_a + 1])
     t = pts[seg_a + 1] - pts[seg_a]
     t /= np.linalg.norm(t, axis=1, keepdims=True)
@@ -248,13 +249,31 @@ def test_the_lights_dual_scattering_is_its_formula(small):
                                    + 0.6 * tf * (1 - np.exp(-behind))[:, None] * a_b * lobe / (4 * np.pi))
     assert (tau > 0.1).sum() > 5 and (vis < 1).any()  # some segments in shadow, of hair and of the head
     np.testing.assert_allclose(out, oracle, rtol=2e-5, atol=1e-7)
+    # culled: the segments whose two ends the head hides from the eye get 0, the others are as they were
+    # (the sky's rows added); the hidden ones are those the compositors' projection hides
+    from fhm.render import _kernels as K
+
+    cam = fhm.camera.Camera(eye=(0.0, 0.2, -1.0), target=c, width=32, height=32)  # from behind the head
+    _, o, inv_r, cc = K.occluder_frame(cam.basis, c, r * (1 - 1e-5))
+    sky_rows = rng.uniform(0, 1, (n, 3))
+    culled = np.empty_like(out)
+    HK.light_dual(pts, seg_a, coef, af, np.arange(n, dtype=np.int32), light[None], np.array([3.0]),
+                  *stack_packed([dom]), True, c, r, np.array([band]), True, cam.basis[0].astype(np.float64), o, inv_r,
+                  float(cc), sky_rows, np.array([0.1, 0.2, 0.3]), culled)
+    proj, hidden = np.empty((len(pts), K.PROJ_FIELDS), np.float32), np.empty(len(pts), np.uint8)
+    K.project_points(pts, hair.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, True,
+                     *K.occluder_frame(cam.basis, c, r), proj, hidden)
+    gone = (hidden[seg_a] == 1) & (hidden[seg_a + 1] == 1)
+    assert 0 < gone.sum() < n
+    assert (culled[gone] == 0).all()
+    np.testing.assert_allclose(culled[~gone], (out + [0.1, 0.2, 0.3] * sky_rows)[~gone], rtol=1e-6)
     lone = fhm.Strands(np.array([[[0, 0, 0], [0, -0.01, 0]]], np.float32))
     other = fhm.Strands(np.array([[[0.5, 0, 0], [0.5, -0.01, 0]]], np.float32))  # a hair half a metre away
     alone = DeepOpacityMap(other.flat_points, other.widths, other.offsets, light, size=16)
     HK.light_rows(lone.flat_points, np.array([0]), eye, light[None], np.zeros(1, np.int32), forward, back,
                   resp[:1], spread[:1], 1.0, 0.7, 0.6, coef[:1], af[:1])
     HK.light_dual(lone.flat_points, np.array([0]), coef[:1], af[:1], np.zeros(1, np.int32), light[None],
-                  np.array([1.0]), *stack_packed([alone]), False, c, r, np.array([band]), out[:1])
+                  np.array([1.0]), *stack_packed([alone]), False, c, r, np.array([band]), *no_cull, out[:1])
     np.testing.assert_allclose(out[0], resp[0, 0], rtol=1e-6)
 
 

@@ -435,11 +435,12 @@ class PhysicalShading(ShadingModel):
         n = len(seg_a)
         colors = segments.bundle_color
         params = (float(self.beta_m), float(self.beta_n), float(self.alpha), float(self.eta), int(self.fiber_samples))
-        index = np.zeros(n, np.int32)  # each segment's absorption row
         sigma = self.absorption(colors)
-        if colors is not None and len(colors):
-            b = segments.bundle
-            index = np.where((b >= 0) & (b < len(colors)), b, len(colors)).astype(np.int32)
+        known = 0 if colors is None else len(colors)
+
+        def rows_of(b):  # the absorption row of hair of bundle b: its colour's, else the melanin's (last)
+            return np.where((b >= 0) & (b < known), b, known).astype(np.int32) if known else np.zeros(len(b), np.int32)
+
         # the fibre's response, tabulated for up to TABLES absorptions (the rows grouped by darkness);
         # the volume colour keeps each row's own absorption
         group, centres = _groups(sigma)
@@ -453,10 +454,12 @@ class PhysicalShading(ShadingModel):
                                                   np.asarray(segments.bundle_id, np.int32),
                                                   np.asarray(segments.is_guide, np.bool_))
             response_row = np.ascontiguousarray(row_of_point[seg_a])
-            looked_index = np.zeros(len(looked), np.int32)  # the looked-up segments' absorption rows
-            looked_index[response_row] = index
+            # the looked-up segments' absorption rows (a branch takes its guide's only in its own bundle)
+            hair = np.searchsorted(np.asarray(segments.offsets, np.int64), looked, side="right") - 1
+            looked_index = rows_of(np.asarray(segments.bundle_id, np.int32)[hair])
         else:
-            looked, response_row, looked_index = seg_a, np.arange(n, dtype=np.int32), index
+            looked, response_row = seg_a, np.arange(n, dtype=np.int32)
+            looked_index = rows_of(segments.bundle) if known else np.zeros(n, np.int32)
         response = np.empty((len(looked), len(dirs), 3), np.float32)
         K.fiber_responses(points, np.ascontiguousarray(looked, np.int64), eye, dirs, tables,
                           group.astype(np.int32), looked_index, response)
@@ -485,21 +488,27 @@ class PhysicalShading(ShadingModel):
         HK.light_rows(points, np.ascontiguousarray(looked, np.int64), eye, dirs,
                       np.ascontiguousarray(group[looked_index], np.int32), forward, back, response, spread,
                       float(self.multiple_scattering), float(self.D_F), float(self.D_B), coef, af)
+        rows = self._sky(segments, looked, looked_index, group, centres, params, head, center, radii) \
+            if sky and n else np.zeros((0, 3))
+        # every segment's colour is its own (no branch copies it): the ones the head hides from the eye are
+        # never drawn, and need no shading (the head shrunk by 1e-5 of itself, so that they are hidden
+        # for the compositors' own test too whatever the rounding)
+        basis = segments.camera.basis
+        cull = head and not self.shade_branches_by_guide and K.occluder_frame(basis, center, radii)[3] > 0.0
+        _, occ_o, occ_inv_r, occ_c = K.occluder_frame(basis, center, radii * (1.0 - 1e-5))
         HK.light_dual(points, seg_a, coef, af, response_row, dirs, power, *stack_packed(maps), head, center, radii, bands,
-                      out)
+                      cull, np.ascontiguousarray(basis[0], np.float64), occ_o, occ_inv_r, float(occ_c), rows,
+                      environment, out)
         if not sky and n:  # the environment scattered by the volume as a whole (its colour, Chiang et al.'s fit)
+            index = rows_of(segments.bundle) if known else np.zeros(n, np.int32)  # each segment's absorption row
             out += (float(self.multiple_scattering) * volume_color(sigma, self.beta_n)[index] * environment).astype(
                 np.float32)
-        if sky and n:
-            self._sky(segments, looked, response_row, looked_index, group, centres, params, head, center, radii,
-                      environment, out)
         return out
 
-    def _sky(self, segments, looked, response_row, looked_index, group, centres, params, head, center, radii,
-             environment, out) -> None:
-        """Add the environment seen through the hair (``environment_directions``) to ``out``: at the
-        looked-up segments ``looked`` (the guides', or every one), each branch segment taking its row
-        ``response_row``."""
+    def _sky(self, segments, looked, looked_index, group, centres, params, head, center, radii) -> np.ndarray:
+        """(R, 3) float64: the environment seen through the hair (``environment_directions``) per unit
+        sky radiance at the looked-up segments ``looked`` (the guides', or every one), the rows each
+        segment takes by its ``response_row``."""
         from .hair import _kernels as HK
         from .shadow import HairDensity, sphere_directions
 
@@ -524,7 +533,7 @@ class PhysicalShading(ShadingModel):
                               4.0 * np.pi / k, sky, density.lo, 1.0 / density.cell, head, center, radii, band,
                               np.ascontiguousarray(group[looked_index], np.int32), forward, back,
                               float(self.multiple_scattering), float(self.D_F), float(self.D_B), rows)
-        HK.add_rows(out, np.ascontiguousarray(response_row, np.int32), rows, environment)
+        return rows
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(3), np.eye(3)

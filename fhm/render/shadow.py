@@ -126,7 +126,11 @@ class DeepOpacityMap:
         layered = np.empty((threads, self.layers, self.size, self.size), np.float32)
         K.dom_splat(points, widths, offsets, bounds, self.stride, self.frame, self.origin, self.inv_texel, self.size, self.front,
                     self.layer_depth, layered)
-        self.cumulative = np.ascontiguousarray(np.cumsum(layered.sum(axis=0), axis=0, dtype=np.float32))
+        cumulative = layered.sum(axis=0)
+        del layered
+        for k in range(1, self.layers):  # a running sum over the layers, a texel plane at a time: np.cumsum
+            np.add(cumulative[k - 1], cumulative[k], out=cumulative[k])  # along axis 0 takes 25x as long
+        self.cumulative = cumulative
 
     def optical_depth(self, queries) -> np.ndarray:
         """(Q,) float32 optical depth of the hair between each query point (Q, 3) and the light."""

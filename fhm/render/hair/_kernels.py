@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from ..._numba import FAST, JIT, PARALLEL
-from .._kernels import _head_vis_dir, _map_coords, _segment_frame
+from .._kernels import _behind_ellipsoid, _head_vis_dir, _map_coords, _segment_frame
 from . import _I0_ASYMPTOTIC, _I0_SERIES, _LOG_I0_SWITCH, _SQRT_PI_OVER_8, _TINY, P_MAX
 
 INLINE = {**JIT, "inline": "always"}
@@ -486,15 +486,6 @@ def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau
         out[s, 2] = r2
 
 
-@numba.njit(**PARALLEL)
-def add_rows(out, rows, table, scale):
-    """``out[s] += scale * table[rows[s]]`` (each segment takes its guide's row)."""
-    for s in numba.prange(out.shape[0]):
-        r = rows[s]
-        for c in range(out.shape[1]):
-            out[s, c] += scale[c] * table[r, c]
-
-
 @numba.njit(**INLINE)
 def _dual(c, g, ik, fk, forward, back, tau, direct, response, spread, lobe, multiple, d_f, d_b):
     """Channel c of the dual-scattering sum for one light, per unit irradiance reaching the point:
@@ -596,7 +587,8 @@ def dom_packed(px, py, pz, frame, origin, inv_texel, packed, layer_depth, bias):
 
 @numba.njit(**FAST)
 def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames, origins, inv_texels, packed,
-               layer_depths, biases, head, center, radii, bands, out):
+               layer_depths, biases, head, center, radii, bands, cull, eye, occ_o, occ_inv_r, occ_c, sky_rows, sky_rgb,
+               out):
     """The directional lights' radiance of segments ``points[a] -> points[a + 1]``, ``a = seg_a[s]``, at
     the segment's midpoint, by Zinke et al. 2008's dual scattering, summed over ``lights`` (L, 3) (unit,
     towards the light) of ``irradiance`` (L,): ``sum_l E_l v_l (D coef[r, l, 0] + T (coef[r, l, 1] +
@@ -605,10 +597,25 @@ def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames
     optical depth of light l's deep opacity map at the segment and tau_b that of the hair behind it
     (the local back-scattering needs hair there to scatter the light back) (:func:`dom_packed`; stacked by :func:`fhm.render.shadow.stack_packed`,
     ``frames`` (L, 3, 3) ... ``biases`` (L,); no stack, no shadow); ``v_l`` the light the ellipsoid
-    head lets through (when ``head``; ``bands`` (L,) its soft edge)."""
+    head lets through (when ``head``; ``bands`` (L,) its soft edge). Plus the sky's row of the segment,
+    ``sky_rgb * sky_rows[r]`` (:func:`environment_guides`; none when ``sky_rows`` has no rows).
+
+    With ``cull``, a segment whose two ends the ellipsoid ``occ_o``, ``occ_inv_r``, ``occ_c`` (of
+    :func:`fhm.render._kernels.occluder_frame`, seen from ``eye``) hides gets 0 and costs no look-up:
+    the caller passes the head shrunk a little, so that such a segment is one the compositors' own
+    test (:func:`fhm.render._kernels.project_points`) hides too, and never draws."""
     shadowed = packed.shape[0] > 0
+    add_sky = sky_rows.shape[0] > 0
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
+        if cull and _behind_ellipsoid(points[a, 0] - eye[0], points[a, 1] - eye[1], points[a, 2] - eye[2], occ_o,
+                                      occ_inv_r, occ_c) and \
+                _behind_ellipsoid(points[a + 1, 0] - eye[0], points[a + 1, 1] - eye[1], points[a + 1, 2] - eye[2],
+                                  occ_o, occ_inv_r, occ_c):
+            out[s, 0] = 0.0
+            out[s, 1] = 0.0
+            out[s, 2] = 0.0
+            continue
         mx = 0.5 * (points[a, 0] + points[a + 1, 0])
         my = 0.5 * (points[a, 1] + points[a + 1, 1])
         mz = 0.5 * (points[a, 2] + points[a + 1, 2])
@@ -637,3 +644,7 @@ def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames
         out[s, 0] = r0
         out[s, 1] = r1
         out[s, 2] = r2
+        if add_sky:
+            out[s, 0] += sky_rgb[0] * sky_rows[rr, 0]
+            out[s, 1] += sky_rgb[1] * sky_rows[rr, 1]
+            out[s, 2] += sky_rgb[2] * sky_rows[rr, 2]
