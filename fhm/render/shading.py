@@ -355,6 +355,13 @@ class PhysicalShading(ShadingModel):
     D_B: ClassVar[float] = 0.7
     """Zinke et al. 2008's backward-scattering density factor d_b (their value; 0.6 to 0.8)."""
 
+    SKY_STRIDE: ClassVar[int] = 2
+    """The sky is evaluated at every SKY_STRIDE-th looked-up segment of each hair (its first and last
+    always), the ones between interpolated linearly from them: sky light varies over centimetres, a
+    segment of the paper head is 1.5 cm. 2 halves the sky's cost (its 12 look-ups and dual-scattering
+    terms per segment); the paper head's masked FLIP against the path-traced reference moved 0.2154 ->
+    0.2178 (1: every segment)."""
+
     def absorption(self, colors=None) -> np.ndarray:
         """(K, 3) absorption coefficients: one row from the melanin, or one per row of ``colors``
         (linear RGB in (0, 1): the colour each bundle's hair should have, Chiang et al.'s fit) plus
@@ -521,6 +528,10 @@ class PhysicalShading(ShadingModel):
             dirs = sphere_directions(k)
             sky = np.zeros((k, *density.sigma.shape))
         eye = np.asarray(segments.camera.eye, np.float64)
+        every = len(looked)
+        keep = _strided(np.asarray(looked, np.int64), int(self.SKY_STRIDE))
+        if keep is not None:
+            looked, looked_index = looked[keep], looked_index[keep]
         resp = np.empty((len(looked), k, 3), np.float32)
         K.fiber_responses(segments.points, np.ascontiguousarray(looked, np.int64), eye, dirs,
                           _environment_tables(tuple(map(tuple, centres)), *params, k), group.astype(np.int32),
@@ -533,10 +544,30 @@ class PhysicalShading(ShadingModel):
                               4.0 * np.pi / k, sky, density.lo, 1.0 / density.cell, head, center, radii, band,
                               np.ascontiguousarray(group[looked_index], np.int32), forward, back,
                               float(self.multiple_scattering), float(self.D_F), float(self.D_B), rows)
-        return rows
+        if keep is None:
+            return rows
+        full = np.empty((every, 3), np.float64)  # the segments between, linear in their place along the hair
+        for c in range(3):
+            full[:, c] = np.interp(np.arange(every), keep, rows[:, c])
+        return full
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(3), np.eye(3)
+
+
+def _strided(seg_a: np.ndarray, stride: int):
+    """Indices (ascending) of every ``stride``-th of the segments ``seg_a`` (first points, in hair order)
+    along each run of consecutive ones (a hair's), its first and last always; None for all of them."""
+    n = len(seg_a)
+    if stride <= 1 or n <= 2:
+        return None
+    first = np.ones(n, bool)
+    first[1:] = seg_a[1:] != seg_a[:-1] + 1
+    last = np.ones(n, bool)
+    last[:-1] = first[1:]
+    at = np.arange(n)
+    pos = at - np.maximum.accumulate(np.where(first, at, 0))  # place along its hair
+    return np.flatnonzero((pos % stride == 0) | last)
 
 
 TABLE_SIZE = (49, 49, 97)

@@ -36,11 +36,14 @@ __all__ = ["DeepOpacityMap", "HairDensity", "head_visibility", "stack", "stack_p
 BIAS_TEXELS = 1.25
 """How far towards the light (in texels of the map) a point's optical depth is looked up."""
 
-MAX_HAIRS = 16384
-"""Hairs a deep opacity map is made of, at most about (see ``max_hairs``). Half the former 32768: on
-the paper head (76,619 hairs, every 5th instead of every 3rd) the map splats 40% fewer, and the
-physical mode's masked FLIP against the path-traced reference moved 0.2221 -> 0.2227 (11000 hairs,
-every 7th: 0.2180; the shadow's sampling noise, not a trend)."""
+MAX_HAIRS = 4096
+"""Hairs a deep opacity map is made of, at most about (see ``max_hairs``): as many as
+:data:`DENSITY_HAIRS`. A quarter of the former 16384: on the paper head (76,619 hairs, every 19th
+instead of every 5th, each standing for 19) the map's two passes splat a quarter of the samples, and
+the physical mode's masked FLIP against the path-traced reference moved 0.2229 -> 0.2154. Other
+counts measured on the same frame: 3000 0.2175, 5000 0.2103, 6000 0.2139, 8192 0.2260, 11000 0.2181,
+32768 0.2221: the shadow's sampling noise (about +-0.006), no trend with the count; 4096 was not
+picked for its FLIP but for the cost it shares with the density grid."""
 
 
 DENSITY_CELLS = 48
