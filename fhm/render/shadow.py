@@ -59,6 +59,19 @@ a deep opacity map's ``max_hairs``). Half the former 8192: the paper head's mask
 0.2229, splatting half the hairs."""
 
 
+def _sampled_bounds(points, offsets, stride: int, frame) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo (3,), hi (3,))``: the extent in ``frame``'s rows of the hairs a map or grid is made of (every
+    ``stride``-th: the others are not in it, and a point beyond them has none of them towards the light);
+    zeros without points."""
+    from .hair import _kernels as HK
+
+    bounds = np.empty((2, 3), np.float64)
+    HK.strided_bounds(points, offsets, int(stride), np.ascontiguousarray(frame, np.float64), bounds)
+    if not np.isfinite(bounds).all():
+        return np.zeros(3), np.zeros(3)
+    return bounds[0], bounds[1]
+
+
 def _frame(light) -> np.ndarray:
     """(3, 3) rows u, v, d: d the direction light travels (-light), u and v spanning the map."""
     d = -np.asarray(light, np.float64)
@@ -99,12 +112,9 @@ class DeepOpacityMap:
         offsets = np.ascontiguousarray(offsets, np.int64)
         self.frame = _frame(light)
         self.size, self.layers = int(size), int(layers)
-        if len(points):
-            bounds = np.empty((2, 3), np.float64)
-            K.light_bounds(points, self.frame, np.empty((4 * K.threads(), 2, 3)), bounds)
-            lo, hi = bounds[0], bounds[1]
-        else:
-            lo = hi = np.zeros(3)
+        hairs = len(offsets) - 1
+        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
+        lo, hi = _sampled_bounds(points, offsets, self.stride, self.frame)
         if head is not None and head.is_ellipsoid:
             corners = head.ellipsoid_center + head.ellipsoid_radii * np.array(
                 [[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], np.float64)
@@ -119,8 +129,6 @@ class DeepOpacityMap:
         depth_extent = max(float(hi[2] - lo[2]), 1e-6)
         self.layer_depth = float(layer_depth) if layer_depth else 0.25 * depth_extent / self.layers
         threads = K.threads()
-        hairs = len(offsets) - 1
-        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
         bounds = K.hair_chunks(offsets, max(1, min(4 * threads, len(offsets) // 256 + 1)))
         scratch = np.empty((threads, self.size, self.size), np.float32)
         K.dom_front(points, offsets, bounds, self.stride, self.frame, self.origin, self.inv_texel, self.size, scratch)
@@ -244,11 +252,9 @@ class HairDensity:
         points = np.ascontiguousarray(points, np.float32)
         widths = np.ascontiguousarray(widths, np.float32)
         offsets = np.ascontiguousarray(offsets, np.int64)
-        lo = hi = np.zeros(3)
-        if len(points):
-            bounds = np.empty((2, 3), np.float64)
-            K.light_bounds(points, np.eye(3), np.empty((4 * K.threads(), 2, 3)), bounds)
-            lo, hi = bounds[0], bounds[1]
+        hairs = len(offsets) - 1
+        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
+        lo, hi = _sampled_bounds(points, offsets, self.stride, np.eye(3))
         if head is not None and head.is_ellipsoid:
             lo = np.minimum(lo, head.ellipsoid_center - head.ellipsoid_radii)
             hi = np.maximum(hi, head.ellipsoid_center + head.ellipsoid_radii)
@@ -257,8 +263,6 @@ class HairDensity:
         self.lo = lo - self.cell  # one empty cell of margin on every side
         dims = np.ceil((hi - lo) / self.cell).astype(np.int64) + 2
         parts = np.empty((SPLAT_CHUNKS, *(int(d) for d in dims)), np.float64)
-        hairs = len(offsets) - 1
-        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
         HK.density_splat(points, widths, offsets, self.stride, self.lo, 1.0 / self.cell, parts)
         self.sigma = np.ascontiguousarray(parts.sum(axis=0) / self.cell ** 3)
 

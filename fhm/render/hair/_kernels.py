@@ -288,6 +288,22 @@ def fiber_response_kernel(tangents, views, lights, sigma_a, sigma_index, beta_m,
 # the environment seen through the hair: a density grid, rays marched through it, and the
 # environment's single and dual scattering at the guide segments (see fhm.render.shadow)
 # --------------------------------------------------------------------------------------------
+@numba.njit(**JIT)
+def strided_bounds(points, offsets, stride, frame, out):
+    """``out`` (2, 3): the min (row 0) and max (row 1), in the frame of ``frame``'s rows, of the points of
+    every ``stride``-th hair (hairs 0, stride, 2 stride, ...: the ones a deep opacity map or a density
+    grid is made of); inf and -inf when there are none."""
+    for k in range(3):
+        out[0, k] = np.inf
+        out[1, k] = -np.inf
+    for h in range(0, offsets.shape[0] - 1, stride):
+        for i in range(offsets[h], offsets[h + 1]):
+            for k in range(3):
+                v = points[i, 0] * frame[k, 0] + points[i, 1] * frame[k, 1] + points[i, 2] * frame[k, 2]
+                out[0, k] = min(out[0, k], v)
+                out[1, k] = max(out[1, k], v)
+
+
 @numba.njit(**PARALLEL)
 def density_splat(points, widths, offsets, stride, lo, inv_cell, out):
     """Deposit the mean cross-section of every segment of every ``stride``-th hair (``stride`` times it)
