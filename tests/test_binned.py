@@ -94,7 +94,11 @@ def test_one_bin_per_pixel_per_depth_is_the_exact_order():
                                                           cam.focal_px).ravel())
     exact = fhm.render.render(strands, cam, head=False)
     got = _render(strands, cam, head=False, bins=256)
-    assert np.allclose(got, exact, atol=2e-5)
+    # up to the opacity threshold: behind a pixel's first opaque bin the binned compositor drops
+    # fragments, where the exact one composites a drawn segment's fragments to the end (a wrong
+    # order would differ by tenths)
+    assert np.allclose(got, exact, atol=K.OPAQUE)
+    assert (exact[..., 3] > 1 - K.OPAQUE).any()  # some pixels are opaque, so the threshold is met
 
 
 def _oracle(frags, bins, front, scale, background, base, value_rgb):

@@ -417,8 +417,9 @@ def bin_segment_records(proj, hidden, offsets, width, height, chunks, color_inde
 
 OPAQUE = 1.0 / 2048.0
 """Transmittance below which a pixel counts as opaque: nothing behind it can change it by more
-than 1/2048, under half a step of an 8-bit image. Opaque pixels take no more fragments, and
-tiles skip segments whose pixels are all opaque."""
+than 1/2048, under half a step of an 8-bit image. The exact compositor skips the segments whose
+pixels are all opaque and stops a tile when all its pixels are (a drawn segment's fragments on
+opaque pixels are still composited); the binned one drops fragments behind a pixel's opaque bin."""
 
 
 @numba.njit(**INLINE)
@@ -573,8 +574,8 @@ def _sink_parts(sink):
     ``px i``, the transmittance T left for what lies behind, then the ``px - 1`` accumulated
     channels (one scalar for the paper's shading, RGB for others); fragments arrive near to far
     and are composited front to back ("under"): a fragment of coverage c adds T c val[k] to
-    channel k and leaves T (1 - c); an opaque pixel (T < OPAQUE) takes no more (the padding ring
-    is opaque too). Its other parts are placeholders.
+    channel k and leaves T (1 - c) (the padding ring has T = 0, so what falls there adds nothing).
+    Its other parts are placeholders.
 
     The binned compositor's is ``(acc, px, bins, cut, front, scale, zm)``, fragments in any order:
     ``acc`` holds ``bins`` depth bins per pixel, each ``px`` floats from ``px (b npad + i)``
@@ -689,11 +690,15 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
                 if vis > 0.0:
                     c = (ce - c0) * per_u * vis
                     if exact:  # under: T c val into the channels, T (1 - c) left
+                        # no test of the pixel's opacity: as the segments arrive in depth order it
+                        # turns from "take" to "skip" once per pixel at an unpredictable fragment, and
+                        # the mispredicted branch cost more than the deposit it saves (9% of the paper
+                        # frame's raster); T is flushed to 0 below 1e-30, so it never becomes subnormal
                         tr = buf[px * i]
-                        if tr >= OPAQUE:
-                            wgt = tr * min(c, 1.0)
-                            _deposit(buf, px * i + 1, wgt, val)
-                            buf[px * i] = tr - wgt
+                        wgt = tr * min(c, 1.0)
+                        _deposit(buf, px * i + 1, wgt, val)
+                        rest = tr - wgt
+                        buf[px * i] = rest if rest >= 1e-30 else 0.0
                     else:  # into the bin of zm, unless it lies behind the pixel's cut
                         b = min(max(int(math.floor((zm - front[i]) * scale)) + 1, 0), bins - 1)
                         if b <= cut[i]:
@@ -827,10 +832,10 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
 
     ``aa``: each tile's segments are sorted near to far (counting sort on the mean depth, 4096
     buckets over the tile's depth range, ties in segment order) and composited front to back
-    with analytic coverage, the background last. A pixel takes no more fragments once its
-    transmittance is below OPAQUE; every so often (after about half a pixel of coverage per
-    pixel) the tile records its opaque pixels in bit masks, skips the segments whose bounding box
-    is opaque throughout, and stops when all its pixels are. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
+    with analytic coverage, the background last. Every so often (after about half a pixel of
+    coverage per pixel) the tile records its opaque pixels (transmittance below OPAQUE) in bit
+    masks, skips the segments whose bounding box is opaque throughout, and stops when all its
+    pixels are. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
     aliased 1-pixel lines with a z-buffer over the background.
 
     ``scratch`` is (threads, most, 7 + C) float32 (C = 1 on the scalar path) with ``most`` >= the largest tile's segment count.
