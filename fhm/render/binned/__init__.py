@@ -69,7 +69,8 @@ LOD_DEPTH = 4.0
 LOD_OPAQUE = 32.0
 """Optical depth a simplified bundle is drawn with at most (its transmittance e^-32 ~ 1e-14: opaque)."""
 SHADOW_HAIRS = 32768
-"""Hairs a model's context (shadow maps) is made of at most (as :data:`fhm.render.shadow.MAX_HAIRS`)."""
+"""Hairs gathered at most for a model's context (shadow maps) when the hair comes in several chunks:
+every k-th, k times as wide; the maps then take at most :data:`fhm.render.shadow.MAX_HAIRS` of them."""
 
 
 def _pixel_floats(channels: int, aa: bool) -> int:
