@@ -204,6 +204,17 @@ def test_guide_source_matches_the_oracle_on_random_strands():
     assert len(np.unique(shaded)) == len(shaded)
 
 
+def test_own_colors_give_every_segment_its_own_row():
+    rng = np.random.default_rng(6)
+    counts = rng.integers(2, 9, 300)
+    s = fhm.Strands(rng.normal(size=(int(counts.sum()), 3)), counts)
+    shaded, index = K.own_colors(s.counts, s.offsets)
+    seg_a = segment_starts(s.counts)  # the oracle: every point but each hair's last, in order
+    np.testing.assert_array_equal(shaded, seg_a)
+    np.testing.assert_array_equal(index[seg_a], np.arange(len(seg_a)))  # segment k takes row k
+    assert index.dtype == np.int32 and index.min() >= 0 and index.max() == len(seg_a) - 1
+
+
 def test_render_is_deterministic(paper):
     a = render(paper, width=64, height=64, space="screen")
     b = render(paper, width=64, height=64, space="screen")

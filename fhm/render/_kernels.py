@@ -207,6 +207,30 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
     return shaded, index
 
 
+@numba.njit(**PARALLEL)
+def own_colors(counts, offsets):
+    """The segments to shade and each segment's shading row when every hair shades itself (the
+    counterpart of :func:`guide_colors` for models that shade every hair).
+
+    Returns (shaded (S,), index (P,)): ``shaded`` the first points of all segments (every point but
+    each hair's last, S = P - hairs); ``index[a]`` the row of the segment starting at point a,
+    which is a - i on hair i (at a hair's last point the next hair's first row, at the very last
+    point row S - 1: never drawn).
+    """
+    n = counts.shape[0]
+    total = offsets[n]
+    rows = total - n
+    shaded = np.empty(rows, np.int64)
+    index = np.empty(total, np.int32)
+    last = max(rows - 1, 0)
+    for i in numba.prange(n):
+        for a in range(offsets[i], offsets[i + 1]):
+            index[a] = min(a - i, last)
+        for a in range(offsets[i], offsets[i + 1] - 1):
+            shaded[a - i] = a
+    return shaded, index
+
+
 @numba.njit(**JIT)
 def guide_source(counts, offsets, bundle_id, is_guide):
     """(S,) int64: the segment whose shading each segment takes (its bundle guide's, same index).

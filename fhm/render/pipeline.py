@@ -301,10 +301,7 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
     else:
-        shaded = segment_starts(strands.counts)
-        # the segment starting at point a of hair i is segment a - i (hairs' last points: unused)
-        hair = np.repeat(np.arange(strands.n_strands), strands.counts)
-        color_index = np.minimum(np.arange(strands.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+        shaded, color_index = K.own_colors(strands.counts, strands.offsets)
     bins = _fill(ranges, strands.offsets, bounds, camera.width, counts, proj, color_index)
     values = _channels(shading, Segments(strands.flat_points, shaded, strands.offsets, strands.bundle_id, camera,
                                          bundle_color, head=occluder, context=context, is_guide=strands.is_guide))

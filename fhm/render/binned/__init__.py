@@ -379,9 +379,7 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
         if shading.shade_branches_by_guide:
             shaded, full_index = K.guide_colors(s.counts, s.offsets, s.bundle_id, s.is_guide)
         else:
-            shaded = segment_starts(s.counts)
-            hair = np.repeat(np.arange(s.n_strands), s.counts)
-            full_index = np.minimum(np.arange(s.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+            shaded, full_index = K.own_colors(s.counts, s.offsets)
         table = _channels(shading, Segments(s.flat_points, shaded, s.offsets, s.bundle_id, camera, bundle_color,
                                             head=occluder, context=context, is_guide=s.is_guide))
     threads = K.threads()
@@ -402,9 +400,7 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
             color_index = full_index[p0:p0 + chunk.n_points]
             values = table
         else:  # a model that shades every hair: this chunk's segments
-            shaded = segment_starts(chunk.counts)
-            hair = np.repeat(np.arange(chunk.n_strands), chunk.counts)
-            color_index = np.minimum(np.arange(chunk.n_points) - hair, max(len(shaded) - 1, 0)).astype(np.int32)
+            shaded, color_index = K.own_colors(chunk.counts, chunk.offsets)
             values = _channels(shading, Segments(chunk.flat_points, shaded, chunk.offsets, chunk.bundle_id, camera,
                                                  bundle_color, head=occluder, context=context,
                                                  is_guide=chunk.is_guide))
