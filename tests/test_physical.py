@@ -84,8 +84,9 @@ def _one_segment(seg):
     proj[0] = seg[0, [0, 1, 4, 6]]
     proj[1] = seg[0, [2, 3, 5, 6]]
     offsets = np.array([0, 2], np.int64)
-    bins = K.bin_segments(proj, np.zeros(2, np.uint8), offsets, 5, 5, 1)
-    return proj, bins, np.zeros(2, np.int32), np.ones((1, 3), np.float32)
+    index = np.zeros(2, np.int32)
+    start, records, rows = K.bin_segment_records(proj, np.zeros(2, np.uint8), offsets, 5, 5, 1, index)
+    return proj, (start, np.zeros(0, np.int32), records, rows), index, np.ones((1, 3), np.float32)
 
 
 def test_volume_colour_inverts_the_absorption_fit():

@@ -1140,31 +1140,6 @@ half the time of 2 at the same optical depths to within the map's own noise)."""
 
 
 @numba.njit(**PARALLEL)
-def light_bounds(points, frame, part, out):
-    """``out`` (2, 3): the min (row 0) and max (row 1) of ``points`` in the light's frame (rows of
-    ``frame``), over ``part.shape[0]`` chunks whose partials ``part`` (C, 2, 3) are reduced here (no
-    shared writes in the ``prange``)."""
-    chunks = part.shape[0]
-    n = points.shape[0]
-    step = (n + chunks - 1) // chunks
-    for t in numba.prange(chunks):
-        for k in range(3):
-            part[t, 0, k] = np.inf
-            part[t, 1, k] = -np.inf
-        for i in range(t * step, min(n, (t + 1) * step)):
-            for k in range(3):
-                v = points[i, 0] * frame[k, 0] + points[i, 1] * frame[k, 1] + points[i, 2] * frame[k, 2]
-                part[t, 0, k] = min(part[t, 0, k], v)
-                part[t, 1, k] = max(part[t, 1, k], v)
-    for k in range(3):
-        out[0, k] = np.inf
-        out[1, k] = -np.inf
-        for t in range(chunks):
-            out[0, k] = min(out[0, k], part[t, 0, k])
-            out[1, k] = max(out[1, k], part[t, 1, k])
-
-
-@numba.njit(**PARALLEL)
 def dom_front(points, offsets, hair_bounds, stride, frame, origin, inv_texel, size, scratch):
     """Pass 1 of a deep opacity map: the nearest hair depth per texel, over the samples along the
     segments that :func:`dom_splat` deposits (of every ``stride``-th hair) (``scratch`` (T, size, size) float32, one per thread,

@@ -369,8 +369,6 @@ def _raster(proj, bins, color_index, values, width, height, background, head_dep
     if head_cover is None:  # an occluder given by its depth alone covers its pixels wholly
         head_cover = np.isfinite(head_depth).astype(np.float32)
     threads = K.threads()
-    if len(bins) == 2:  # (tile_start, indices): bin_segments' lists
-        bins = (*bins, np.zeros((0, K.RECORD_FIELDS), np.float32), np.zeros(0, np.int32))
     start, segs, records, rows = bins
     out = np.empty((height, width, 4), np.float32)
     most = max(1, int(np.diff(start).max(initial=0)))

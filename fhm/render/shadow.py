@@ -59,6 +59,12 @@ a deep opacity map's ``max_hairs``). Half the former 8192: the paper head's mask
 0.2229, splatting half the hairs."""
 
 
+def _stride(offsets, max_hairs) -> int:
+    """Every how many hairs a map or grid of at most ``max_hairs`` hairs (None or 0: all) takes one."""
+    hairs = len(offsets) - 1
+    return max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
+
+
 def _sampled_bounds(points, offsets, stride: int, frame) -> tuple[np.ndarray, np.ndarray]:
     """``(lo (3,), hi (3,))``: the extent in ``frame``'s rows of the hairs a map or grid is made of (every
     ``stride``-th: the others are not in it, and a point beyond them has none of them towards the light);
@@ -112,8 +118,7 @@ class DeepOpacityMap:
         offsets = np.ascontiguousarray(offsets, np.int64)
         self.frame = _frame(light)
         self.size, self.layers = int(size), int(layers)
-        hairs = len(offsets) - 1
-        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
+        self.stride = _stride(offsets, max_hairs)
         lo, hi = _sampled_bounds(points, offsets, self.stride, self.frame)
         if head is not None and head.is_ellipsoid:
             corners = head.ellipsoid_center + head.ellipsoid_radii * np.array(
@@ -252,8 +257,7 @@ class HairDensity:
         points = np.ascontiguousarray(points, np.float32)
         widths = np.ascontiguousarray(widths, np.float32)
         offsets = np.ascontiguousarray(offsets, np.int64)
-        hairs = len(offsets) - 1
-        self.stride = max(1, -(-hairs // int(max_hairs))) if max_hairs else 1
+        self.stride = _stride(offsets, max_hairs)
         lo, hi = _sampled_bounds(points, offsets, self.stride, np.eye(3))
         if head is not None and head.is_ellipsoid:
             lo = np.minimum(lo, head.ellipsoid_center - head.ellipsoid_radii)
