@@ -353,25 +353,25 @@ def map_tasks(fn: Callable, args: list[tuple], *, scheduler: str | None = None, 
             raise error from None
 
 
-RASTER_TILE = 32
+RASTER_TILE = 64
 """The renderer's screen tiles, in pixels (``fhm.render._kernels.TILE``; not imported here, which
-would load numba): :func:`tile_edges` puts the edges of ``--tiles`` on them."""
+would load numba): :func:`tile_edges` puts the edges of ``--tiles`` on them, so that no screen tile
+is drawn twice (a ``--tiles`` tile is drawn as the screen tiles that hold it, then cut out of them:
+:meth:`fhm.render.RenderOptions.image`)."""
 
 
 def tile_edges(size: int, tiles: int) -> list[int]:
     """The ``tiles + 1`` pixel edges splitting ``size`` into ``tiles`` nearly equal runs, each inner
     edge on a multiple of :data:`RASTER_TILE` when every run can be that long (``size // tiles >=
-    RASTER_TILE``). On those edges a tile's pixels fall in the same renderer tiles as in the untiled
-    render (same segments, same depth sort per tile), so tiles match it up to float rounding; off
-    them, a tile's renderer tiles hold other segments, sort them otherwise, and pixels differ by
-    up to 20 levels of 8 bits (measured, 1000 px in 6 tiles).
+    RASTER_TILE``). Any edges give the untiled image bit for bit (a tile is drawn as the renderer's
+    screen tiles that hold it, then cut out); on these, no screen tile is drawn by two tiles.
 
     >>> tile_edges(1000, 6)
-    [0, 160, 320, 512, 672, 832, 1000]
+    [0, 192, 320, 512, 640, 832, 1000]
     >>> tile_edges(64, 4)
     [0, 16, 32, 48, 64]
     """
-    if size // tiles >= RASTER_TILE:  # runs >= 32 px: rounding to multiples of 32 keeps them increasing
+    if size // tiles >= RASTER_TILE:  # runs >= 64 px: rounding to multiples of 64 keeps them increasing
         inner = [RASTER_TILE * round(i * size / tiles / RASTER_TILE) for i in range(1, tiles)]
     else:
         inner = [round(i * size / tiles) for i in range(1, tiles)]
@@ -389,12 +389,11 @@ def render_tiled(path: str | os.PathLike, out: str | os.PathLike, *, tiles: int,
     """One huge frame as ``tiles`` x ``tiles`` Dask tasks, stitched and written atomically to ``out``.
 
     Each tile is rendered with :meth:`fhm.camera.Camera.tile` of the full view, so the stitched image
-    is the full render (screen-space branches are made in the full image's pixel frame), up to float
-    rounding: the tiles' edges lie on the renderer's 32-pixel screen tiles (:func:`tile_edges`), so
-    each tile composites the same segments in the same order as the untiled render, and the
-    projected points differ from the untiled ones only by float32 rounding (each tile projects
-    about its own principal point). Measured on the paper head in 8-bit PNG: at most 1 level in a
-    few pixels (192 px, 3 tiles: 2 pixels; 1024 px, 3 tiles: 77 pixels).
+    is the full render bit for bit (screen-space branches are made in the full image's pixel frame):
+    each tile is drawn as the renderer's screen tiles that hold it, so it composites the same
+    segments in the same order as the untiled render, and projects in the full image's pixel frame,
+    moved by its whole-pixel origin (:meth:`fhm.render.RenderOptions.image`). Its edges lie on those
+    screen tiles where the tiles are large enough (:func:`tile_edges`), so no screen tile is drawn twice.
     ``options`` and ``fields`` as for :func:`render_frames` (``size`` is the full image's).
     """
     import numpy as np

@@ -141,9 +141,9 @@ def test_kernels_against_a_numpy_oracle_on_random_dense_layers():
     hidden = np.zeros(2 * n, np.uint8)
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
     color_index = np.repeat(np.arange(n, dtype=np.int32), 2)
-    start, records, seg_rows = K.bin_segment_records(proj, hidden, offsets, w, h, 1, color_index)
+    start, records, seg_rows = K.bin_segment_records(proj, hidden, offsets, w, h, 1, color_index, shift=B.TILE_SHIFT)
     state = binned._State(w, h, bins, True, 3, None, None)
-    front = np.full((1, (K.TILE + 2) ** 2), 1.0, np.float32)
+    front = np.full((1, (B.TILE + 2) ** 2), 1.0, np.float32)
     scale = np.full(1, (bins - 1) / 1.0, np.float32)
     B.accumulate(records, seg_rows, val, start, K.balanced_tile_order(start, K.threads()), w, h, front, scale,
                  True, bins, 3, *state.arrays())

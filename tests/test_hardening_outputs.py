@@ -274,15 +274,17 @@ def test_the_tile_edges_lie_on_the_renderer_tiles():
 
     assert farm.RASTER_TILE == _kernels.TILE
     assert farm.tile_edges(192, 3) == [0, 64, 128, 192]
-    assert farm.tile_edges(300, 7) == [0, 32, 96, 128, 160, 224, 256, 300]  # was 0, 43, 86, ... (9 levels off)
+    assert farm.tile_edges(384, 5) == [0, 64, 128, 256, 320, 384]
+    assert farm.tile_edges(300, 7) == [0, 43, 86, 129, 171, 214, 257, 300]  # runs < 64: off the screen tiles
 
 
 @pytest.mark.parametrize("size, tiles", [(192, 3), (300, 7), (512, 8)])
 def test_tiles_are_the_untiled_render_bit_for_bit(groom_file, tmp_path, size, tiles):
-    """The tiles' edges lie on the renderer's 32-pixel tiles (the per-tile depth sort sees the same
-    segments) and each tile projects in the full image's pixel frame, moved by its whole-pixel origin
-    (fhm.render.pipeline._project): the stitched float image equals the untiled one exactly. Before
-    both, the 8-bit images differed by up to 9 levels in 184 pixels (300 px, 7 tiles)."""
+    """Each tile is drawn as the renderer's 64-pixel screen tiles that hold it (the per-tile depth sort
+    sees the same segments), then cut out, and projects in the full image's pixel frame, moved by its
+    whole-pixel origin (fhm.render.pipeline._project): the stitched float image equals the untiled one
+    exactly, on the screen tiles' edges (192 px in 3, 512 in 8) and off them (300 px in 7: 43-pixel
+    runs). Before both, the 8-bit images differed by up to 9 levels in 184 pixels (300 px, 7 tiles)."""
     single, tiled = tmp_path / "single.exr", tmp_path / "tiled.exr"
     assert main(["-q", "render", str(groom_file), "-o", str(single), "--size", str(size)]) == 0
     farm.render_tiled(groom_file, tiled, tiles=tiles, size=size)  # no cluster: the tiles render here

@@ -44,9 +44,14 @@ def threads() -> int:
     return numba.get_num_threads()
 
 
-TILE_SHIFT = 5
+TILE_SHIFT = 6
 TILE = 1 << TILE_SHIFT
-"""Side of the square screen tiles (pixels); a power of two, so that tile indices are shifts."""
+"""Side of the exact compositor's square screen tiles (pixels); a power of two, so that tile indices are
+shifts, and at most 64, the bits of the opacity masks' words. 64 rather than 32: a segment crosses fewer
+tile edges (1.30M tile-list entries for the paper frame's 1.45M segments against 1.60M), so the fill
+pass writes a fifth fewer records and each tile's setup is paid a quarter as often (one thread's paper
+frame 162-170 ms against 178-185, fresh processes alternated). The binning functions below take the
+shift as an argument: the binned compositor (:mod:`fhm.render.binned`) keeps tiles of its own."""
 NEAR = 1e-4
 PROJ_FIELDS = 4
 """Columns of the projected points: x, y (pixels, y down), z (camera depth), w (pixel diameter)."""
@@ -175,16 +180,12 @@ def _guide_of(bundle_id, is_guide):
 
 
 @numba.njit(**JIT)
-def guide_colors(counts, offsets, bundle_id, is_guide):
-    """The segments to shade and each segment's shading row, in one pass (see :func:`guide_source`).
-
-    Returns (shaded (C,), index (P,)): ``shaded`` the first points of the segments that shade
-    themselves (guides and hairs without a guide); ``index[a]`` the row among them whose shading
-    the segment starting at point a takes (0 at each hair's last point).
-    """
+def _guide_rows(counts, bundle_id, is_guide):
+    """Each hair's source (its guide, or itself) and the first shading row of each hair that shades
+    itself (-1 for the others), and how many rows there are (see :func:`guide_colors`)."""
     n = counts.shape[0]
     guide_of = _guide_of(bundle_id, is_guide)
-    row = np.full(n, -1, np.int64)  # first shading row of each hair that shades itself
+    row = np.full(n, -1, np.int64)
     source = np.empty(n, np.int64)
     rows = 0
     for i in range(n):
@@ -193,9 +194,23 @@ def guide_colors(counts, offsets, bundle_id, is_guide):
         if source[i] == i:
             row[i] = rows
             rows += counts[i] - 1
+    return source, row, rows
+
+
+@numba.njit(**PARALLEL)
+def guide_colors(counts, offsets, bundle_id, is_guide):
+    """The segments to shade and each segment's shading row (see :func:`guide_source`): the rows
+    hair by hair, then every point's in parallel over the hairs.
+
+    Returns (shaded (C,), index (P,)): ``shaded`` the first points of the segments that shade
+    themselves (guides and hairs without a guide); ``index[a]`` the row among them whose shading
+    the segment starting at point a takes (0 at each hair's last point).
+    """
+    n = counts.shape[0]
+    source, row, rows = _guide_rows(counts, bundle_id, is_guide)
     shaded = np.empty(rows, np.int64)
     index = np.empty(offsets[n], np.int32)
-    for i in range(n):
+    for i in numba.prange(n):
         r = row[source[i]]
         for k in range(counts[i] - 1):
             index[offsets[i] + k] = r + k
@@ -251,7 +266,7 @@ def guide_source(counts, offsets, bundle_id, is_guide):
 
 
 @numba.njit(**INLINE)
-def _seg_tiles(proj, a, width, height, ntx, nty):
+def _seg_tiles(proj, a, width, height, ntx, nty, shift):
     """Tiles (tx0, ty0, tx1, ty1) touched by segment a's centre line (grown by half its width
     when it is split into strips); tx0 > tx1 when it is off screen or behind the camera (NaN)."""
     x0, y0, x1, y1 = proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1]
@@ -260,17 +275,17 @@ def _seg_tiles(proj, a, width, height, ntx, nty):
     bx0, by0, bx1, by1 = min(x0, x1) - r, min(y0, y1) - r, max(x0, x1) + r, max(y0, y1) + r
     if not (bx1 >= 0.0 and by1 >= 0.0 and bx0 < width and by0 < height):
         return 1, 0, 0, 0
-    return (max(int(bx0), 0) >> TILE_SHIFT, max(int(by0), 0) >> TILE_SHIFT,
-            min(int(bx1) >> TILE_SHIFT, ntx - 1), min(int(by1) >> TILE_SHIFT, nty - 1))
+    return (max(int(bx0), 0) >> shift, max(int(by0), 0) >> shift,
+            min(int(bx1) >> shift, ntx - 1), min(int(by1) >> shift, nty - 1))
 
 
 @numba.njit(**INLINE)
-def _count_segment(proj, hidden, a, width, height, ntx, nty, ranges, counts, c):
+def _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, counts, c):
     """Bin segment a: its packed tile range into ``ranges[a]`` (-1: not drawn), +1 per tile in ``counts[c]``."""
     if hidden[a] and hidden[a + 1]:
         ranges[a] = -1
         return
-    tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty)
+    tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty, shift)
     if tx0 > tx1:
         ranges[a] = -1
         return
@@ -281,22 +296,23 @@ def _count_segment(proj, hidden, a, width, height, ntx, nty, ranges, counts, c):
 
 
 @numba.njit(**PARALLEL)
-def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges):
-    """First pass of binning: (chunks, T) how many segments of each chunk of hairs touch each tile.
+def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges, shift):
+    """First pass of binning: (chunks, T) how many segments of each chunk of hairs touch each tile
+    (tiles of ``1 << shift`` pixels: :data:`TILE_SHIFT` for the exact compositor).
 
     Chunk c is hairs ``hair_bounds[c]:hair_bounds[c + 1]``. ``ranges[a]`` (P,) int64 receives the
     tile range of segment a packed into 16-bit fields (tx0, ty0, tx1, ty1), or -1 when it is not
     drawn (off screen, behind the camera, hidden by the head, or a hair's last point).
     """
-    ntx = (width + TILE - 1) >> TILE_SHIFT
-    nty = (height + TILE - 1) >> TILE_SHIFT
+    ntx = (width + (1 << shift) - 1) >> shift
+    nty = (height + (1 << shift) - 1) >> shift
     chunks = hair_bounds.shape[0] - 1
     counts = np.zeros((chunks, ntx * nty), np.int64)
     for c in numba.prange(chunks):
         for h in range(hair_bounds[c], hair_bounds[c + 1]):
             lo, hi = offsets[h], offsets[h + 1]
             for a in range(lo, hi - 1):
-                _count_segment(proj, hidden, a, width, height, ntx, nty, ranges, counts, c)
+                _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, counts, c)
             if hi > lo:
                 ranges[hi - 1] = -1
     return counts
@@ -392,7 +408,7 @@ def hair_chunks(offsets, chunks: int) -> np.ndarray:
     return bounds
 
 
-def fill_bins(ranges, offsets, hair_bounds, width, counts, out=None):
+def fill_bins(ranges, offsets, hair_bounds, width, counts, out=None, shift=TILE_SHIFT):
     """Second half of binning: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
 
     ``out`` may be a reusable int32 buffer (grown when too small).
@@ -401,12 +417,13 @@ def fill_bins(ranges, offsets, hair_bounds, width, counts, out=None):
     if out is None or out.size < total:
         out = np.empty(total, np.int32)
     tile_segs = out[:total]
-    ntx = (width + TILE - 1) >> TILE_SHIFT
+    ntx = (width + (1 << shift) - 1) >> shift
     return bin_fill(ranges, np.asarray(offsets, np.int64)[hair_bounds], ntx, counts, tile_segs), tile_segs
 
 
-def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=None):
-    """Screen tiles of the segments of hairs ``offsets``: (tile_start (T + 1,), tile_segs), see :func:`bin_fill`.
+def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=None, shift=TILE_SHIFT):
+    """Screen tiles (of ``1 << shift`` pixels) of the segments of hairs ``offsets``: (tile_start (T + 1,),
+    tile_segs), see :func:`bin_fill`.
 
     ``ranges`` ((P,) int64) and ``out`` (int32) may be reusable buffers (grown when too small).
     """
@@ -414,27 +431,27 @@ def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=
     hair_bounds = hair_chunks(offsets, chunks)
     if ranges is None or ranges.size < proj.shape[0]:
         ranges = np.empty(proj.shape[0], np.int64)
-    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
-    return fill_bins(ranges, offsets, hair_bounds, width, counts, out)
+    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges, shift)
+    return fill_bins(ranges, offsets, hair_bounds, width, counts, out, shift)
 
 
 def bin_segment_records(proj, hidden, offsets, width, height, chunks, color_index, ranges=None, records=None,
-                        rows=None):
-    """Screen tiles of the segments of hairs ``offsets`` as records: ``(tile_start (T + 1,), records,
+                        rows=None, shift=TILE_SHIFT):
+    """Screen tiles (of ``1 << shift`` pixels) of the segments of hairs ``offsets`` as records: ``(tile_start (T + 1,), records,
     rows)``, see :func:`bin_records`. ``ranges`` ((P,) int64), ``records`` and ``rows`` may be
     reusable buffers (grown when too small; the returned records and rows are views of them)."""
     offsets = np.asarray(offsets, np.int64)
     hair_bounds = hair_chunks(offsets, chunks)
     if ranges is None or ranges.size < proj.shape[0]:
         ranges = np.empty(proj.shape[0], np.int64)
-    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges)
+    counts = bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges, shift)
     total = int(counts.sum())
     if records is None or records.shape[0] < total:
         records = np.empty((total, RECORD_FIELDS), np.float32)
     if rows is None or rows.shape[0] < total:
         rows = np.empty(total, np.int32)
     records, rows = records[:total], rows[:total]
-    start = bin_records(ranges, offsets[hair_bounds], (width + TILE - 1) >> TILE_SHIFT, counts, proj,
+    start = bin_records(ranges, offsets[hair_bounds], (width + (1 << shift) - 1) >> shift, counts, proj,
                         np.ascontiguousarray(color_index, np.int32), records, rows)
     return start, records, rows
 
@@ -475,12 +492,12 @@ def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
     by0 = max(int(min(y0, y1) - r) - oy, 0)
     by1 = min(int(max(y0, y1) + r) - oy, th - 1)
     if bx1 - bx0 <= by1 - by0:
-        want = ((np.uint64(1) << np.uint64(by1 - by0 + 1)) - np.uint64(1)) << np.uint64(by0)
+        want = ((np.uint64(2) << np.uint64(by1 - by0)) - np.uint64(1)) << np.uint64(by0)  # 2 << (n - 1): n may be 64
         for x in range(bx0, bx1 + 1):
             if colmask[x] & want != want:
                 return False
     else:
-        want = ((np.uint64(1) << np.uint64(bx1 - bx0 + 1)) - np.uint64(1)) << np.uint64(bx0)
+        want = ((np.uint64(2) << np.uint64(bx1 - bx0)) - np.uint64(1)) << np.uint64(bx0)
         for y in range(by0, by1 + 1):
             if rowmask[y] & want != want:
                 return False

@@ -136,7 +136,10 @@ class RenderOptions:
         the camera chosen on the whole object (:meth:`camera_for`; an animation's rest pose), then
         an animation's frame at time code ``frame`` (default its first; a groom or strands is the
         same at every frame) drawn with :meth:`render`.
-        ``tile`` (x0, y0, w, h) draws that tile of the image (``--tiles``). One image, ``--frames``
+        ``tile`` (x0, y0, w, h) draws that tile of the image (``--tiles``): the renderer's screen tiles
+        that hold it are drawn whole and the tile is cut out of them, so that its pixels are the
+        untiled image's bit for bit wherever its edges lie (a screen tile cut by an edge would sort
+        and composite fewer segments). One image, ``--frames``
         and ``--tiles`` (:mod:`fhm.farm`) and the report's figures (:mod:`fhm.study.figures`) all
         draw through here.
 
@@ -150,8 +153,25 @@ class RenderOptions:
         from ..model import Animation
 
         camera = self.camera_for(obj)
-        if tile is not None:
-            camera = camera.tile(*tile)
         if isinstance(obj, Animation):
             obj = obj.frame(0) if frame is None else obj.frame_at_time(frame)
-        return self.render(obj, camera)
+        if tile is None:
+            return self.render(obj, camera)
+        (x0, y0, w, h), (bx, by, bw, bh) = tile, _renderer_tiles(tile, camera.width, camera.height)
+        return self.render(obj, camera.tile(bx, by, bw, bh))[y0 - by:y0 - by + h, x0 - bx:x0 - bx + w]
+
+
+def _renderer_tiles(tile: tuple, width: int, height: int) -> tuple[int, int, int, int]:
+    """(x0, y0, w, h) of the renderer's screen tiles (:data:`fhm.render._kernels.TILE`, a multiple of
+    the binned compositor's) that hold ``tile`` (x0, y0, w, h) of a ``width`` x ``height`` image.
+
+    >>> _renderer_tiles((100, 0, 50, 20), 300, 200)
+    (64, 0, 128, 64)
+    >>> _renderer_tiles((256, 128, 44, 72), 300, 200)
+    (256, 128, 44, 72)
+    """
+    from ._kernels import TILE
+
+    x0, y0, w, h = (int(v) for v in tile)
+    bx, by = x0 - x0 % TILE, y0 - y0 % TILE
+    return (bx, by, min(-(-(x0 + w) // TILE) * TILE, width) - bx, min(-(-(y0 + h) // TILE) * TILE, height) - by)

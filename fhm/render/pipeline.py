@@ -297,7 +297,7 @@ def _draw(strands: Strands | _Hairs, camera: Camera, shading: ShadingModel, aa: 
         proj[~np.isnan(proj[:, 0]), 3] = np.float32(shading.line_width)  # NaN: behind the camera, not drawn
     ranges = _workspace("tile_ranges", (n,), np.int64)
     bounds = K.hair_chunks(strands.offsets, _chunks(n))
-    counts = K.bin_count(proj, hidden, strands.offsets, bounds, camera.width, camera.height, ranges)
+    counts = K.bin_count(proj, hidden, strands.offsets, bounds, camera.width, camera.height, ranges, K.TILE_SHIFT)
     if shading.shade_branches_by_guide:  # shade only the segments others copy (the guides'), §4
         shaded, color_index = K.guide_colors(strands.counts, strands.offsets, strands.bundle_id, strands.is_guide)
     else:

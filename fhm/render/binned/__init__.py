@@ -79,8 +79,8 @@ def _pixel_floats(channels: int, aa: bool) -> int:
 
 def accumulator_bytes(width: int, height: int, channels: int = 1, aa: bool = True, bins: int = BINS) -> int:
     """Bytes of the binned compositor's per-tile state for a ``width`` x ``height`` image."""
-    ntx, nty = -(-int(width) // K.TILE), -(-int(height) // K.TILE)
-    padded = (K.TILE + 2) ** 2
+    ntx, nty = -(-int(width) // B.TILE), -(-int(height) // B.TILE)
+    padded = (B.TILE + 2) ** 2
     return ntx * nty * padded * ((bins if aa else 1) * _pixel_floats(channels, aa) * 4 + 4 * 4)
 
 
@@ -249,20 +249,21 @@ def _depth_bins(sample: _Chunk, camera: Camera, occluder, bins: int):
     from ..pipeline import _chunks, _project
 
     w, h = camera.width, camera.height
-    nt = (-(-w // K.TILE)) * (-(-h // K.TILE))
+    nt = (-(-w // B.TILE)) * (-(-h // B.TILE))
     proj, hidden = _project(sample, camera, occluder)
     z = proj[:, 2]
     ok = np.isfinite(z) & ~hidden.astype(bool)
     glo, ghi = (float(z[ok].min()), float(z[ok].max())) if ok.any() else (0.0, 1.0)
     lo, hi = np.full(nt, glo), np.full(nt, ghi)
-    start, segs = K.bin_segments(proj, hidden, sample.offsets, w, h, _chunks(max(sample.n_points, 1)))
+    start, segs = K.bin_segments(proj, hidden, sample.offsets, w, h, _chunks(max(sample.n_points, 1)),
+                                 shift=B.TILE_SHIFT)
     full = np.flatnonzero(np.diff(start) > 0)
     if len(segs):
         s64 = segs.astype(np.int64)
         lo[full] = np.minimum.reduceat(np.minimum(proj[s64, 2], proj[s64 + 1, 2]).astype(np.float64), start[full])
         hi[full] = np.maximum.reduceat(np.maximum(proj[s64, 2], proj[s64 + 1, 2]).astype(np.float64), start[full])
     span = np.maximum(hi - lo, 1e-6 * max(abs(ghi), 1.0))
-    front = np.repeat((lo - DEPTH_MARGIN * span)[:, None], (K.TILE + 2) ** 2, axis=1)
+    front = np.repeat((lo - DEPTH_MARGIN * span)[:, None], (B.TILE + 2) ** 2, axis=1)
     scale = (bins - 1) / (span * (1 + 2 * DEPTH_MARGIN))
     return np.ascontiguousarray(front, np.float32), np.ascontiguousarray(scale, np.float32)
 
@@ -271,8 +272,8 @@ class _State:
     """The binned compositor's per-tile state (:func:`fhm.render.binned._kernels.setup_tiles`)."""
 
     def __init__(self, w, h, bins, aa, px, head_depth, head_cover):
-        nt = (-(-w // K.TILE)) * (-(-h // K.TILE))
-        padded = (K.TILE + 2) ** 2
+        nt = (-(-w // B.TILE)) * (-(-h // B.TILE))
+        padded = (B.TILE + 2) ** 2
         self.acc = np.empty((nt, padded * (bins if aa else 1) * px), np.float32)
         self.cut = np.empty((nt, padded), np.int32)
         self.tile_cut = np.empty(nt, np.int32)
@@ -407,7 +408,8 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
         n = chunk.n_points
         start, records, rows = K.bin_segment_records(proj, hidden, chunk.offsets, w, h, _chunks(n), color_index,
                                                      _workspace("tile_ranges", (n,), np.int64),
-                                                     getattr(_WORK, "records", None), getattr(_WORK, "rows", None))
+                                                     getattr(_WORK, "records", None), getattr(_WORK, "rows", None),
+                                                     shift=B.TILE_SHIFT)
         _WORK.records, _WORK.rows = records.base, rows.base  # kept for the next chunk and render
         B.accumulate(records, rows, values, start, K.balanced_tile_order(start, threads), w, h, front, scale, bool(aa),
                      bins, px, *state.arrays())

@@ -37,7 +37,13 @@ import numba
 import numpy as np
 
 from ..._numba import FAST, PARALLEL
-from .._kernels import INLINE, OPAQUE, TILE, _compose, _line_aliased, _segment_aa
+from .._kernels import INLINE, OPAQUE, _compose, _line_aliased, _segment_aa
+
+TILE_SHIFT = 5
+TILE = 1 << TILE_SHIFT
+"""Side of the binned compositor's screen tiles (pixels): 32, smaller than the exact compositor's
+(:data:`fhm.render._kernels.TILE`), as every tile holds depth bins for each of its pixels and its bins
+span its own depth range."""
 
 CUT_EVERY = 8.0
 """A tile walks its pixels' bins to update their cuts after this much coverage per pixel."""
