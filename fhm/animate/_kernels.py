@@ -47,6 +47,12 @@ at the first. Counted on the paper groom on the 50k-triangle head (frames 8-27, 
 MAX_SEGMENT_SAMPLES = 15
 """Most interior samples of one segment (mesh heads)."""
 
+MIDPOINT_ONLY = True
+"""Mesh heads: a segment's interior samples (:func:`segment_samples`) are all tested on the last substep of a
+frame only; on the frame's other substeps only its midpoint is (model step 4c'). Every frame written is checked
+on all the samples; in between, a resting segment is kept out at its middle, where a chord over a convex patch
+dips deepest, at a third of the look-ups."""
+
 SAMPLE_T = np.array([[k / (n + 1.0) for k in range(MAX_SEGMENT_SAMPLES + 1)] for n in range(MAX_SEGMENT_SAMPLES + 1)])
 """``SAMPLE_T[n, k] = k / (n + 1)``: where sample k of a segment's n interior samples sits (:func:`segment_samples`;
 the same division, done once here instead of at every sample of every substep)."""
@@ -231,11 +237,12 @@ def _mesh_point(a0, a1, a2, f0, f1, f2, length, flat, ni, nj, nk, origin, spacin
 
 @njit(**JIT)
 def _mesh_lanes(st, i, lanes, n_lanes, samples, flat, ni, nj, nk, origin, spacing, margin, iterations, work,
-                active, pts):
+                active, pts, full):
     """Model steps 4b', 4c' for point i + 1 of the chunk's guides ``lanes[:n_lanes]`` (in the scratch ``st``
     of :func:`_step_range`, whose row ``_DIST`` holds the field's distance at point i): the point pushed out
     of a mesh head's collision surface ``sdf = margin``, its segment turned about point i until its
-    ``samples[i, lane]`` interior samples (:func:`segment_samples`) clear it. Writes the new points and the
+    ``samples[i, lane]`` interior samples (:func:`segment_samples`; with ``full`` False the midpoint alone,
+    :data:`MIDPOINT_ONLY`) clear it. Writes the new points and the
     field's distance there (row ``_DIST`` of point i + 1).
 
     Each guide goes through exactly the steps it would alone (the point, up to
@@ -295,7 +302,7 @@ def _mesh_lanes(st, i, lanes, n_lanes, samples, flat, ni, nj, nk, origin, spacin
             j = lanes[q]
             a0, a1, a2 = st[i, _P, j], st[i, _P + 1, j], st[i, _P + 2, j]
             f0, f1, f2 = st[i + 1, _P, j], st[i + 1, _P + 1, j], st[i + 1, _P + 2, j]
-            n = samples[i, j]
+            n = samples[i, j] if full else 1  # SAMPLE_T[1, 1] = 0.5: the midpoint
             L = st[i, _SL, j]
             da = st[i, _DIST, j]
             df = work[0, q] if work[3, q] == 0.0 else -math.inf
@@ -491,6 +498,13 @@ def _step_chunk(c, x, v, pack, wind, table, dt, bend_stiffness, ftl_damping, dec
     inv_dt = 1.0 / dt
     for s in range(table.shape[0]):
         onset = table[s, 0]
+        # mesh heads: every interior sample of a segment on the frame's last substep, its midpoint alone on
+        # the others (MIDPOINT_ONLY); where the set changes, the bounds carried from the other set do not hold
+        full = s == table.shape[0] - 1 or not MIDPOINT_ONLY
+        if sdf_collide and full != (s == 0 or not MIDPOINT_ONLY):
+            for i in range(n_pts):
+                for j in range(W):
+                    st[i, _SEGB, j] = -math.inf
         # 1. predict under the wind, 2. pull towards the rest pose (linearised gravity: the
         #    "pendulum" restoring term); the root stays pinned at its rest position
         for i in range(1, n_pts):
@@ -649,7 +663,7 @@ def _step_chunk(c, x, v, pack, wind, table, dt, bend_stiffness, ftl_damping, dec
                         n_lanes = n_sdf
                 if sdf_collide and n_lanes > 0:
                     _mesh_lanes(st, i, lanes, n_lanes, samples, sdf_flat, ni, nj, nk, sdf_origin, sdf_spacing,
-                                margin, collide_iterations, work, active, pts)
+                                margin, collide_iterations, work, active, pts, full)
             if sdf_collide:
                 for j in range(W):
                     st[i + 1, _BOUND, j] = st[i + 1, _DIST, j]

@@ -13,7 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels import DENSITY_FLOOR, MAX_SEGMENT_SAMPLES, SDF_PUSH_ITERATIONS, SEGMENT_ITERATIONS, SEGMENT_LIFT
+from ._kernels import (
+    DENSITY_FLOOR,
+    MAX_SEGMENT_SAMPLES,
+    MIDPOINT_ONLY,
+    SDF_PUSH_ITERATIONS,
+    SEGMENT_ITERATIONS,
+    SEGMENT_LIFT,
+)
 
 
 def _dot(a, b):
@@ -107,9 +114,10 @@ def _sdf_push(f, d, g, margin):
         return np.where(gn > 0, f + (margin - d)[:, None] / gn * g, f)
 
 
-def _mesh_collide(a, da, f, length, grid, origin, spacing, margin, iterations, sample_spacing):
+def _mesh_collide(a, da, f, length, grid, origin, spacing, margin, iterations, sample_spacing, full=True):
     """Model steps 4b', 4c' (:func:`fhm.animate._kernels._mesh_lanes`) on every guide's segment a -> f at once:
-    (new f, its distance)."""
+    (new f, its distance). ``full`` False tests each segment's midpoint alone (a frame's substeps but its
+    last, :data:`~fhm.animate._kernels.MIDPOINT_ONLY`)."""
     d, g = sdf_lookup(grid, origin, spacing, f)
     # 4b'. slide the points inside the collision surface, then the push wins
     active = d < margin
@@ -133,6 +141,8 @@ def _mesh_collide(a, da, f, length, grid, origin, spacing, margin, iterations, s
     if not near.any():
         return f, d
     n = np.clip(np.ceil(length[:, 0] / sample_spacing).astype(np.int64) - 1, 1, MAX_SEGMENT_SAMPLES)
+    if not full:
+        n = np.ones_like(n)  # the midpoint: t = 1 / 2
     active = near.copy()
     turned = np.zeros_like(near)
     for _ in range(SEGMENT_ITERATIONS):
@@ -281,7 +291,8 @@ def step_frame(x, v, rest, seglen, bendlen, restore, amp, phase, wind, table, dt
                 f = _segment_out(p[:, i], f, L, center, radii, inv_radii)
             if sdf_collide:
                 f, dist = _mesh_collide(p[:, i], dist, f, L, sdf_grid, sdf_origin, sdf_spacing, margin,
-                                        collide_iterations, sample_spacing)
+                                        collide_iterations, sample_spacing,
+                                        full=s == table.shape[0] - 1 or not MIDPOINT_ONLY)
             p[:, i + 1] = f
         # 5. velocities, DFTL correction, damping
         vel = (p - x) / dt

@@ -68,10 +68,12 @@ inextensibility (Müller et al. 2012, "Fast simulation of inextensible hair and 
    normalised gradient and put back at ``l_i`` from point i, up to :data:`COLLIDE_ITERATIONS` times
    (it slides over the head); if still inside, up to
    :data:`~fhm.animate._kernels.SDF_PUSH_ITERATIONS` pushes without the length (the push wins).
-   4c'. **segment**: ``n = ceil(l_i / SEGMENT_SAMPLE_SPACING) - 1`` interior samples (1 to
-   :data:`~fhm.animate._kernels.MAX_SEGMENT_SAMPLES`, at ``t = k / (n + 1)``; 3 on the paper's
-   18 mm segments) are looked up; while the deepest is below the margin (up to
-   :data:`~fhm.animate._kernels.SEGMENT_ITERATIONS` times) the segment is **turned about point i**
+   4c'. **segment**: on the last substep of each frame ``n = ceil(l_i / SEGMENT_SAMPLE_SPACING) - 1``
+   interior samples (1 to :data:`~fhm.animate._kernels.MAX_SEGMENT_SAMPLES`, at ``t = k / (n + 1)``; 3 on
+   the paper's 18 mm segments), on the frame's other substeps the midpoint alone (``t = 1/2``,
+   :data:`~fhm.animate._kernels.MIDPOINT_ONLY`: a chord over a convex patch dips deepest near its middle,
+   and every frame written is checked on all its samples) are looked up; while the deepest is below the
+   margin (up to :data:`~fhm.animate._kernels.SEGMENT_ITERATIONS` times) the segment is **turned about point i**
    so as to lift that sample by its shortfall along its gradient, aiming 1 micrometre above the
    surface (:data:`~fhm.animate._kernels.SEGMENT_LIFT`, so that rounding does not leave it just below
    and turn it again; the end point moves ``1 / t`` as far, then back at ``l_i``); if the turn left
@@ -81,11 +83,13 @@ inextensibility (Müller et al. 2012, "Fast simulation of inextensible hair and 
    ``phi_{i+1} - (1 - t) l_i`` (such a sample is not looked up: it cannot be the deepest). Look-ups far from the head are skipped too, on a lower
    bound carried from the point's previous position (``Dynamics.sdf_bound``; it saves time only), and
    so are a segment's samples when the bound carried from their smallest value at the previous substep
-   (lowered by ``SDF_LIPSCHITZ`` x the farther end's move) rules out contact.
+   (lowered by ``SDF_LIPSCHITZ`` x the farther end's move) rules out contact (not on a substep whose
+   samples are not those of the previous one: the midpoint's bound says nothing of the other samples).
 
    What is guaranteed (to the field's accuracy, a few micrometres on the skull at 2 mm spacing, and
-   once the iterations converge, which they do in the tests): after the sweep every guide point and
-   every segment sample has ``phi >= margin`` and every length is exact except where a push won.
+   once the iterations converge, which they do in the tests): after the sweep of a frame's last substep
+   (every frame written) every guide point and every segment sample has ``phi >= margin`` (on the other
+   substeps, every point and segment midpoint) and every length is exact except where a push won.
    Between samples h apart, a segment over a patch of curvature radius R can dip ``h^2 / (8 R)``
    below its samples (0.03 mm for h = 5 mm on a 10 cm skull; more over the ears and facet edges of a
    coarse mesh): unlike the ellipsoid's, the mesh test is sampled, not continuous. Counted on the
