@@ -189,7 +189,8 @@ def test_the_sky_term_is_its_formula():
     eye = np.array([0.5, 0.5, 5.0])
     out = np.empty((4, 3))
     HK.environment_guides(pts, seg_a, eye, resp, dirs, opposite, 4 * np.pi / k, grid, lo, inv_cell, False,
-                          np.zeros(3), np.ones(3), 1e-3, np.zeros(4, np.int32), forward, back, 1.0, 0.7, 0.6, out)
+                          np.zeros(3), np.ones(3), 1e-3, np.zeros(4, np.int32), forward, back, 1.0, 0.7, 0.6,
+                          np.zeros(3), 0.0, np.zeros((0, 3)), np.zeros(0), out)
     t = pts[seg_a + 1] - pts[seg_a]
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     v = eye - 0.5 * (pts[seg_a] + pts[seg_a + 1])
@@ -200,6 +201,53 @@ def test_the_sky_term_is_its_formula():
     local = 0.6 * tf * (1 - direct) * a_b * _lobe(t, dirs, v)[..., None] / (4 * np.pi)
     oracle = (4 * np.pi / k) * (direct * resp + 0.7 * (tf - direct) * resp + local)
     np.testing.assert_allclose(out, oracle.sum(1), rtol=1e-6)
+
+
+def test_the_hair_sees_the_lit_skin_where_the_head_hides_the_sky():
+    """Where the ellipsoid head hides a sky direction, the hair sees the skin there instead, a Lambert
+    reflector under the lights and the environment (as the head image shades it): with no hair
+    around, the sky kernel gains, per direction, its solid angle times the part the head hides, the
+    skin's radiance at the ray's hit (per unit sky radiance: reflectance over the sky's radiance) and
+    the fibre's response."""
+    from fhm.render.hair import _kernels as HK
+    from fhm.render.shadow import sphere_directions
+
+    rng = np.random.default_rng(5)
+    k = 24
+    dirs = sphere_directions(k)
+    opposite = np.argmin(dirs @ dirs.T, axis=1)
+    center, radii = np.array([0.0, 0.0, 0.0]), np.array([0.1, 0.12, 0.09])
+    pts = np.array([[0.0, 0.01, 0.1], [0.0, -0.01, 0.1], [0.11, 0.0, 0.01], [0.11, 0.02, 0.0]], np.float32)
+    seg_a = np.array([0, 2])
+    grid = np.zeros((k, 4, 4, 4))  # no hair
+    resp = rng.uniform(0.05, 0.2, (2, k, 3)).astype(np.float32)
+    forward = np.full((1, 9, 3), 0.5)
+    back = forward * 0.1
+    eye = np.array([0.0, 0.0, 2.0])
+    lights, power = np.array([[0.0, 0.6, 0.8]]), np.array([3.0])
+    skin, ambient = np.array([4.0, 3.0, 2.0]), 0.2
+    band = 1e-6
+    out = {}
+    for name, reflect in (("sky", np.zeros(3)), ("skin", skin)):
+        out[name] = np.empty((2, 3))
+        HK.environment_guides(pts, seg_a, eye, resp, dirs, opposite, 4 * np.pi / k, grid, np.full(3, -0.2), 10.0,
+                              True, center, radii, band, np.zeros(2, np.int32), forward, back, 1.0, 0.7, 0.6,
+                              reflect, ambient, lights, power, out[name])
+    mid = 0.5 * (pts[seg_a] + pts[seg_a + 1]).astype(np.float64)
+    oracle = np.zeros((2, 3))
+    for s in range(2):
+        for j, d in enumerate(dirs):
+            o, u = (mid[s] - center) / radii, d / radii  # the unit sphere's frame
+            b, c = o @ u / (u @ u), (o @ o - 1) / (u @ u)
+            if b * b - c <= 0 or -b - np.sqrt(b * b - c) <= 0:
+                continue  # the ray misses the head
+            h = o - (b + np.sqrt(b * b - c)) * u
+            n = h / radii
+            n /= np.linalg.norm(n)
+            radiance = ambient + power[0] * max(n @ lights[0], 0.0) / np.pi
+            oracle[s] += 4 * np.pi / k * skin * radiance * resp[s, j]
+    assert (oracle > 0).all()  # both fibres see the head
+    np.testing.assert_allclose(out["skin"] - out["sky"], oracle, rtol=1e-6)
 
 
 def test_the_lights_dual_scattering_is_its_formula(small):

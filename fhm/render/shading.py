@@ -309,7 +309,8 @@ class PhysicalShading(ShadingModel):
         scattering of Zinke et al. 2008 (the direct fraction by the fibre, the forward-scattered rest
         spread), the hair's optical depth along each from :class:`fhm.render.shadow.HairDensity`,
         evaluated at the bundle guides' segments (each branch takes its guide's: sky light varies
-        over centimetres); 0: the environment lights every fibre by the hair volume's colour
+        over centimetres; where the head hides the sky the fibre sees the skin, lit by the lights and
+        the environment, instead); 0: the environment lights every fibre by the hair volume's colour
         (Chiang et al.'s fit) whatever hair surrounds it.
     response_by_guide : a branch hair takes its bundle guide's fibre response, segment by segment
         (the paper's §4 economy, for the scattering lobes only: its shadows, head shadow and volume
@@ -495,7 +496,7 @@ class PhysicalShading(ShadingModel):
         HK.light_rows(points, np.ascontiguousarray(looked, np.int64), eye, dirs,
                       np.ascontiguousarray(group[looked_index], np.int32), forward, back, response, spread,
                       float(self.multiple_scattering), float(self.D_F), float(self.D_B), coef, af)
-        rows = self._sky(segments, looked, looked_index, group, centres, params, head, center, radii) \
+        rows = self._sky(segments, looked, looked_index, group, centres, params, head, center, radii, dirs, power) \
             if sky and n else np.zeros((0, 3))
         # every segment's colour is its own (no branch copies it): the ones the head hides from the eye are
         # never drawn, and need no shading (the head shrunk by 1e-5 of itself, so that they are hidden
@@ -512,10 +513,13 @@ class PhysicalShading(ShadingModel):
                 np.float32)
         return out
 
-    def _sky(self, segments, looked, looked_index, group, centres, params, head, center, radii) -> np.ndarray:
+    def _sky(self, segments, looked, looked_index, group, centres, params, head, center, radii, lights,
+             power) -> np.ndarray:
         """(R, 3) float64: the environment seen through the hair (``environment_directions``) per unit
         sky radiance at the looked-up segments ``looked`` (the guides', or every one), the rows each
-        segment takes by its ``response_row``."""
+        segment takes by its ``response_row``. Where the head hides the sky, the hair sees the skin
+        instead (:func:`fhm.render.hair._kernels.environment_guides`), lit by the ``lights`` of
+        irradiance ``power`` and the environment."""
         from .hair import _kernels as HK
         from .shadow import HairDensity, sphere_directions
 
@@ -540,10 +544,12 @@ class PhysicalShading(ShadingModel):
         band = max(density.cell / float(radii.min()), 1e-9)
         rows = np.empty((len(looked), 3), np.float64)
         opposite = np.argmin(dirs @ dirs.T, axis=1).astype(np.int64)  # the direction most nearly opposite each
+        env = np.asarray(self.environment, np.float64)
+        skin = np.where(env > 0, np.asarray(self.skin_color, np.float64) / np.maximum(env, 1e-300), 0.0)
         HK.environment_guides(segments.points, np.ascontiguousarray(looked, np.int64), eye, resp, dirs, opposite,
                               4.0 * np.pi / k, sky, density.lo, 1.0 / density.cell, head, center, radii, band,
                               np.ascontiguousarray(group[looked_index], np.int32), forward, back,
-                              float(self.multiple_scattering), float(self.D_F), float(self.D_B), rows)
+                              float(self.multiple_scattering), float(self.D_F), float(self.D_B), skin, float(np.mean(env)), lights, power, rows)
         if keep is None:
             return rows
         full = np.empty((every, 3), np.float64)  # the segments between, linear in their place along the hair
@@ -553,6 +559,7 @@ class PhysicalShading(ShadingModel):
 
     def basis(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(3), np.eye(3)
+
 
 
 def _strided(seg_a: np.ndarray, stride: int):

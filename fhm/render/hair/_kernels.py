@@ -444,7 +444,8 @@ def _theta_node(n, sin_t):
 
 @numba.njit(**FAST)
 def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau_grid, lo, inv_cell, head, center,
-                       radii, band, group, forward, back, multiple, d_f, d_b, out):
+                       radii, band, group, forward, back, multiple, d_f, d_b, skin, skin_ambient, lights, irradiance,
+                       out):
     """The radiance per unit sky radiance of segments ``points[a] -> points[a + 1]``, ``a = seg_a[s]``,
     under a uniform environment seen through the hair, by Zinke et al. 2008's dual scattering applied
     to each of the directions ``dirs`` (K, 3) (solid angle ``weight`` each) as a directional light,
@@ -465,41 +466,82 @@ def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau
     ``A_b`` the local back-scattering (:func:`fhm.render.hair.back_scattering`). ``forward`` and ``back``
     (G, T, 3) are the fibre's a_f and A_b over theta in [-pi/2, pi/2] of absorption group ``group[s]``; ``v_k``
     the head's visibility (when ``head``); ``r_k = response[s, k]`` the fibre's response to direction k
-    (its patch of sky)."""
+    (its patch of sky).
+
+    Where the head hides direction k (the part ``1 - v_k / weight``), the fibre sees the skin instead:
+    the same terms again, of the skin's radiance per unit sky radiance, ``skin`` (3,) (its reflectance
+    over the sky's radiance; zeros: none) times ``skin_ambient`` plus each of ``lights`` (L, 3)'s
+    ``irradiance`` (L,) times ``cos / pi`` at the ray's hit (:func:`_skin_radiance`), the Lambert skin of
+    the head image without the hair's shadow on it (hair over skin forward-scatters most of the light
+    it takes; on the paper head the skin shadowed by the deep opacity map scored masked FLIP 0.2155
+    against the path-traced reference, unshadowed 0.2134, and the look-ups cost twice as much)."""
     n_dirs = dirs.shape[0]
+    skin_lit = skin[0] > 0.0 or skin[1] > 0.0 or skin[2] > 0.0
     for s in numba.prange(seg_a.shape[0]):
         mx, my, mz, tx, ty, tz, vx, vy, vz = _segment_frame(points, seg_a[s], eye)
         sin_o = tx * vx + ty * vy + tz * vz
         g = group[s]
         # the grid's optical depth a cell out along each direction (the fibre's own cell left behind)
         taus = np.empty(n_dirs)
+        directs = np.empty(n_dirs)  # exp(-tau) of each direction: its direct fraction, and the opposite's hair behind
         for k in range(n_dirs):
             taus[k] = _trilinear(tau_grid[k], (mx - lo[0]) * inv_cell + dirs[k, 0] - 0.5,
                                  (my - lo[1]) * inv_cell + dirs[k, 1] - 0.5, (mz - lo[2]) * inv_cell + dirs[k, 2] - 0.5)
+            directs[k] = math.exp(-taus[k])
         r0 = r1 = r2 = 0.0
         for k in range(n_dirs):
             dx, dy, dz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
             v = weight
+            hit = 0.0
             if head:
-                v *= _head_vis_dir(mx, my, mz, dx, dy, dz, center, radii, band)
-            if v <= 0.0:
+                vis = _head_vis_dir(mx, my, mz, dx, dy, dz, center, radii, band)
+                v *= vis
+                if vis < 1.0 and skin_lit:
+                    hit = weight * (1.0 - vis) * _skin_radiance(mx, my, mz, dx, dy, dz, center, radii, skin_ambient,
+                                                                lights, irradiance)
+            if v <= 0.0 and hit <= 0.0:
                 continue
             tau = taus[k]
-            direct = math.exp(-tau)
+            direct = directs[k]
             sin_k = tx * dx + ty * dy + tz * dz
             # back-scattered by the hair behind the fibre seen from direction k (that along the opposite one)
-            lobe = _azimuth_lobe(tx, ty, tz, sin_k, dx, dy, dz, sin_o, vx, vy, vz) * (
-                1.0 - math.exp(-taus[opposite[k]]))
+            lobe = _azimuth_lobe(tx, ty, tz, sin_k, dx, dy, dz, sin_o, vx, vy, vz) * (1.0 - directs[opposite[k]])
             ik, fk = _theta_node(forward.shape[1], sin_k)
-            r0 += v * _dual(0, g, ik, fk, forward, back, tau, direct, response[s, k, 0], response[s, k, 0], lobe,
-                            multiple, d_f, d_b)
-            r1 += v * _dual(1, g, ik, fk, forward, back, tau, direct, response[s, k, 1], response[s, k, 1], lobe,
-                            multiple, d_f, d_b)
-            r2 += v * _dual(2, g, ik, fk, forward, back, tau, direct, response[s, k, 2], response[s, k, 2], lobe,
-                            multiple, d_f, d_b)
+            r0 += (v + hit * skin[0]) * _dual(0, g, ik, fk, forward, back, tau, direct, response[s, k, 0],
+                                                 response[s, k, 0], lobe, multiple, d_f, d_b)
+            r1 += (v + hit * skin[1]) * _dual(1, g, ik, fk, forward, back, tau, direct, response[s, k, 1],
+                                                 response[s, k, 1], lobe, multiple, d_f, d_b)
+            r2 += (v + hit * skin[2]) * _dual(2, g, ik, fk, forward, back, tau, direct, response[s, k, 2],
+                                                 response[s, k, 2], lobe, multiple, d_f, d_b)
         out[s, 0] = r0
         out[s, 1] = r1
         out[s, 2] = r2
+
+
+@numba.njit(**INLINE)
+def _skin_radiance(px, py, pz, dx, dy, dz, center, radii, ambient, lights, irradiance):
+    """Radiance per unit skin reflectance of the ellipsoid head where the ray from (px, py, pz) along the
+    unit (dx, dy, dz) meets it (its closest approach when it passes within the soft edge): ``ambient``
+    plus each light's ``E cos / pi``, the Lambert skin of :func:`fhm.render._kernels.head_ellipsoid_lit`
+    without the hair's shadow on it (see :func:`environment_guides`)."""
+    ox, oy, oz = (px - center[0]) / radii[0], (py - center[1]) / radii[1], (pz - center[2]) / radii[2]
+    ux, uy, uz = dx / radii[0], dy / radii[1], dz / radii[2]
+    dd = ux * ux + uy * uy + uz * uz
+    b = (ox * ux + oy * uy + oz * uz) / dd
+    disc = b * b - (ox * ox + oy * oy + oz * oz - 1.0) / dd
+    t = -b - math.sqrt(disc) if disc > 0.0 else -b
+    if t < 0.0:
+        t = 0.0
+    hx, hy, hz = ox + t * ux, oy + t * uy, oz + t * uz
+    nx, ny, nz = hx / radii[0], hy / radii[1], hz / radii[2]
+    nl = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / nl, ny / nl, nz / nl
+    shade = ambient
+    for li in range(lights.shape[0]):
+        cos_l = nx * lights[li, 0] + ny * lights[li, 1] + nz * lights[li, 2]
+        if cos_l > 0.0:
+            shade += irradiance[li] * cos_l / math.pi
+    return shade
 
 
 @numba.njit(**INLINE)
