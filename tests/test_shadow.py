@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import fhm
-from fhm.render.shadow import DeepOpacityMap, head_visibility
+from fhm.render.shadow import BIAS_TEXELS, DeepOpacityMap, head_visibility
 
 
 def _slab(n=4000, seed=0, width=2e-4, length=0.02, side=0.1, depth=0.04):
@@ -66,7 +66,7 @@ def test_the_bias_looks_points_up_nearer_the_light_by_exactly_its_length():
     hair, _ = _slab(seed=4)
     biased = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0.3, 1, 0.2), size=48)
     exact = DeepOpacityMap(hair.flat_points, hair.widths, hair.offsets, light=(0.3, 1, 0.2), size=48, bias=0.0)
-    assert biased.bias == pytest.approx(1.25 * biased.texel)  # BIAS_TEXELS texels by default
+    assert biased.bias == pytest.approx(BIAS_TEXELS * biased.texel) and BIAS_TEXELS > 0  # the default
     towards = np.array([0.3, 1, 0.2]) / np.linalg.norm([0.3, 1, 0.2])
     q = np.random.default_rng(2).uniform([-0.04, -0.04, -0.04], [0.04, 0.0, 0.04], (500, 3))
     np.testing.assert_allclose(biased.optical_depth(q), exact.optical_depth(q + biased.bias * towards),

@@ -8,7 +8,9 @@ slabs of ``layer_depth`` each: each segment deposits its projected area over the
 looked up :data:`BIAS_TEXELS` texels nearer the light than the point (the shadow-map bias against
 "acne": a fibre on the lit surface would otherwise take the optical depth that its neighbouring
 texels hold at its depth, where the surface lies nearer the light; 1.25 texels brought the
-single-scattering image of the paper head closest to Mitsuba's, masked FLIP 0.32 -> 0.24).
+single-scattering image of the paper head closest to Mitsuba's, masked FLIP 0.32 -> 0.24; with the
+dual scattering, the sky and the skin seen by the hair, 0.6 texels does: masked FLIP 0.2134 at 1.25,
+0.2116 at 1.0, 0.2109 at 0.9, 0.2100 at 0.75, 0.2094 at 0.6, 0.2095 at 0.45; TestHair1 0.0181 at all).
 The ellipsoid head blocks the light analytically (a ray towards the light that meets it), with a
 soft edge a fraction of a texel wide.
 
@@ -33,7 +35,7 @@ from . import _kernels as K
 __all__ = ["DeepOpacityMap", "HairDensity", "head_visibility", "stack", "stack_packed", "sphere_directions", "BIAS_TEXELS", "MAX_HAIRS",
            "DENSITY_CELLS", "DENSITY_HAIRS"]
 
-BIAS_TEXELS = 1.25
+BIAS_TEXELS = 0.6
 """How far towards the light (in texels of the map) a point's optical depth is looked up."""
 
 MAX_HAIRS = 4096
