@@ -280,19 +280,33 @@ def _seg_tiles(proj, a, width, height, ntx, nty, shift):
 
 
 @numba.njit(**INLINE)
-def _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, counts, c):
-    """Bin segment a: its packed tile range into ``ranges[a]`` (-1: not drawn), +1 per tile in ``counts[c]``."""
+def _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, counts, c, run_tile, run):
+    """Bin segment a: its packed tile range into ``ranges[a]`` (-1: not drawn), +1 per tile in ``counts[c]``.
+
+    A segment in one tile only adds to the current run ``(run_tile, run)`` (the consecutive segments in
+    one same tile, counted in a register) and flushes it into ``counts`` when its tile differs: adding 1
+    in memory for every segment made each count wait on the store before it (consecutive segments of a
+    hair mostly share their tile), 6 of the paper frame's 15 ms of counting at one thread. Returns the run.
+    """
     if hidden[a] and hidden[a + 1]:
         ranges[a] = -1
-        return
+        return run_tile, run
     tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty, shift)
     if tx0 > tx1:
         ranges[a] = -1
-        return
+        return run_tile, run
     ranges[a] = tx0 | (ty0 << 16) | (tx1 << 32) | (ty1 << 48)
+    if tx0 == tx1 and ty0 == ty1:
+        t = ty0 * ntx + tx0
+        if t == run_tile:
+            return run_tile, run + 1
+        if run > 0:
+            counts[c, run_tile] += run
+        return t, 1
     for ty in range(ty0, ty1 + 1):
         for tx in range(tx0, tx1 + 1):
             counts[c, ty * ntx + tx] += 1
+    return run_tile, run
 
 
 @numba.njit(**PARALLEL)
@@ -309,12 +323,16 @@ def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges, shift):
     chunks = hair_bounds.shape[0] - 1
     counts = np.zeros((chunks, ntx * nty), np.int64)
     for c in numba.prange(chunks):
+        run_tile, run = 0, 0
         for h in range(hair_bounds[c], hair_bounds[c + 1]):
             lo, hi = offsets[h], offsets[h + 1]
             for a in range(lo, hi - 1):
-                _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, counts, c)
+                run_tile, run = _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, counts, c,
+                                               run_tile, run)
             if hi > lo:
                 ranges[hi - 1] = -1
+        if run > 0:
+            counts[c, run_tile] += run
     return counts
 
 
@@ -347,6 +365,16 @@ def _record(dst, e, proj, a):
     dst[e, 6] = np.float32(0.5) * (proj[a, 3] + proj[a + 1, 3])
 
 
+@numba.njit(**INLINE)
+def _entry(out, records, e, proj, color_index, a, as_records):
+    """Entry e of the tile lists: segment a's index, or its record and colour row."""
+    if as_records:
+        _record(records, e, proj, a)
+        out[e] = color_index[a]
+    else:
+        out[e] = a
+
+
 @numba.njit(**PARALLEL)
 def _fill_lists(ranges, point_bounds, ntx, counts, out, proj, color_index, records):
     """The fill pass of :func:`bin_fill` and :func:`bin_records`: entry e of a tile's list gets the
@@ -355,22 +383,34 @@ def _fill_lists(ranges, point_bounds, ntx, counts, out, proj, color_index, recor
     start, fill = _fill_starts(counts)
     as_records = records.shape[0] > 0
     for c in numba.prange(counts.shape[0]):
+        run_tile, run_e = -1, 0  # the tile of the last one-tile segment and its next slot, in registers
         for a in range(point_bounds[c], point_bounds[c + 1]):
             r = ranges[a]
             if r < 0:
                 continue
             tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
+            if tx0 == tx1 and ty0 == ty1:  # as bin_count's runs: no store and reload of the slot each time
+                t = ty0 * ntx + tx0
+                if t != run_tile:
+                    if run_tile >= 0:
+                        fill[c, run_tile] = run_e
+                    run_tile, run_e = t, fill[c, t]
+                _entry(out, records, run_e, proj, color_index, a, as_records)
+                run_e += 1
+                continue
+            if run_tile >= 0:
+                fill[c, run_tile] = run_e
+                run_tile = -1
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     t = ty * ntx + tx
                     e = fill[c, t]
                     fill[c, t] = e + 1
-                    if not as_records:
-                        out[e] = a
-                        continue
-                    _record(records, e, proj, a)
-                    out[e] = color_index[a]
+                    _entry(out, records, e, proj, color_index, a, as_records)
+        if run_tile >= 0:
+            fill[c, run_tile] = run_e
     return start
+
 
 
 def bin_fill(ranges, point_bounds, ntx, counts, out):

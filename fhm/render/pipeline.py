@@ -340,7 +340,7 @@ def _chunks(n_points: int) -> int:
 EXACT_RECORD_BYTES = 1 << 30
 """Largest tile lists (bytes) the exact compositor holds as records (:func:`fhm.render._kernels.bin_records`:
 32 bytes an entry, read in order by the raster) rather than as segment indices (4 bytes an entry, each
-looked up at random in the projected points); 1 GiB is about 1.5 million paper hairs. The image is the
+looked up at random in the projected points); 1 GiB is about 2 million paper hairs (17 entries a hair). The image is the
 same either way."""
 
 
