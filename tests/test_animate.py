@@ -434,14 +434,14 @@ def test_volume_grid_kernel_matches_numpy():
     v = rng.normal(size=x.shape)
     origin, inv_h = np.array([-0.3, -0.3, -0.3]), 1.0 / 0.015
     box = np.zeros(6, np.int64)
-    grid = np.zeros((_kernels.grid_box(x, origin, inv_h, box), 4))
+    grid = np.zeros((4, _kernels.grid_box(x, origin, inv_h, box)))
     _kernels.splat(x, v, origin, inv_h, box, grid, True)
     rho, g, mass, mom = _reference.density_sample(x.reshape(-1, 3), v.reshape(-1, 3), origin, inv_h,
                                                   _reference.grid_box(x, origin, inv_h))
     got = np.array([_kernels._sample(*p, origin, inv_h, box, grid)[:4] for p in x.reshape(-1, 3)])
     np.testing.assert_allclose(got[:, 0], rho, rtol=0, atol=1e-12)
     np.testing.assert_allclose(got[:, 1:], g, rtol=1e-10, atol=1e-9)
-    np.testing.assert_allclose(grid[:, 0].sum(), x.shape[0] * x.shape[1])  # unit mass per point
+    np.testing.assert_allclose(grid[0].sum(), x.shape[0] * x.shape[1])  # unit mass per point
     # the gradient is that of the others' density: a finite difference of the field without the point
     p = x[3, 4]
     h = 1e-7
@@ -469,10 +469,12 @@ def test_splat_in_slabs_is_the_serial_splat():
     box = np.zeros(6, np.int64)
     cells = _kernels.grid_box(x, origin, inv_h, box)
     for velocity in (False, True):
-        serial = np.full((cells + 5, 4), np.nan)  # cells past the box are not touched
+        serial = np.full((4, cells + 5), np.nan)  # cells past the box are not touched
         _kernels.splat(x, v, origin, inv_h, box, serial, velocity)
-        assert np.isfinite(serial[:cells]).all() and np.isnan(serial[cells:]).all()
-        assert serial[:cells, 0].sum() == pytest.approx(x.shape[0] * x.shape[1])
+        rows = 4 if velocity else 1  # without velocity the momentum rows are not touched either
+        assert np.isfinite(serial[:rows, :cells]).all() and np.isnan(serial[:, cells:]).all()
+        assert np.isnan(serial[rows:]).all()
+        assert serial[0, :cells].sum() == pytest.approx(x.shape[0] * x.shape[1])
         for parts in (1, 2, 3, 7, int(box[3])):
             grid = np.full_like(serial, np.nan)
             for t in range(parts):

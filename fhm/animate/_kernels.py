@@ -770,17 +770,20 @@ def _stencil(x0, x1, x2, origin, inv_h, box):
 @njit(**JIT)
 def splat_slab(x, v, origin, inv_h, box, grid, velocity, xlo, xhi):
     """The cells of ``grid`` whose x index in ``box`` is in ``xlo .. xhi - 1``, zeroed, then given every point's
-    trilinear splat of its unit mass (and, with ``velocity``, its velocity) there.
+    trilinear splat of its unit mass (and, with ``velocity``, its velocity) there. ``grid`` is (4, cells): row 0 the
+    mass, rows 1-3 the momentum (left alone without ``velocity``), so the density is one contiguous row.
 
     Every cell adds its points in their order (guide by guide, root to tip), whatever the slab, so slabs
     splatted side by side on several threads give the grid of one serial splat, bit for bit.
     """
     sx = box[4] * box[5]
     for k in range(xlo * sx, xhi * sx):
-        grid[k, 0] = 0.0
-        grid[k, 1] = 0.0
-        grid[k, 2] = 0.0
-        grid[k, 3] = 0.0
+        grid[0, k] = 0.0
+    if velocity:
+        for k in range(xlo * sx, xhi * sx):
+            grid[1, k] = 0.0
+            grid[2, k] = 0.0
+            grid[3, k] = 0.0
     for b in range(x.shape[0]):
         for i in range(x.shape[1]):
             # the stencil's x layer first (as _stencil has it, without its integer division), so that a
@@ -803,39 +806,39 @@ def splat_slab(x, v, origin, inv_h, box, grid, velocity, xlo, xhi):
                 w001 = w00 * t2
                 w010 = w01 * s2
                 w011 = w01 * t2
-                grid[k, 0] += w000
-                grid[k + 1, 0] += w001
-                grid[k + sy, 0] += w010
-                grid[k + sy + 1, 0] += w011
+                grid[0, k] += w000
+                grid[0, k + 1] += w001
+                grid[0, k + sy] += w010
+                grid[0, k + sy + 1] += w011
                 if velocity:
                     for c in range(3):
                         vc = v[b, i, c]
-                        grid[k, 1 + c] += w000 * vc
-                        grid[k + 1, 1 + c] += w001 * vc
-                        grid[k + sy, 1 + c] += w010 * vc
-                        grid[k + sy + 1, 1 + c] += w011 * vc
+                        grid[1 + c, k] += w000 * vc
+                        grid[1 + c, k + 1] += w001 * vc
+                        grid[1 + c, k + sy] += w010 * vc
+                        grid[1 + c, k + sy + 1] += w011 * vc
             if far:
                 w100 = w10 * s2
                 w101 = w10 * t2
                 w110 = w11 * s2
                 w111 = w11 * t2
-                grid[k + sx, 0] += w100
-                grid[k + sx + 1, 0] += w101
-                grid[k + sx + sy, 0] += w110
-                grid[k + sx + sy + 1, 0] += w111
+                grid[0, k + sx] += w100
+                grid[0, k + sx + 1] += w101
+                grid[0, k + sx + sy] += w110
+                grid[0, k + sx + sy + 1] += w111
                 if velocity:
                     for c in range(3):
                         vc = v[b, i, c]
-                        grid[k + sx, 1 + c] += w100 * vc
-                        grid[k + sx + 1, 1 + c] += w101 * vc
-                        grid[k + sx + sy, 1 + c] += w110 * vc
-                        grid[k + sx + sy + 1, 1 + c] += w111 * vc
+                        grid[1 + c, k + sx] += w100 * vc
+                        grid[1 + c, k + sx + 1] += w101 * vc
+                        grid[1 + c, k + sx + sy] += w110 * vc
+                        grid[1 + c, k + sx + sy + 1] += w111 * vc
 
 
 @njit(**JIT)
 def splat(x, v, origin, inv_h, box, grid, velocity):
     """Trilinear splat of every point's unit mass (and, with ``velocity``, its velocity) into ``grid``
-    (cells, 4), zeroed first: :func:`splat_slab` of the whole box, serially (a fixed order per cell keeps
+    (4, cells), zeroed first: :func:`splat_slab` of the whole box, serially (a fixed order per cell keeps
     reruns bit-identical)."""
     splat_slab(x, v, origin, inv_h, box, grid, velocity, 0, box[3])
 
@@ -848,14 +851,14 @@ def _sample(x0, x1, x2, origin, inv_h, box, grid):
     s0 = 1.0 - t0
     s1 = 1.0 - t1
     s2 = 1.0 - t2
-    r000 = grid[k, 0]
-    r001 = grid[k + 1, 0]
-    r010 = grid[k + sy, 0]
-    r011 = grid[k + sy + 1, 0]
-    r100 = grid[k + sx, 0]
-    r101 = grid[k + sx + 1, 0]
-    r110 = grid[k + sx + sy, 0]
-    r111 = grid[k + sx + sy + 1, 0]
+    r000 = grid[0, k]
+    r001 = grid[0, k + 1]
+    r010 = grid[0, k + sy]
+    r011 = grid[0, k + sy + 1]
+    r100 = grid[0, k + sx]
+    r101 = grid[0, k + sx + 1]
+    r110 = grid[0, k + sx + sy]
+    r111 = grid[0, k + sx + sy + 1]
     # the point's own splat: density sum_c w_c^2 = prod over axes of (s^2 + t^2), gradient from it
     q0 = s0 * s0 + t0 * t0
     q1 = s1 * s1 + t1 * t1
@@ -896,9 +899,9 @@ def _volume_range(lo, hi, x, v, rest_density, origin, inv_h, box, grid, dt, volu
                 w111 = t0 * t1 * t2
                 mass = 0.0
                 for c in range(4):
-                    m = (w000 * grid[k, c] + w001 * grid[k + 1, c] + w010 * grid[k + sy, c]
-                         + w011 * grid[k + sy + 1, c] + w100 * grid[k + sx, c] + w101 * grid[k + sx + 1, c]
-                         + w110 * grid[k + sx + sy, c] + w111 * grid[k + sx + sy + 1, c])
+                    m = (w000 * grid[c, k] + w001 * grid[c, k + 1] + w010 * grid[c, k + sy]
+                         + w011 * grid[c, k + sy + 1] + w100 * grid[c, k + sx] + w101 * grid[c, k + sx + 1]
+                         + w110 * grid[c, k + sx + sy] + w111 * grid[c, k + sx + sy + 1])
                     if c == 0:
                         mass = m
                     elif mass > 0.0:
@@ -968,7 +971,7 @@ def step_frame_parallel(x, v, pack, wind, table, dt, bend_stiffness, ftl_damping
         Origin of the grid's lattice; ``inv_h`` is 1 / its cell size (1/m).
     box : (6,) int64
         Scratch for :func:`grid_box`.
-    grid : (C, 4) float64
+    grid : (4, C) float64
         Scratch cells (mass, momentum), C at least the cells of any box the guides can reach.
     sdf_grid, sdf_origin, sdf_spacing : (NI, NJ, NK) float32, (3,) float64, float
         A mesh head's signed distance field (:func:`fhm.generate.signed_distance_field`; any small
@@ -993,7 +996,7 @@ def step_frame_parallel(x, v, pack, wind, table, dt, bend_stiffness, ftl_damping
     sdf_shape = sdf_grid.shape
     # with the volume term the guides are coupled: first the grid over all of them (once per frame), then
     # each chunk's response to it (a velocity change over the frame's time) and its own substeps
-    coupled = (volume != 0.0 or friction != 0.0) and grid_box(x, origin, inv_h, box) <= grid.shape[0]
+    coupled = (volume != 0.0 or friction != 0.0) and grid_box(x, origin, inv_h, box) <= grid.shape[1]
     # (always within the grid when coupled: points stay within reach of their roots)
     if coupled:  # the splat in slabs along x, one per thread (each cell adds its points in their order)
         parts = max(1, min(threads, box[3]))

@@ -314,7 +314,7 @@ class Dynamics:
         self.box = np.zeros(6, np.int64)
         if self.volume == 0.0 and self.volume_friction == 0.0:
             self.origin = np.zeros(3)
-            self.grid = np.zeros((1, 4))
+            self.grid = np.zeros((4, 1))
             self.rest_density = np.zeros(rest.shape[:2])
             return
         reach = float(self.length.max()) + 2.0 * self.volume_cell
@@ -325,7 +325,7 @@ class Dynamics:
                                   f"{int(np.prod(cells)):,} cells, over the cap of {MAX_VOLUME_CELLS:,}: give a "
                                   "larger cell", attribute="volume_cell")
         self.origin = np.ascontiguousarray(lo)
-        self.grid = np.zeros((int(np.prod(cells)), 4))
+        self.grid = np.zeros((4, int(np.prod(cells))))  # mass, momentum (3): rows
         self.rest_density = np.zeros(rest.shape[:2])
         _kernels.grid_box(rest, self.origin, self.inv_h, self.box)
         _kernels.density(rest, self.origin, self.inv_h, self.box, self.grid, self.rest_density)
