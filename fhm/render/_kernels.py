@@ -875,15 +875,41 @@ def _entry_gather(loc, pos, e, as_records, records, rows, proj, tile_segs, color
         _gather(loc, pos, proj, tile_segs[e], color_index, values)
 
 
+@numba.njit(**JIT)
+def _tile_shares(load, heavy_first, threads):
+    """The thread share of each tile: heaviest first, each to the share with the least load so far
+    that still has room (share k holds ``ceil((T - k) / threads)`` of the T tiles)."""
+    nt = load.shape[0]
+    total = np.zeros(threads, np.int64)
+    room = np.empty(threads, np.int64)
+    for k in range(threads):
+        room[k] = (nt - k + threads - 1) // threads
+    share = np.empty(nt, np.int64)
+    for t in heavy_first:
+        best = -1
+        for k in range(threads):
+            if room[k] > 0 and (best < 0 or total[k] < total[best]):
+                best = k
+        share[t] = best
+        total[best] += load[t]
+        room[best] -= 1
+    return share
+
+
 def balanced_tile_order(tile_start, threads):
     """A permutation of the tiles that gives each thread's contiguous share similar work.
 
-    numba's default (workqueue) threading layer splits a ``prange`` into equal contiguous
-    chunks; dealing the tiles, heaviest first, round-robin into those chunks balances them.
+    numba's threading layers split a ``prange`` into equal contiguous chunks (the first ones a
+    tile longer when they do not divide evenly); the tiles, heaviest first (by their segment
+    counts, which follow their raster time: correlation 0.99 on the paper frame), go each to the
+    chunk with the least work so far (longest-processing-time-first). Dealing them round-robin
+    instead gave the first chunk the heavier tile of every pair: measured tile by tile on the paper
+    frame at 64-pixel tiles, 63.3 against 56.8 ms of one thread's raster for the two threads.
     """
-    load = np.diff(tile_start)
+    load = np.diff(np.asarray(tile_start, np.int64))
     heavy_first = np.argsort(-load, kind="stable")
-    return np.ascontiguousarray(np.concatenate([heavy_first[k::threads] for k in range(threads)]), np.int64)
+    share = _tile_shares(load, heavy_first, max(int(threads), 1))
+    return np.ascontiguousarray(heavy_first[np.argsort(share[heavy_first], kind="stable")], np.int64)
 
 
 @numba.njit(**FAST)
