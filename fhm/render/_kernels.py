@@ -266,6 +266,12 @@ def guide_source(counts, offsets, bundle_id, is_guide):
 
 
 @numba.njit(**INLINE)
+def tiles_across(n, shift):
+    """How many tiles of ``1 << shift`` pixels cover ``n`` pixels."""
+    return (n + (1 << shift) - 1) >> shift
+
+
+@numba.njit(**INLINE)
 def _seg_tiles(proj, a, width, height, ntx, nty, shift):
     """Tiles (tx0, ty0, tx1, ty1) touched by segment a's centre line (grown by half its width
     when it is split into strips); tx0 > tx1 when it is off screen or behind the camera (NaN)."""
@@ -318,8 +324,7 @@ def bin_count(proj, hidden, offsets, hair_bounds, width, height, ranges, shift):
     tile range of segment a packed into 16-bit fields (tx0, ty0, tx1, ty1), or -1 when it is not
     drawn (off screen, behind the camera, hidden by the head, or a hair's last point).
     """
-    ntx = (width + (1 << shift) - 1) >> shift
-    nty = (height + (1 << shift) - 1) >> shift
+    ntx, nty = tiles_across(width, shift), tiles_across(height, shift)
     chunks = hair_bounds.shape[0] - 1
     counts = np.zeros((chunks, ntx * nty), np.int64)
     for c in numba.prange(chunks):
@@ -412,7 +417,6 @@ def _fill_lists(ranges, point_bounds, ntx, counts, out, proj, color_index, recor
     return start
 
 
-
 def bin_fill(ranges, point_bounds, ntx, counts, out):
     """Second pass: segments per tile into ``out`` (sum(counts) int32); returns tile_start (T + 1,).
 
@@ -457,8 +461,8 @@ def fill_bins(ranges, offsets, hair_bounds, width, counts, out=None, shift=TILE_
     if out is None or out.size < total:
         out = np.empty(total, np.int32)
     tile_segs = out[:total]
-    ntx = (width + (1 << shift) - 1) >> shift
-    return bin_fill(ranges, np.asarray(offsets, np.int64)[hair_bounds], ntx, counts, tile_segs), tile_segs
+    return (bin_fill(ranges, np.asarray(offsets, np.int64)[hair_bounds], tiles_across(width, shift), counts,
+                     tile_segs), tile_segs)
 
 
 def bin_segments(proj, hidden, offsets, width, height, chunks, ranges=None, out=None, shift=TILE_SHIFT):
@@ -491,7 +495,7 @@ def bin_segment_records(proj, hidden, offsets, width, height, chunks, color_inde
     if rows is None or rows.shape[0] < total:
         rows = np.empty(total, np.int32)
     records, rows = records[:total], rows[:total]
-    start = bin_records(ranges, offsets[hair_bounds], (width + (1 << shift) - 1) >> shift, counts, proj,
+    start = bin_records(ranges, offsets[hair_bounds], tiles_across(width, shift), counts, proj,
                         np.ascontiguousarray(color_index, np.int32), records, rows)
     return start, records, rows
 
@@ -774,9 +778,9 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
                         # no test of the pixel's opacity: as the segments arrive in depth order it
                         # turns from "take" to "skip" once per pixel at an unpredictable fragment, and
                         # the mispredicted branch cost more than the deposit it saves (9% of the paper
-                        # frame's raster); T is flushed to 0 below 1e-30, so it never becomes subnormal
-                        # in float32, the buffer's type: no conversion to float64 and back per fragment
-                        # (one thread's paper raster min 107 against 114 ms, median 115 against 122)
+                        # frame's raster); T is flushed to 0 below 1e-30, so it never becomes subnormal.
+                        # All in float32, the buffer's type, with no conversion to float64 and back per
+                        # fragment (one thread's paper raster min 107 against 114 ms, median 115 against 122)
                         tr = buf[px * i]
                         wgt = tr * np.float32(min(c, 1.0))
                         _deposit(buf, px * i + 1, wgt, val)

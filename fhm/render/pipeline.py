@@ -352,7 +352,7 @@ def _fill(ranges, offsets, bounds, width, counts, proj, color_index):
     if total * 4 * (K.RECORD_FIELDS + 1) <= EXACT_RECORD_BYTES:
         records = _workspace("tile_records", (total, K.RECORD_FIELDS), np.float32)
         rows = _workspace("tile_rows", (total,), np.int32)
-        start = K.bin_records(ranges, np.asarray(offsets, np.int64)[bounds], (width + K.TILE - 1) >> K.TILE_SHIFT,
+        start = K.bin_records(ranges, np.asarray(offsets, np.int64)[bounds], K.tiles_across(width, K.TILE_SHIFT),
                               counts, proj, np.ascontiguousarray(color_index, np.int32), records, rows)
         return start, np.zeros(0, np.int32), records, rows
     start, segs = K.fill_bins(ranges, offsets, bounds, width, counts, out=getattr(_WORK, "tile_segs", None))
