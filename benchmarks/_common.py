@@ -67,8 +67,10 @@ def alternated(fns: dict[str, Callable[[], object]], *, runs: int | dict[str, in
 
     ``runs`` and ``warmup`` are one count for all or a count per name (a slow peer may run fewer
     times: it then takes part in the first rounds only). The warm-up calls alternate too and are not
-    kept. ``pause`` (name -> seconds) sleeps, untimed, after each call of that name: VTK's software
-    renderer keeps its threads spinning for a while after a frame, which would slow the next call.
+    kept. ``pause`` (name -> seconds) sleeps, untimed, after each call of that name, for a peer that
+    leaves work running after it returns. A pause is not free: on the shared test machine the call
+    after a 0.5 s idle pause ran about 28 ms slower than one right after another call (see
+    :func:`benchmarks.render.run`), which falls on whichever call follows it.
     """
     names = list(fns)
     n_runs = {k: runs[k] if isinstance(runs, dict) else runs for k in names}

@@ -236,11 +236,10 @@ def million_case(hairs: int = 1_000_000, *, runs: int = 3, vtk_runs: int = 2, si
     vtk_frame, plotter = _vtk_frame(strands, cam, size)
     try:
         times = alternated({"ours": lambda: render(strands, camera=cam, width=size, height=size), "peer": vtk_frame},
-                           runs={"ours": runs, "peer": vtk_runs}, warmup=0, pause={"peer": 0.5})  # VTK's first
+                           runs={"ours": runs, "peer": vtk_runs}, warmup=0)  # back to back (see run()); VTK's first
         # frame at 10^6 hairs is not slower than its next (122 s, then 190 s on a loaded machine): no warm-up
     finally:
         plotter.close()
-    time.sleep(1.0)  # let llvmpipe's threads go idle
     return with_peer({"name": "million/strands", **spread(times["ours"]), "hairs": strands.n_strands,
                       "peak_bytes": peak, "input_bytes": int(strands.flat_points.nbytes)},
                      f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)", times["peer"])
@@ -376,8 +375,13 @@ def run(*, quick: bool = False, reference=None) -> dict:
     render(fhm.generate.fig1("f"), camera=Camera.fig1(), width=32, height=32, aa=False)
 
     for size in (512,) if quick else (512, 1024):
-        # alternated A B A B; after each VTK frame an untimed pause: llvmpipe's worker threads keep
-        # spinning for a while after a frame and would slow whatever runs next
+        # alternated A B A B, back to back. No pause after VTK's frames: llvmpipe's threads use no CPU
+        # after a frame (0.000 s of the process's CPU time in the 0.5 s after each of 3 frames), and
+        # a pause slowed only the call after it - a short one the most: on this machine, calls in
+        # random order 8 times each, fhm's frame had a median of 108 ms after a 0.5 s pause against
+        # 80 ms right after a VTK frame and 81 ms right after its own; VTK's 1.63 s after a pause
+        # against 1.64 s right after fhm's frame. A pause after VTK alone had put every fhm frame,
+        # and no VTK frame, after one
         vtk_frame, plotter = _vtk_frame(strands, cam, size)
         fns = {"strands": lambda s=size: render(strands, camera=cam, width=s, height=s)}
         if size == 512:
@@ -386,7 +390,7 @@ def run(*, quick: bool = False, reference=None) -> dict:
         vtk_runs = 1 if quick else max(3, runs // 2)
         try:
             times = alternated(fns, runs={"strands": runs, "groom": runs, "vtk": vtk_runs},
-                               warmup={"strands": 1, "groom": 1, "vtk": 0 if quick else 1}, pause={"vtk": 0.5})
+                               warmup={"strands": 1, "groom": 1, "vtk": 0 if quick else 1})
         finally:
             plotter.close()
         cases.append(with_peer({"name": f"paper-{size}/strands", **spread(times["strands"]),
@@ -396,7 +400,6 @@ def run(*, quick: bool = False, reference=None) -> dict:
             cases.append({**with_peer({"name": "paper-512/groom", **spread(times["groom"]), "hairs": groom.total_hairs},
                                       "VTK 512x512 polylines of the expanded hairs", times["vtk"]),
                           "note": "includes screen-space branch expansion"})
-        time.sleep(1.0)  # let llvmpipe's threads go idle
 
     if quick:
         cases.append({"name": "million/strands", "skipped": "skipped in --quick: 10^6 explicit hairs, and VTK takes "

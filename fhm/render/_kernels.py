@@ -603,14 +603,36 @@ def _deposit(buf, j, wgt, val):
 @overload(_deposit, inline="always")
 def _ov_deposit(buf, j, wgt, val):
     if isinstance(val, types.Array):
+        unsigned = isinstance(j, types.Integer) and not j.signed
+
         def table(buf, j, wgt, val):
             for k in range(val.shape[0]):
-                buf[j + k] += wgt * val[k]
+                buf[j + (np.uint64(k) if unsigned else k)] += wgt * val[k]
         return table
 
     def scalar(buf, j, wgt, val):
         buf[j] += wgt * val
     return scalar
+
+
+def _under(buf, j, c, val):
+    """Composite a fragment of coverage ``c`` (float64, clamped to 1) under pixel ``buf[j:]`` of the exact
+    compositor: ``T c val`` into the channels after the transmittance T, which becomes ``T (1 - c)``."""
+
+
+@overload(_under, inline="always")
+def _ov_under(buf, j, c, val):
+    # all in float32, the buffer's type, with no conversion to float64 and back per fragment (one
+    # thread's paper raster min 107 against 114 ms, median 115 against 122); T is flushed to 0 below
+    # 1e-30, so it never becomes subnormal. ``j`` is unsigned: a signed index costs numba's
+    # negative-index wraparound (a shift, a mask and a load of the length) at every access
+    def under(buf, j, c, val):
+        tr = buf[j]
+        wgt = tr * np.float32(min(c, 1.0))
+        _deposit(buf, j + np.uint64(1), wgt, val)
+        rest = tr - wgt
+        buf[j] = rest if rest >= np.float32(1e-30) else np.float32(0.0)
+    return under
 
 
 def _assign(buf, j, val):
@@ -761,6 +783,32 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
         c0 = max(ua, float(col))
         r0 = int(off + c0 * slope) - 1024
         base = stride + 1
+        if exact and not test_head:
+            # the exact compositor away from the head: the walk below, one column a turn (its part in
+            # row r0, then its part in the next row where the centre line crosses into it), with the
+            # pixel index stepped instead of recomputed and no depth or head test; the same
+            # fragments in the same order, so the same image bit for bit, in 4-5% less time (one
+            # thread's paper raster, alternated in one process, 16 runs each: min 106.8 against
+            # 112.1 ms, median 109.5 against 114.7)
+            i = base + col * ustep + r0 * vstep
+            while col <= last:
+                c1 = min(ub, float(col + 1))
+                r1 = int(off + c1 * slope) - 1024
+                if r1 == r0:
+                    if c1 > c0:
+                        _under(buf, np.uint64(px * i), (c1 - c0) * per_u, val)
+                else:
+                    ce = min(max((float(max(r0, r1) + 1024) - off) * inv, c0), c1)
+                    if ce > c0:
+                        _under(buf, np.uint64(px * i), (ce - c0) * per_u, val)
+                    i += (r1 - r0) * vstep
+                    r0 = r1
+                    if c1 > ce:
+                        _under(buf, np.uint64(px * i), (c1 - ce) * per_u, val)
+                c0 = c1
+                i += ustep
+                col += 1
+            return per_u * (ub - ua)
         while col <= last:
             c1 = min(ub, float(col + 1))
             r1 = int(off + c1 * slope) - 1024
@@ -778,14 +826,8 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
                         # no test of the pixel's opacity: as the segments arrive in depth order it
                         # turns from "take" to "skip" once per pixel at an unpredictable fragment, and
                         # the mispredicted branch cost more than the deposit it saves (9% of the paper
-                        # frame's raster); T is flushed to 0 below 1e-30, so it never becomes subnormal.
-                        # All in float32, the buffer's type, with no conversion to float64 and back per
-                        # fragment (one thread's paper raster min 107 against 114 ms, median 115 against 122)
-                        tr = buf[px * i]
-                        wgt = tr * np.float32(min(c, 1.0))
-                        _deposit(buf, px * i + 1, wgt, val)
-                        rest = tr - wgt
-                        buf[px * i] = rest if rest >= np.float32(1e-30) else np.float32(0.0)
+                        # frame's raster)
+                        _under(buf, np.uint64(px * i), c, val)
                     else:  # into the bin of zm, unless it lies behind the pixel's cut
                         b = min(max(int(math.floor((zm - front[i]) * scale)) + 1, 0), bins - 1)
                         if b <= cut[i]:
