@@ -163,7 +163,7 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
     composite : {"exact", "binned"}
         "exact" (default): every segment of a screen tile sorted near to far before compositing
         (memory grows with the hair count). "binned": the streaming compositor of :mod:`fhm.render.binned`: hair expanded
-        and drawn a chunk at a time into ``bins`` depth bins per pixel (default 32), so memory
+        and drawn a chunk at a time into ``bins`` depth bins per pixel (default 64), so memory
         does not grow with the hair count.
     bins, chunk_points : int, optional
         The binned compositor's depth bins per pixel and points per chunk (defaults

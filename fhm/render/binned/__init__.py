@@ -1,6 +1,7 @@
 """The binned compositor: hair streamed in chunks into per-tile depth bins (issue 21).
 
-:func:`fhm.render.render` with ``composite="binned"`` (the default) draws a groom without ever
+:func:`fhm.render.render` with ``composite="binned"`` (``fhm render --composite binned``; the default is
+still ``"exact"``, until this one meets issue 21's speed target) draws a groom without ever
 holding all of its hairs: bundles are expanded, projected, shaded and rasterised a chunk at a
 time (about :data:`CHUNK_POINTS` points), and each chunk's fragments go straight into per-tile,
 per-pixel depth bins (:mod:`fhm.render.binned._kernels`), composited front to back once at the end. So
