@@ -167,18 +167,26 @@ class DeepOpacityMap:
         return t.astype(np.float32)
 
 
+def _frames(maps) -> tuple:
+    """``(frames (L, 3, 3), origins (L, 3), inv_texels (L,), layer_depths (L,), biases (L,))`` of ``maps``."""
+    if not maps:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0)
+    return (np.stack([m.frame for m in maps]), np.stack([m.origin for m in maps]),
+            np.array([m.inv_texel for m in maps]), np.array([m.layer_depth for m in maps]),
+            np.array([m.bias for m in maps]))
+
+
 def stack(maps) -> tuple:
     """The deep opacity maps ``maps`` (one per light, of one size and layer count) as the stacked
     arrays the physical kernels take: ``(frames (L, 3, 3), origins (L, 3), inv_texels (L,), fronts
     (L, S, S), cumulatives (L, K, S, S), layer_depths (L,), biases (L,))``; no maps give empty stacks."""
     maps = list(maps)
+    frames, origins, inv_texels, layer_depths, biases = _frames(maps)
     if not maps:
-        return (np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 1, 1), np.float32),
-                np.zeros((0, 1, 1, 1), np.float32), np.zeros(0), np.zeros(0))
-    return (np.stack([m.frame for m in maps]), np.stack([m.origin for m in maps]),
-            np.array([m.inv_texel for m in maps]), np.ascontiguousarray(np.stack([m.front for m in maps])),
-            np.ascontiguousarray(np.stack([m.cumulative for m in maps])), np.array([m.layer_depth for m in maps]),
-            np.array([m.bias for m in maps]))
+        return (frames, origins, inv_texels, np.zeros((0, 1, 1), np.float32), np.zeros((0, 1, 1, 1), np.float32),
+                layer_depths, biases)
+    return (frames, origins, inv_texels, np.ascontiguousarray(np.stack([m.front for m in maps])),
+            np.ascontiguousarray(np.stack([m.cumulative for m in maps])), layer_depths, biases)
 
 
 def stack_packed(maps) -> tuple:
@@ -188,16 +196,14 @@ def stack_packed(maps) -> tuple:
     :func:`fhm.render.hair._kernels.dom_packed`: a texel's 17 numbers in one or two cache lines instead of
     17 lines a layer apart); no maps give empty stacks."""
     maps = list(maps)
+    frames, origins, inv_texels, layer_depths, biases = _frames(maps)
     if not maps:
-        frames, origins, inv_texels, _, _, layer_depths, biases = stack(())
         return frames, origins, inv_texels, np.zeros((0, 1, 1, 2), np.float32), layer_depths, biases
     packed = np.empty((len(maps), maps[0].size, maps[0].size, maps[0].layers + 1), np.float32)
     for m, out in zip(maps, packed):  # straight from each map: no stacked copy in between
         out[..., 0] = m.front
         out[..., 1:] = m.cumulative.transpose(1, 2, 0)
-    return (np.stack([m.frame for m in maps]), np.stack([m.origin for m in maps]),
-            np.array([m.inv_texel for m in maps]), packed, np.array([m.layer_depth for m in maps]),
-            np.array([m.bias for m in maps]))
+    return frames, origins, inv_texels, packed, layer_depths, biases
 
 
 def head_visibility(points, light, head, *, soft: float = 0.0) -> np.ndarray:
