@@ -275,8 +275,9 @@ def tiles_across(n, shift):
 def _seg_tiles(proj, a, width, height, ntx, nty, shift):
     """Tiles (tx0, ty0, tx1, ty1) touched by segment a's centre line (grown by half its width
     when it is split into strips); tx0 > tx1 when it is off screen or behind the camera (NaN)."""
-    x0, y0, x1, y1 = proj[a, 0], proj[a, 1], proj[a + 1, 0], proj[a + 1, 1]
-    w = 0.5 * (proj[a, 3] + proj[a + 1, 3])
+    b = a + type(a)(1)
+    x0, y0, x1, y1 = proj[a, 0], proj[a, 1], proj[b, 0], proj[b, 1]
+    w = 0.5 * (proj[a, 3] + proj[b, 3])
     r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3  # a thin strip covers only pixels its centre line crosses
     bx0, by0, bx1, by1 = min(x0, x1) - r, min(y0, y1) - r, max(x0, x1) + r, max(y0, y1) + r
     if not (bx1 >= 0.0 and by1 >= 0.0 and bx0 < width and by0 < height):
@@ -294,7 +295,11 @@ def _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, coun
     in memory for every segment made each count wait on the store before it (consecutive segments of a
     hair mostly share their tile), 6 of the paper frame's 15 ms of counting at one thread. Returns the run.
     """
-    if hidden[a] and hidden[a + 1]:
+    # unsigned indices here and in the fill (_entry, _record, _fill_lists): a signed one costs numba's
+    # negative-index wraparound at every access; one thread's paper frame, alternated: counting
+    # 10.4 against 12.1 ms, the fill 8.0 against 9.8, tile lists bit-identical
+    a = np.uint64(a)
+    if hidden[a] and hidden[a + np.uint64(1)]:
         ranges[a] = -1
         return run_tile, run
     tx0, ty0, tx1, ty1 = _seg_tiles(proj, a, width, height, ntx, nty, shift)
@@ -307,11 +312,11 @@ def _count_segment(proj, hidden, a, width, height, ntx, nty, shift, ranges, coun
         if t == run_tile:
             return run_tile, run + 1
         if run > 0:
-            counts[c, run_tile] += run
+            counts[c, np.uint64(run_tile)] += run
         return t, 1
     for ty in range(ty0, ty1 + 1):
         for tx in range(tx0, tx1 + 1):
-            counts[c, ty * ntx + tx] += 1
+            counts[c, np.uint64(ty * ntx + tx)] += 1
     return run_tile, run
 
 
@@ -361,18 +366,20 @@ def _fill_starts(counts):
 @numba.njit(**INLINE)
 def _record(dst, e, proj, a):
     """``dst[e, :7]`` = segment a's x0, y0, x1, y1, z0, z1 and the mean of its two ends' widths."""
+    b = a + type(a)(1)
     dst[e, 0] = proj[a, 0]
     dst[e, 1] = proj[a, 1]
-    dst[e, 2] = proj[a + 1, 0]
-    dst[e, 3] = proj[a + 1, 1]
+    dst[e, 2] = proj[b, 0]
+    dst[e, 3] = proj[b, 1]
     dst[e, 4] = proj[a, 2]
-    dst[e, 5] = proj[a + 1, 2]
-    dst[e, 6] = np.float32(0.5) * (proj[a, 3] + proj[a + 1, 3])
+    dst[e, 5] = proj[b, 2]
+    dst[e, 6] = np.float32(0.5) * (proj[a, 3] + proj[b, 3])
 
 
 @numba.njit(**INLINE)
 def _entry(out, records, e, proj, color_index, a, as_records):
     """Entry e of the tile lists: segment a's index, or its record and colour row."""
+    e, a = np.uint64(e), np.uint64(a)
     if as_records:
         _record(records, e, proj, a)
         out[e] = color_index[a]
@@ -390,7 +397,7 @@ def _fill_lists(ranges, point_bounds, ntx, counts, out, proj, color_index, recor
     for c in numba.prange(counts.shape[0]):
         run_tile, run_e = -1, 0  # the tile of the last one-tile segment and its next slot, in registers
         for a in range(point_bounds[c], point_bounds[c + 1]):
-            r = ranges[a]
+            r = ranges[np.uint64(a)]
             if r < 0:
                 continue
             tx0, ty0, tx1, ty1 = r & 0xFFFF, (r >> 16) & 0xFFFF, (r >> 32) & 0xFFFF, (r >> 48) & 0xFFFF
@@ -398,17 +405,17 @@ def _fill_lists(ranges, point_bounds, ntx, counts, out, proj, color_index, recor
                 t = ty0 * ntx + tx0
                 if t != run_tile:
                     if run_tile >= 0:
-                        fill[c, run_tile] = run_e
-                    run_tile, run_e = t, fill[c, t]
+                        fill[c, np.uint64(run_tile)] = run_e
+                    run_tile, run_e = t, fill[c, np.uint64(t)]
                 _entry(out, records, run_e, proj, color_index, a, as_records)
                 run_e += 1
                 continue
             if run_tile >= 0:
-                fill[c, run_tile] = run_e
+                fill[c, np.uint64(run_tile)] = run_e
                 run_tile = -1
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
-                    t = ty * ntx + tx
+                    t = np.uint64(ty * ntx + tx)
                     e = fill[c, t]
                     fill[c, t] = e + 1
                     _entry(out, records, e, proj, color_index, a, as_records)
