@@ -1055,8 +1055,8 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
         if aa and n > 1:  # counting sort near to far, gathering straight into sorted order
             key, bucket, count = key_scratch[me], bucket_scratch[me], count_scratch[me]
             lo, hi = np.inf, -np.inf
-            for i in range(n):
-                kz = _entry_key(e0 + i, as_records, records, proj, tile_segs)
+            for i in range(n):  # unsigned indices, as in binning: no negative-index wraparound
+                kz = _entry_key(np.uint64(e0 + i), as_records, records, proj, tile_segs)
                 key[i] = kz
                 lo = min(lo, kz)
                 hi = max(hi, kz)
@@ -1064,14 +1064,15 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
             for b in range(TILE_DEPTH_BUCKETS + 1):
                 count[b] = 0
             for i in range(n):
-                b = int((key[i] - lo) * scale)
+                b = np.uint64((key[i] - lo) * scale)
                 bucket[i] = b
-                count[b + 1] += 1
+                count[b + np.uint64(1)] += 1
             for b in range(TILE_DEPTH_BUCKETS):
                 count[b + 1] += count[b]
             for i in range(n):
-                b = bucket[i]
-                _entry_gather(loc, count[b], e0 + i, as_records, records, rows, proj, tile_segs, color_index, values)
+                b = np.uint64(bucket[i])
+                _entry_gather(loc, np.uint64(count[b]), np.uint64(e0 + i), as_records, records, rows, proj, tile_segs,
+                              color_index, values)
                 count[b] += 1
         else:
             for i in range(n):
