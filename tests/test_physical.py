@@ -367,8 +367,11 @@ def test_the_report_section_measures_against_the_stored_reference(tmp_path):
         assert rows["physical"]["flip"] < 0.05 < rows["paper"]["flip"]  # the reference is the physical mode (EXR half)
         assert f"| {subject} | physical | {rows['physical']['flip']:.3f} |" in text
         ratio = rows["physical"]["median_s"] / rows["paper"]["median_s"]
-        assert f"It takes {ratio:.1f}x the paper shading's time" in text
-    assert text.count("within the target") == 2
+        assert f"It takes {ratio:.2f}x the paper shading's time" in text
+        verdict = "within" if ratio <= doc["target_time_ratio"] else "above"  # the time target's verdict, per subject
+        own = text.split(f"{subject[0].upper()}{subject[1:]}: against")[1].split("\n\n")[0]  # its own paragraph
+        assert own.endswith(f"), {verdict} the target of at most 3x.")
+    assert text.count("within the target of 0.15") == 2
     assert read_image(tmp_path / "figures" / "physical.png").shape == (2 * n, 3 * n, 4)
     assert doc["fig5_top_colour_share"]["physical"] < 0.05 < doc["fig5_top_colour_share"]["paper"]
 

@@ -689,8 +689,9 @@ def _physical(out: Path, quick: bool) -> str:
         lines.append(f"{sub['name'][0].upper() + sub['name'][1:]}: against the reference the physical mode's masked "
                      f"FLIP is {ph['flip']:.3f} ({'within' if met else 'above'} the target of {doc['target_flip']}) "
                      f"and the paper shading's {pa['flip']:.3f}; SSIM {ph['ssim']:.3f} against {pa['ssim']:.3f}. It "
-                     f"takes {ratio:.1f}x the paper shading's time (medians of runs alternated with it; the ranges "
-                     f"{'overlap' if overlap else 'do not overlap'}), where the target is at most "
+                     f"takes {ratio:.2f}x the paper shading's time (medians of runs alternated with it; the ranges "
+                     f"{'overlap' if overlap else 'do not overlap'}; fastest runs {ph['min_s'] / pa['min_s']:.2f}x), "
+                     f"{'within' if ratio <= doc['target_time_ratio'] else 'above'} the target of at most "
                      f"{doc['target_time_ratio']:g}x.")
         lines.append("")
     bench = out / "bench-render.json"
