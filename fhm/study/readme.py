@@ -65,8 +65,11 @@ def _range(c: dict, prefix: str = "", scale: float = 1.0, digits: int = 3, unit:
     return f"{mid}{unit} (min {lo}, max {hi}, {runs} runs)"
 
 
-def _ratio(c: dict) -> str:
-    return f"{c['ratio']:.1f}x" + (", within the noise: the ranges overlap" if c.get("overlap") else "")
+def _ratio(c: dict, goal: float | None = None) -> str:
+    """The ratio to one decimal, or to two where one would round it onto ``goal`` (29.97x, not "30.0x", not met)."""
+    r = c["ratio"]
+    digits = 2 if goal is not None and f"{r:.1f}" == f"{goal:.1f}" and r != goal else 1
+    return f"{r:.{digits}f}x" + (", within the noise: the ranges overlap" if c.get("overlap") else "")
 
 
 def measured(reports: Path = REPORTS) -> list[str]:
@@ -79,7 +82,7 @@ def measured(reports: Path = REPORTS) -> list[str]:
         c = _case(render, f"paper-{size}/strands")
         if c is not None and "ratio" in c:
             lines.append(f"- render, the paper head's {c['hairs']:,} hairs at {size}^2: fhm {_range(c)}, VTK "
-                         f"{_range(c, 'peer_')}: {_ratio(c)} faster than VTK (the goal is 30x: "
+                         f"{_range(c, 'peer_')}: {_ratio(c, 30.0)} faster than VTK (the goal is 30x: "
                          f"{'met' if c['ratio'] >= 30 else 'not met'});")
     c = _case(render, "binned/paper-512")
     if c is not None and "ratio" in c:
