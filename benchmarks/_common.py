@@ -61,34 +61,29 @@ def timeit(fn: Callable[[], object], *, runs: int = 5, warmup: int = 1) -> tuple
 
 
 def alternated(fns: dict[str, Callable[[], object]], *, runs: int | dict[str, int] = 5,
-               warmup: int | dict[str, int] = 1, pause: dict[str, float] | None = None) -> dict[str, list[float]]:
+               warmup: int | dict[str, int] = 1) -> dict[str, list[float]]:
     """Wall times of each of ``fns`` (name -> callable), called in turn (A B A B ...) so that the
     machine's noise falls on all of them.
 
     ``runs`` and ``warmup`` are one count for all or a count per name (a slow peer may run fewer
     times: it then takes part in the first rounds only). The warm-up calls alternate too and are not
-    kept. ``pause`` (name -> seconds) sleeps, untimed, after each call of that name, for a peer that
-    leaves work running after it returns. A pause is not free: on the shared test machine the call
-    after a 0.5 s idle pause ran about 28 ms slower than one right after another call (see
-    :func:`benchmarks.render.run`), which falls on whichever call follows it.
+    kept. The calls follow each other without pauses: on the shared test machine a call after a 0.5 s
+    idle pause ran about 28 ms slower than one right after another call (see :func:`benchmarks.render.run`).
     """
     names = list(fns)
     n_runs = {k: runs[k] if isinstance(runs, dict) else runs for k in names}
     n_warm = {k: warmup[k] if isinstance(warmup, dict) else warmup for k in names}
-    pause = pause or {}
     times: dict[str, list[float]] = {k: [] for k in names}
     for r in range(max(n_warm.values(), default=0)):
         for k in names:
             if r < n_warm[k]:
                 fns[k]()
-                time.sleep(pause.get(k, 0.0))
     for r in range(max(n_runs.values(), default=0)):
         for k in names:
             if r < n_runs[k]:
                 t0 = time.perf_counter()
                 fns[k]()
                 times[k].append(time.perf_counter() - t0)
-                time.sleep(pause.get(k, 0.0))
     return times
 
 
@@ -137,20 +132,19 @@ def with_peer(case: dict, peer: str, times: list[float]) -> dict:
 
 def timed_case(name: str, fn: Callable[[], object], *, runs: int = 5, warmup: int = 1,
                peer: str | None = None, peer_fn: Callable[[], object] | None = None,
-               peer_runs: int | None = None, peer_warmup: int | None = None,
-               pause: dict[str, float] | None = None, **extra) -> dict:
+               peer_runs: int | None = None, peer_warmup: int | None = None, **extra) -> dict:
     """One timing case, ours and optionally a peer timed in the same run, alternately (A B A B):
     min / median / max and runs of each, ratio = peer / ours, and whether their ranges overlap.
 
     The peer gets ``runs`` and ``warmup`` too unless ``peer_runs`` / ``peer_warmup`` say otherwise
-    (a slow peer in a quick run). ``pause`` is :func:`alternated`'s, keyed "ours" / "peer".
+    (a slow peer in a quick run).
     """
     if peer_fn is None:
         _, times = timeit(fn, runs=runs, warmup=warmup)
         return {"name": name, **spread(times), **extra}
     t = alternated({"ours": fn, "peer": peer_fn},
                    runs={"ours": runs, "peer": runs if peer_runs is None else peer_runs},
-                   warmup={"ours": warmup, "peer": warmup if peer_warmup is None else peer_warmup}, pause=pause)
+                   warmup={"ours": warmup, "peer": warmup if peer_warmup is None else peer_warmup})
     return {**with_peer({"name": name, **spread(t["ours"])}, peer, t["peer"]), **extra}
 
 
