@@ -215,6 +215,50 @@ def test_own_colors_give_every_segment_its_own_row():
     assert index.dtype == np.int32 and index.min() >= 0 and index.max() == len(seg_a) - 1
 
 
+@pytest.mark.parametrize("channels", [2, 3])
+@pytest.mark.parametrize("aa", [True, False])
+def test_channels_as_planes_or_as_a_table_give_the_same_image(channels, aa):
+    """The exact compositor is given C channels as a tuple of C planes (compiled for C: every
+    per-channel loop written out); the (V, C) table of the same values, with C known only at run
+    time, must give the same image bit for bit, on dense random layers over a head."""
+    from fhm.render import pipeline
+
+    rng = np.random.default_rng(11 + channels)
+    n, size = 900, 40
+    proj = np.empty((2 * n, K.PROJ_FIELDS), np.float32)
+    x0, y0 = rng.uniform(-2, size + 2, (2, n))
+    angle, length = rng.uniform(0, np.pi, n), rng.uniform(1, 30, n)
+    z = rng.uniform(1, 2, n)
+    proj[0::2, 0], proj[0::2, 1], proj[0::2, 2], proj[0::2, 3] = x0, y0, z, rng.uniform(0.05, 1.6, n)
+    proj[1::2, 0], proj[1::2, 1] = x0 + length * np.cos(angle), y0 + length * np.sin(angle)
+    proj[1::2, 2], proj[1::2, 3] = z + rng.uniform(-0.05, 0.05, n), proj[0::2, 3]
+    offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
+    index = np.repeat(np.arange(n, dtype=np.int32), 2)
+    start, records, rows = K.bin_segment_records(proj, np.zeros(2 * n, np.uint8), offsets, size, size, 3, index)
+    values = rng.uniform(0, 1, (n, channels)).astype(np.float32)
+    yy, xx = np.mgrid[:size, :size]
+    head_depth = np.where((xx - 20) ** 2 + (yy - 20) ** 2 < 100, 1.5, np.inf).astype(np.float32)
+    head_cover = np.isfinite(head_depth).astype(np.float32)
+    background = rng.uniform(0, 1, (size, size, 4)).astype(np.float32)
+    value_rgb = rng.uniform(0, 1, (channels, 3))
+    threads = K.threads()
+    most = int(np.diff(start).max())
+    images = []
+    for table in (values, tuple(values[:, k] for k in range(channels))):
+        out = np.empty((size, size, 4), np.float32)
+        K.raster_tiles(proj, index, table, start, np.zeros(0, np.int32), records, rows,
+                       K.balanced_tile_order(start, threads), background, head_depth, head_cover, aa, np.zeros(3),
+                       value_rgb, np.zeros((threads, most, 7 + channels), np.float32), out)
+        images.append(out)
+    assert (images[0][..., 3] > 0.99).mean() > 0.3  # dense: many pixels opaque, segments skipped behind them
+    np.testing.assert_array_equal(images[0], images[1])
+    if channels == 3:  # and pipeline._raster, which hands the kernel planes, gives that image too
+        bins = start, np.zeros(0, np.int32), records, rows
+        via = pipeline._raster(proj, bins, index, values, size, size, background, head_depth, aa, np.zeros(3),
+                               value_rgb, head_cover)
+        np.testing.assert_array_equal(via, images[0])
+
+
 def test_render_is_deterministic(paper):
     a = render(paper, width=64, height=64, space="screen")
     b = render(paper, width=64, height=64, space="screen")

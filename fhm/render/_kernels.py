@@ -555,13 +555,28 @@ def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
     return True
 
 
-# -- channels: one kernel source, two specialisations -------------------------------------------
+# -- channels: one kernel source, three specialisations -----------------------------------------
 # A table of values (V,) 1-D is the paper's scalar path (one channel, the specular D: colour =
-# base + D x highlight); (V, C) 2-D is the general path of C channels per fragment (RGB). numba
+# base + D x highlight); (V, C) 2-D is the general path of C channels per fragment (RGB); a tuple of
+# C (V,) planes is the same table with C known when numba compiles (what the exact compositor is
+# given, :func:`fhm.render.pipeline._raster`): each fragment's channels are then a tuple of C floats
+# and every per-channel loop is written out, with the pixel's size (1 + C floats) a constant. numba
 # compiles raster_tiles once per type of ``values``, and these helpers pick their body by that type,
 # so the scalar path runs exactly the arithmetic it always did, with no per-fragment loop.
+def _is_planes(values) -> bool:
+    return isinstance(values, types.UniTuple) and isinstance(values.dtype, types.Array)
+
+
 def _is_table(values) -> bool:
-    return isinstance(values, types.Array) and values.ndim == 2
+    return isinstance(values, types.Array) and values.ndim == 2 or _is_planes(values)
+
+
+def _written_out(name: str, args: str, lines: list[str]):
+    """A Python function ``name(args)`` of the statements ``lines`` (one per channel), for an overload
+    to return: numba compiles each channel's statement as its own, with no loop and constant indices."""
+    scope: dict = {"np": np}
+    exec(f"def {name}({args}):\n" + "".join(f"    {s}\n" for s in lines), scope)
+    return scope[name]
 
 
 def _pixel_floats(values):
@@ -570,6 +585,9 @@ def _pixel_floats(values):
 
 @overload(_pixel_floats, inline="always")
 def _ov_pixel_floats(values):
+    if _is_planes(values):
+        floats = values.count + 1
+        return lambda values: floats
     if _is_table(values):
         return lambda values: values.shape[1] + 1
     return lambda values: 2
@@ -581,6 +599,9 @@ def _gather_channels(loc, pos, row, values):
 
 @overload(_gather_channels, inline="always")
 def _ov_gather_channels(loc, pos, row, values):
+    if _is_planes(values):
+        return _written_out("planes", "loc, pos, row, values",
+                            [f"loc[pos, {7 + k}] = values[{k}][row]" for k in range(values.count)])
     if _is_table(values):
         def table(loc, pos, row, values):
             for k in range(values.shape[1]):
@@ -598,6 +619,9 @@ def _fragment(loc, i, values):
 
 @overload(_fragment, inline="always")
 def _ov_fragment(loc, i, values):
+    if _is_planes(values):  # a tuple of C floats
+        terms = "".join(f"loc[i, {7 + k}], " for k in range(values.count))
+        return _written_out("planes", "loc, i, values", [f"return ({terms})"])
     if _is_table(values):
         return lambda loc, i, values: loc[i, 7:7 + values.shape[1]]
     return lambda loc, i, values: loc[i, 7]
@@ -609,6 +633,10 @@ def _deposit(buf, j, wgt, val):
 
 @overload(_deposit, inline="always")
 def _ov_deposit(buf, j, wgt, val):
+    if isinstance(val, types.BaseTuple):  # the channels of a fragment from planes
+        one = "np.uint64" if isinstance(j, types.Integer) and not j.signed else ""
+        return _written_out("planes", "buf, j, wgt, val",
+                            [f"buf[j + {one}({k})] += wgt * val[{k}]" for k in range(len(val))])
     if isinstance(val, types.Array):
         unsigned = isinstance(j, types.Integer) and not j.signed
 
@@ -648,6 +676,8 @@ def _assign(buf, j, val):
 
 @overload(_assign, inline="always")
 def _ov_assign(buf, j, val):
+    if isinstance(val, types.BaseTuple):
+        return _written_out("planes", "buf, j, val", [f"buf[j + {k}] = val[{k}]" for k in range(len(val))])
     if isinstance(val, types.Array):
         def table(buf, j, val):
             for k in range(val.shape[0]):
@@ -1086,7 +1116,8 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
             if opaque >= npx:
                 break  # every pixel of the tile is opaque: nothing farther can show
             x0, y0, x1, y1 = loc[i, 0], loc[i, 1], loc[i, 2], loc[i, 3]
-            z0, z1, w, val = loc[i, 4], loc[i, 5], loc[i, 6], _fragment(loc, i, values)
+            z0, z1, w = loc[i, 4], loc[i, 5], loc[i, 6]
+            val = _fragment(loc, i, values)  # on its own: numba's array analysis fails on a tuple unpacked in a tuple
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
             if opaque > 0 and _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
