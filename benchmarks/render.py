@@ -8,7 +8,11 @@ Cases (after JIT warm-up):
 
 - ``paper-512/strands``: the paper head's 76,619 explicit hairs (object-space expansion, done
   outside the timed region) drawn anti-aliased at 512 x 512, against VTK drawing the same
-  polylines at the same size (render + read back the image, its cheapest complete frame);
+  polylines at the same size (render + read back the image, its cheapest complete frame), anti-aliased
+  the way VTK does it: multisampling, PyVista's default of 8 samples per pixel asked for explicitly here
+  (llvmpipe gives at most 4: the label names the samples the render window really had);
+- ``paper-512/aliased``: the like-for-like frame without anti-aliasing, fhm's aliased mode (``aa=False``:
+  1-pixel z-buffered lines) against VTK's 1-pixel lines with multisampling off;
 - ``paper-512/groom``: the same frame from the Groom, branches expanded in screen space inside
   the timed region (what ``fhm render`` does), against the same VTK frame;
 - ``paper-1024/strands``: 1024 x 1024, against VTK at 1024 x 1024;
@@ -68,9 +72,20 @@ from ._common import (
     with_peer,
 )
 
+VTK_SAMPLES = 8
+"""Samples per pixel asked of VTK's anti-aliased frame (multisampling): PyVista's default, set explicitly so
+that the peer does not change with PyVista's theme. The driver may give fewer (llvmpipe: 4);
+:func:`_vtk_samples` reads what it gave."""
 
-def _vtk_frame(strands, camera, size: int):
-    """A callable drawing ``strands`` with VTK (PyVista offscreen) and reading back the image."""
+
+def _vtk_samples(plotter) -> int:
+    """Samples per pixel of the plotter's render window, once it has drawn a frame (what the driver gave)."""
+    return int(plotter.render_window.GetMultiSamples())
+
+
+def _vtk_frame(strands, camera, size: int, samples: int = VTK_SAMPLES):
+    """A callable drawing ``strands`` with VTK (PyVista offscreen, ``samples`` per pixel: 0 for aliased
+    lines) and reading back the image."""
     import pyvista as pv
     import vtk
 
@@ -85,6 +100,7 @@ def _vtk_frame(strands, camera, size: int):
     cells[mask] = np.arange(strands.n_points)
     poly = pv.PolyData(np.asarray(strands.flat_points, np.float32), lines=cells)
     plotter = pv.Plotter(off_screen=True, window_size=(size, size))
+    plotter.render_window.SetMultiSamples(samples)  # before the first frame, which allocates the buffers
     plotter.add_mesh(poly, color=(0.05, 0.035, 0.025), line_width=1)
     plotter.set_background((0.62, 0.66, 0.72))
     plotter.camera.position = tuple(camera.eye)
@@ -215,6 +231,25 @@ def warmup_case(*, runs: int) -> dict:
                      "VTK's first frame of the same polylines, fresh process (PyVista offscreen, llvmpipe)", v["peer"])
 
 
+def aliased_case(strands, cam, *, runs: int, vtk_runs: int, quick: bool, size: int = 512) -> dict:
+    """The ``paper-512/aliased`` case (module notes; ``paper-<size>/aliased``): fhm's aliased frame against
+    VTK's without multisampling, alternated back to back."""
+    from fhm.render import render
+
+    vtk_frame, plotter = _vtk_frame(strands, cam, size, samples=0)
+    try:
+        times = alternated({"ours": lambda: render(strands, camera=cam, width=size, height=size, aa=False),
+                            "peer": vtk_frame}, runs={"ours": runs, "peer": vtk_runs},
+                           warmup={"ours": 1, "peer": 0 if quick else 1})
+        samples = _vtk_samples(plotter)
+    finally:
+        plotter.close()
+    return {**with_peer({"name": f"paper-{size}/aliased", **spread(times["ours"]), "hairs": strands.n_strands},
+                        f"VTK {size}x{size} polylines, no multisampling ({samples} samples per pixel; PyVista "
+                        "offscreen, llvmpipe)", times["peer"]),
+            "note": "both aliased: fhm aa=False, VTK 1 sample per pixel"}
+
+
 def million_case(hairs: int = 1_000_000, *, runs: int = 3, vtk_runs: int = 2, size: int = 512) -> dict:
     """``million/strands``: ``paper(hairs=...)`` expanded before the timing, rendered at ``size``^2, against
     VTK drawing the same polylines, alternated (VTK fewer times, not warmed: a minute or more a frame at 10^6);
@@ -238,11 +273,13 @@ def million_case(hairs: int = 1_000_000, *, runs: int = 3, vtk_runs: int = 2, si
         times = alternated({"ours": lambda: render(strands, camera=cam, width=size, height=size), "peer": vtk_frame},
                            runs={"ours": runs, "peer": vtk_runs}, warmup=0)  # back to back (see run()); VTK's first
         # frame at 10^6 hairs is not slower than its next (122 s, then 190 s on a loaded machine): no warm-up
+        samples = _vtk_samples(plotter)
     finally:
         plotter.close()
     return with_peer({"name": "million/strands", **spread(times["ours"]), "hairs": strands.n_strands,
                       "peak_bytes": peak, "input_bytes": int(strands.flat_points.nbytes)},
-                     f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)", times["peer"])
+                     f"VTK {size}x{size} polylines, {samples} samples per pixel (PyVista offscreen, llvmpipe)",
+                     times["peer"])
 
 
 _SCALE = """
@@ -391,15 +428,18 @@ def run(*, quick: bool = False, reference=None) -> dict:
         try:
             times = alternated(fns, runs={"strands": runs, "groom": runs, "vtk": vtk_runs},
                                warmup={"strands": 1, "groom": 1, "vtk": 0 if quick else 1})
+            samples = _vtk_samples(plotter)
         finally:
             plotter.close()
         cases.append(with_peer({"name": f"paper-{size}/strands", **spread(times["strands"]),
                                 "hairs": strands.n_strands},
-                               f"VTK {size}x{size} polylines (PyVista offscreen, llvmpipe)", times["vtk"]))
+                               f"VTK {size}x{size} polylines, {samples} samples per pixel (PyVista offscreen, "
+                               "llvmpipe)", times["vtk"]))
         if size == 512:
             cases.append({**with_peer({"name": "paper-512/groom", **spread(times["groom"]), "hairs": groom.total_hairs},
                                       "VTK 512x512 polylines of the expanded hairs", times["vtk"]),
                           "note": "includes screen-space branch expansion"})
+            cases.append(aliased_case(strands, cam, runs=runs, vtk_runs=vtk_runs, quick=quick))
 
     if quick:
         cases.append({"name": "million/strands", "skipped": "skipped in --quick: 10^6 explicit hairs, and VTK takes "

@@ -239,6 +239,28 @@ def test_the_jit_warmup_rows_pair_a_fresh_process_with_the_peers_fresh_process()
         assert "fresh process" in case["peer"]
 
 
+def test_the_vtk_peer_is_multisampled_as_labelled_and_the_aliased_pair_is_not():
+    import fhm
+    from benchmarks.render import VTK_SAMPLES, _vtk_frame, _vtk_samples, aliased_case
+    from fhm.render import Camera
+
+    strands = fhm.generate.expand(fhm.generate.fig1("f"))
+    cam = Camera.fig1()
+    given = {}
+    for samples in (VTK_SAMPLES, 0):
+        frame, plotter = _vtk_frame(strands, cam, 48, samples=samples)
+        try:
+            img = frame()
+            given[samples] = _vtk_samples(plotter)  # what the driver gave (llvmpipe: at most 4)
+        finally:
+            plotter.close()
+        assert img.shape[:2] == (48, 48) and (img[..., :3].min(axis=-1) < 60).any()  # dark hair drawn
+    assert 2 <= given[VTK_SAMPLES] <= VTK_SAMPLES and given[0] == 0
+    case = aliased_case(strands, cam, runs=1, vtk_runs=1, quick=True, size=48)
+    _has_peer(case, 1, 1)
+    assert case["name"] == "paper-48/aliased" and "no multisampling (0 samples per pixel" in case["peer"]
+
+
 def test_the_expansion_peer_is_numpy_and_gives_the_same_points():
     import fhm
     from benchmarks.generate import expand_case

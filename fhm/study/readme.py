@@ -72,6 +72,14 @@ def _ratio(c: dict, goal: float | None = None) -> str:
     return f"{r:.{digits}f}x" + (", within the noise: the ranges overlap" if c.get("overlap") else "")
 
 
+def _samples(case: dict) -> str:
+    """How the VTK peer of ``case`` anti-aliases, from its label (bench render names its samples per pixel)."""
+    import re
+
+    m = re.search(r"(\d+) samples per pixel", case.get("peer", ""))
+    return f"{m.group(1)} samples per pixel, its anti-aliasing" if m else "samples per pixel not recorded"
+
+
 def measured(reports: Path = REPORTS) -> list[str]:
     """The ``measured`` block's lines (markers excluded)."""
     render, animate = _load(reports, "bench-render.json"), _load(reports, "bench-animate.json")
@@ -81,9 +89,13 @@ def measured(reports: Path = REPORTS) -> list[str]:
     for size in (512, 1024):
         c = _case(render, f"paper-{size}/strands")
         if c is not None and "ratio" in c:
-            lines.append(f"- render, the paper head's {c['hairs']:,} hairs at {size}^2: fhm {_range(c)}, VTK "
-                         f"{_range(c, 'peer_')}: {_ratio(c, 30.0)} faster than VTK (the goal is 30x: "
+            lines.append(f"- render, the paper head's {c['hairs']:,} hairs at {size}^2, anti-aliased: fhm {_range(c)}, VTK "
+                         f"({_samples(c)}) {_range(c, 'peer_')}: {_ratio(c, 30.0)} faster than VTK (the goal is 30x: "
                          f"{'met' if c['ratio'] >= 30 else 'not met'});")
+    c = _case(render, "paper-512/aliased")
+    if c is not None and "ratio" in c:
+        lines.append(f"- the same frame at 512^2 with neither anti-aliased (fhm's aliased mode, VTK without "
+                     f"multisampling): fhm {_range(c)}, VTK {_range(c, 'peer_')}: {_ratio(c)} faster than VTK;")
     c = _case(render, "binned/paper-512")
     if c is not None and "ratio" in c:
         lines.append(f"- the binned compositor on the same frame: {_range(c)} against the exact one's "
