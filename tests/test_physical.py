@@ -168,7 +168,7 @@ def _lobe(t, w, v):
 
 def test_the_sky_term_is_its_formula():
     """The environment kernel against a NumPy oracle of its formula: inside a grid of constant optical
-    depth tau, sum_k w (D r_k + d_f (T_k - D) r_k + d_b T_k (1 - D) A_b(theta_k) (1 + cos phi_k) / 4 pi),
+    depth tau, sum_k w (D r_k + d_f (T_k - D) r_k + d_b (D + d_f (T_k - D)) (1 - D) A_b(theta_k) (1 + cos phi_k) / 4 pi),
     D = exp(-tau), T_k = exp(-tau (1 - a_f(theta_k))) (Zinke et al. 2008's dual scattering per direction;
     the back-scattering weighed by the hair behind, here the same tau)."""
     from fhm.render.hair import _kernels as HK
@@ -198,7 +198,7 @@ def test_the_sky_term_is_its_formula():
     a_f, a_b = _at(forward, theta, t @ dirs.T), _at(back, theta, t @ dirs.T)  # (4, k, 3)
     direct = np.exp(-tau)
     tf = np.exp(-tau * (1 - a_f))
-    local = 0.6 * tf * (1 - direct) * a_b * _lobe(t, dirs, v)[..., None] / (4 * np.pi)
+    local = 0.6 * (direct + 0.7 * (tf - direct)) * (1 - direct) * a_b * _lobe(t, dirs, v)[..., None] / (4 * np.pi)
     oracle = (4 * np.pi / k) * (direct * resp + 0.7 * (tf - direct) * resp + local)
     np.testing.assert_allclose(out, oracle.sum(1), rtol=1e-6)
 
@@ -280,7 +280,7 @@ def test_the_lights_dual_scattering_is_its_formula(small):
     out = np.empty((n, 3), np.float32)
     c, r = small.head.ellipsoid_center.astype(np.float64), small.head.ellipsoid_radii.astype(np.float64)
     band = 2 * dom.texel / r.min()
-    no_cull = (False, eye, np.zeros(3), np.ones(3), 1.0, np.zeros((0, 3)), np.zeros(3))  # nor sky rows to add
+    no_cull = (False, eye, np.zeros(3), np.ones(3), 1.0, np.zeros((0, 3)), np.zeros(3), 0.7)  # nor sky rows to add
     HK.light_dual(pts, seg_a, coef, af, np.arange(n, dtype=np.int32), light[None], np.array([3.0]),
                   *stack_packed([dom]), True, c, r, np.array([band]), *no_cull, out)
     mid = 0.5 * (pts[seg_a] + pts[seg_a + 1])
@@ -295,7 +295,8 @@ def test_the_lights_dual_scattering_is_its_formula(small):
     d, tf = np.exp(-tau)[:, None], np.exp(-tau[:, None] * (1 - a_f))
     lobe = _lobe(t, light[None], v)[:, 0, None]
     oracle = 3.0 * vis[:, None] * (d * resp[:, 0] + 0.7 * (tf - d) * spread[:, 0]
-                                   + 0.6 * tf * (1 - np.exp(-behind))[:, None] * a_b * lobe / (4 * np.pi))
+                                   + 0.6 * (d + 0.7 * (tf - d)) * (1 - np.exp(-behind))[:, None] * a_b * lobe
+                                   / (4 * np.pi))
     assert (tau > 0.1).sum() > 5 and (vis < 1).any()  # some segments in shadow, of hair and of the head
     np.testing.assert_allclose(out, oracle, rtol=2e-5, atol=1e-7)
     # culled: the segments whose two ends the head hides from the eye get 0, the others are as they were
@@ -308,7 +309,7 @@ def test_the_lights_dual_scattering_is_its_formula(small):
     culled = np.empty_like(out)
     HK.light_dual(pts, seg_a, coef, af, np.arange(n, dtype=np.int32), light[None], np.array([3.0]),
                   *stack_packed([dom]), True, c, r, np.array([band]), True, cam.basis[0].astype(np.float64), o, inv_r,
-                  float(cc), sky_rows, np.array([0.1, 0.2, 0.3]), culled)
+                  float(cc), sky_rows, np.array([0.1, 0.2, 0.3]), 0.7, culled)
     proj, hidden = np.empty((len(pts), K.PROJ_FIELDS), np.float32), np.empty(len(pts), np.uint8)
     K.project_points(pts, hair.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, True,
                      *K.occluder_frame(cam.basis, c, r), proj, hidden)

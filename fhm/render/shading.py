@@ -506,7 +506,7 @@ class PhysicalShading(ShadingModel):
         _, occ_o, occ_inv_r, occ_c = K.occluder_frame(basis, center, radii * (1.0 - 1e-5))
         HK.light_dual(points, seg_a, coef, af, response_row, dirs, power, *stack_packed(maps), head, center, radii, bands,
                       cull, np.ascontiguousarray(basis[0], np.float64), occ_o, occ_inv_r, float(occ_c), rows,
-                      environment, out)
+                      environment, float(self.D_F), out)
         if not sky and n:  # the environment scattered by the volume as a whole (its colour, Chiang et al.'s fit)
             index = rows_of(segments.bundle) if known else np.zeros(n, np.int32)  # each segment's absorption row
             out += (float(self.multiple_scattering) * volume_color(sigma, self.beta_n)[index] * environment).astype(

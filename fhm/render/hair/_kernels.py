@@ -453,7 +453,8 @@ def environment_guides(points, seg_a, eye, response, dirs, opposite, weight, tau
     response to the light forward-scattered from about that direction too, as the environment's
     tables are already spread over a direction's patch of sky, wider than the forward spread):
 
-    ``out[s] = sum_k weight v_k (D_k r_k + m (d_f (T_k - D_k) r_k + d_b T_k B_k A_b(theta_k) (1 + cos phi_k) / (4 pi)))``
+    ``out[s] = sum_k weight v_k (D_k r_k + m (d_f (T_k - D_k) r_k + d_b (D_k + d_f (T_k - D_k)) B_k A_b(theta_k)
+    (1 + cos phi_k) / (4 pi)))``
 
     with ``B_k = 1 - exp(-tau_j)`` the hair behind the fibre to scatter direction k's light back, tau_j
     the optical depth along ``dirs[opposite[k]]``, the direction most nearly opposite k's;
@@ -547,11 +548,12 @@ def _skin_radiance(px, py, pz, dx, dy, dz, center, radii, ambient, lights, irrad
 @numba.njit(**INLINE)
 def _dual(c, g, ik, fk, forward, back, tau, direct, response, spread, lobe, multiple, d_f, d_b):
     """Channel c of the dual-scattering sum for one light, per unit irradiance reaching the point:
-    ``D response + m (d_f (T - D) spread + d_b T A_b lobe / (4 pi))`` (:func:`light_rows`)."""
+    ``D response + m (d_f (T - D) spread + d_b (D + d_f (T - D)) A_b lobe / (4 pi))`` (:func:`light_rows`)."""
     af = (1.0 - fk) * forward[g, ik, c] + fk * forward[g, ik + 1, c]
     t = math.exp(-tau * (1.0 - af))
     ab = (1.0 - fk) * back[g, ik, c] + fk * back[g, ik + 1, c]
-    return direct * response + multiple * (d_f * max(t - direct, 0.0) * spread + d_b * t * ab * lobe * (0.25 / math.pi))
+    scattered = d_f * max(t - direct, 0.0)
+    return direct * response + multiple * (scattered * spread + d_b * (direct + scattered) * ab * lobe * (0.25 / math.pi))
 
 
 @numba.njit(**INLINE)
@@ -570,8 +572,11 @@ def light_rows(points, seg_a, eye, lights, group, forward, back, response, sprea
     ``seg_a`` (the looked-up rows: each bundle guide's, or every segment's), what :func:`light_dual`
     combines with each segment's own optical depth tau towards the light:
 
-    ``D response + m (d_f (T - D) spread + d_b T A_b (1 + cos phi) / (4 pi))
-    = D coef[.., 0] + T (coef[.., 1] + coef[.., 2])``
+    ``D response + m (d_f (T - D) spread + d_b (D + d_f (T - D)) A_b (1 + cos phi) / (4 pi))
+    = D coef[.., 0] + T coef[.., 1] + (D + d_f (T - D)) coef[.., 2]``
+
+    (Zinke et al.'s sum: the local back-scattering of the light that arrives unscattered, D, and of the
+    forward-scattered light, weighted as that is, ``d_f (T - D)``)
 
     with ``D = exp(-tau)`` the light arriving unscattered, ``T = exp(-tau (1 - a_f))`` the global
     forward-scattering transmittance (Zinke et al.'s ``a_f^n`` averaged over a Poisson number n of
@@ -646,11 +651,11 @@ def dom_packed(px, py, pz, frame, origin, inv_texel, packed, layer_depth, bias):
 @numba.njit(**FAST)
 def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames, origins, inv_texels, packed,
                layer_depths, biases, head, center, radii, bands, cull, eye, occ_o, occ_inv_r, occ_c, sky_rows, sky_rgb,
-               out):
+               d_f, out):
     """The directional lights' radiance of segments ``points[a] -> points[a + 1]``, ``a = seg_a[s]``, at
     the segment's midpoint, by Zinke et al. 2008's dual scattering, summed over ``lights`` (L, 3) (unit,
-    towards the light) of ``irradiance`` (L,): ``sum_l E_l v_l (D coef[r, l, 0] + T (coef[r, l, 1] +
-    (1 - exp(-tau_b)) coef[r, l, 2]))`` (:func:`light_rows`; r = ``response_row[s]``, the segment's own
+    towards the light) of ``irradiance`` (L,): ``sum_l E_l v_l (D coef[r, l, 0] + T coef[r, l, 1] +
+    (D + d_f (T - D)) (1 - exp(-tau_b)) coef[r, l, 2])`` (:func:`light_rows`; r = ``response_row[s]``, the segment's own
     row or its bundle guide's), with ``D = exp(-tau)``, ``T = exp(-tau (1 - af[r, l]))``, tau the
     optical depth of light l's deep opacity map at the segment and tau_b that of the hair behind it
     (the local back-scattering needs hair there to scatter the light back) (:func:`dom_packed`; stacked by :func:`fhm.render.shadow.stack_packed`,
@@ -664,6 +669,7 @@ def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames
     test (:func:`fhm.render._kernels.project_points`) hides too, and never draws."""
     shadowed = packed.shape[0] > 0
     add_sky = sky_rows.shape[0] > 0
+    d_f = np.float32(d_f)
     for s in numba.prange(seg_a.shape[0]):
         a = seg_a[s]
         if cull and _behind_ellipsoid(points[a, 0] - eye[0], points[a, 1] - eye[1], points[a, 2] - eye[2], occ_o,
@@ -693,12 +699,15 @@ def light_dual(points, seg_a, coef, af, response_row, lights, irradiance, frames
             t32 = np.float32(tau)  # float32 exponentials: the coefficients are float32
             direct = math.exp(-t32)
             near = np.float32(1.0) - math.exp(-np.float32(behind))  # hair there to scatter it back
-            r0 += v * (direct * coef[rr, li, 0, 0] + math.exp(t32 * (af[rr, li, 0] - np.float32(1.0))) * (
-                coef[rr, li, 1, 0] + near * coef[rr, li, 2, 0]))
-            r1 += v * (direct * coef[rr, li, 0, 1] + math.exp(t32 * (af[rr, li, 1] - np.float32(1.0))) * (
-                coef[rr, li, 1, 1] + near * coef[rr, li, 2, 1]))
-            r2 += v * (direct * coef[rr, li, 0, 2] + math.exp(t32 * (af[rr, li, 2] - np.float32(1.0))) * (
-                coef[rr, li, 1, 2] + near * coef[rr, li, 2, 2]))
+            tf = math.exp(t32 * (af[rr, li, 0] - np.float32(1.0)))
+            r0 += v * (direct * coef[rr, li, 0, 0] + tf * coef[rr, li, 1, 0] + (
+                direct + d_f * (tf - direct)) * near * coef[rr, li, 2, 0])
+            tf = math.exp(t32 * (af[rr, li, 1] - np.float32(1.0)))
+            r1 += v * (direct * coef[rr, li, 0, 1] + tf * coef[rr, li, 1, 1] + (
+                direct + d_f * (tf - direct)) * near * coef[rr, li, 2, 1])
+            tf = math.exp(t32 * (af[rr, li, 2] - np.float32(1.0)))
+            r2 += v * (direct * coef[rr, li, 0, 2] + tf * coef[rr, li, 1, 2] + (
+                direct + d_f * (tf - direct)) * near * coef[rr, li, 2, 2])
         out[s, 0] = r0
         out[s, 1] = r1
         out[s, 2] = r2
