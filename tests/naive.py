@@ -232,6 +232,34 @@ def composite(segments, colors, width, height, background=None) -> np.ndarray:
     return out
 
 
+def zbuffered(segments, colors, width, height, background=None, samples: int = 4000):
+    """Aliased 1-pixel lines (x0, y0, x1, y1, z0, z1, w), z-buffered: ``(image (H, W, 4), decided (H, W))``.
+
+    A pixel that centre lines cross (found by ``samples`` points along each) shows the nearest one's
+    colour, opaque; the others keep ``background``. Where depth varies along a segment the nearest is
+    only certain when its farthest depth about the pixel is nearer than every other one's nearest
+    there: ``decided`` marks those pixels and the empty ones (a renderer may take the depth anywhere
+    in the pixel's column or row of its walk, so each segment's depths in a pixel are widened by its
+    depth change over one pixel along its major axis)."""
+    out = np.zeros((height, width, 4)) if background is None else np.array(background, np.float64)
+    spans: dict = {}
+    t = np.linspace(0.0, 1.0, samples)
+    for s, (x0, y0, x1, y1, z0, z1, _w) in enumerate(segments):
+        x, y = np.floor(x0 + t * (x1 - x0)).astype(int), np.floor(y0 + t * (y1 - y0)).astype(int)
+        z = z0 + t * (z1 - z0)
+        g = abs(z1 - z0) / max(abs(x1 - x0), abs(y1 - y0), 1e-9)  # depth change per pixel along the major axis
+        keep = (x >= 0) & (x < width) & (y >= 0) & (y < height)
+        for i, j, d in zip(y[keep].tolist(), x[keep].tolist(), z[keep].tolist()):
+            lo, hi = spans.setdefault((i, j), {}).get(s, (np.inf, -np.inf))
+            spans[(i, j)][s] = (min(lo, d - g), max(hi, d + g))
+    decided = np.ones((height, width), bool)
+    for (i, j), by in spans.items():
+        s = min(by, key=lambda k: by[k][1])
+        decided[i, j] = all(by[s][1] < lo for k, (lo, _) in by.items() if k != s)
+        out[i, j, :3], out[i, j, 3] = colors[s], 1.0
+    return out, decided
+
+
 def supersampled(segments, colors, width, height, samples=16, background=None) -> np.ndarray:
     """(H, W, 4) box-filtered reference: ``samples`` x ``samples`` point samples per pixel.
 

@@ -123,6 +123,35 @@ def test_dense_layers_skipped_behind_opaque_pixels_still_match_the_oracle():
     np.testing.assert_allclose(img, expected, atol=1e-3)
 
 
+@pytest.mark.parametrize("sloped", [False, True])
+def test_dense_aliased_layers_skipped_behind_drawn_pixels_still_match_the_zbuffer_oracle(sloped):
+    """Aliased lines near to far (by mean depth): once a box is drawn at depths nearer than a segment's
+    nearest end, the segment is skipped (most are here: 900 lines over 16 x 16 pixels); the image must
+    stay the z-buffer's. ``sloped``: a layer of constant-depth lines first covers the tile, then long
+    lines whose mean depth is behind that layer pass in front of it at their near ends: they must still
+    show there (a test of the boxes' drawn pixels alone, without their depths, would drop them)."""
+    rng = np.random.default_rng(5)
+    segs = []
+    for k, z in enumerate(1.5 + 0.4 * rng.permutation(900) / 900):
+        x0, y0 = rng.uniform(-1, 17, 2)
+        angle, length = rng.uniform(0, 2 * np.pi), rng.uniform(1, 12)
+        z0, z1 = z, z
+        if sloped and k % 20 == 0:  # near end in front of the layer, mean depth (1.95) behind all of it
+            z0, z1, length = 1.0, 2.9, rng.uniform(10, 16)
+        segs.append([x0, y0, x0 + length * np.cos(angle), y0 + length * np.sin(angle), z0, z1,
+                     rng.uniform(0.1, 1.5)])
+    colors = rng.uniform(0, 1, (900, 3))
+    background = np.zeros((16, 16, 4), np.float32)
+    background[..., 1] = background[..., 3] = 1.0
+    img = raster(segs, colors, 16, 16, background=background, aa=False)
+    expected, decided = naive.zbuffered(segs, colors, 16, 16, background=background)
+    assert (expected[..., 1] < 1).mean() > 0.9 and decided.mean() > (0.5 if sloped else 0.9)  # drawn and decided
+    np.testing.assert_allclose(img[decided], expected[decided], atol=1e-6)
+    if sloped:  # sloped lines win pixels that the constant layer, sorted before them, had drawn
+        near = np.abs(img[decided][:, None, :3] - colors[None, ::20]).max(axis=-1).min(axis=-1) < 1e-5
+        assert near.sum() > 20
+
+
 def test_hair_behind_an_occluder_is_hidden():
     head_depth = np.full((5, 5), np.inf, np.float32)
     head_depth[:, :3] = 1.5  # an opaque occluder over the left three columns at depth 1.5

@@ -533,15 +533,20 @@ def _scan(buf, px, stride, tw, th, rowmask, colmask):
 
 
 @numba.njit(**INLINE)
+def _box(tw, th, ox, oy, x0, y0, x1, y1, w):
+    """(bx0, by0, bx1, by1): the tile's pixels (tile-local, clamped) of the bounding box of the segment's
+    centre line, grown by half its width when it is split into strips (wider than a pixel)."""
+    r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3
+    return (max(int(min(x0, x1) - r) - ox, 0), max(int(min(y0, y1) - r) - oy, 0),
+            min(int(max(x0, x1) + r) - ox, tw - 1), min(int(max(y0, y1) + r) - oy, th - 1))
+
+
+@numba.njit(**INLINE)
 def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
     """True when every pixel of the bounding box of the segment's centre line (of its strips when
     it is wider than a pixel) is opaque, by the masks of :func:`_scan`: one word per column of the
     box when it is taller than wide, else one per row."""
-    r = 0.5 * w + 1e-3 if w > 1.0 else 1e-3
-    bx0 = max(int(min(x0, x1) - r) - ox, 0)
-    bx1 = min(int(max(x0, x1) + r) - ox, tw - 1)
-    by0 = max(int(min(y0, y1) - r) - oy, 0)
-    by1 = min(int(max(y0, y1) + r) - oy, th - 1)
+    bx0, by0, bx1, by1 = _box(tw, th, ox, oy, x0, y0, x1, y1, w)
     if bx1 - bx0 <= by1 - by0:
         want = ((np.uint64(2) << np.uint64(by1 - by0)) - np.uint64(1)) << np.uint64(by0)  # 2 << (n - 1): n may be 64
         for x in range(bx0, bx1 + 1):
@@ -911,14 +916,16 @@ def _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0
 
     The same pixels as :func:`_line_aa` (those the centre line crosses); a drawn pixel gets
     transmittance 0 and the line's channels ``val``. Fragments at or behind the head (``hd``) are
-    hidden where it covers at least half the pixel (``hv`` < 0.5).
+    hidden where it covers at least half the pixel (``hv`` < 0.5). Returns how many pixels it drew
+    that had not been drawn before.
     """
     t0, t1, ua, ub, col, last, off, slope, _, zoff, dz, ustep, vstep, _ = _walk(
         stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
     if t0 >= t1:
-        return
+        return 0
     c0 = max(ua, float(col))
     base = stride + 1
+    fresh = 0
     while col <= last:
         c1 = min(ub, float(col + 1))
         if c1 > c0:
@@ -926,11 +933,50 @@ def _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0
             for r in (int(off + c0 * slope) - 1024, int(off + c1 * slope) - 1024):
                 i = base + col * ustep + r * vstep
                 if zc < zb[i] and not (test_head and zc >= hd[i] and hv[i] < 0.5):
+                    fresh += buf[px * i] > 0.0  # not drawn before (a test of zb against inf fails under fastmath)
                     zb[i] = zc
                     buf[px * i] = 0.0
                     _assign(buf, px * i + 1, val)
         c0 = c1
         col += 1
+    return fresh
+
+
+@numba.njit(**INLINE)
+def _scan_far(zb, stride, tw, th, rowmask, colmask, colfar, rowfar):
+    """The farthest drawn depth ``zb`` of the aliased tile in blocks of 8: ``colfar[x, k]`` over column x's
+    pixels in rows 8k .. 8k + 7, ``rowfar[y, k]`` over row y's in columns 8k .. 8k + 7 (-inf where none
+    is drawn); the drawn pixels are those of the masks :func:`_scan` just made."""
+    for a in range(colfar.shape[0]):
+        for k in range(colfar.shape[1]):
+            colfar[a, k] = -np.inf
+            rowfar[a, k] = -np.inf
+    for i in range(th):
+        m = rowmask[i]
+        for j in range(tw):
+            if m >> np.uint64(j) & np.uint64(1):
+                z = zb[(i + 1) * stride + j + 1]
+                colfar[j, i >> 3] = max(colfar[j, i >> 3], z)
+                rowfar[i, j >> 3] = max(rowfar[i, j >> 3], z)
+
+
+@numba.njit(**INLINE)
+def _behind_drawn(colfar, rowfar, tw, th, ox, oy, x0, y0, x1, y1, w, z):
+    """True when depth z is at or behind every drawn depth (by :func:`_scan_far`'s blocks) of the box
+    that :func:`_hidden_by_masks` tests, read the same way (by columns when it is taller than wide):
+    once that box is all drawn, no fragment of a segment nearest at z can pass the z-test in it."""
+    bx0, by0, bx1, by1 = _box(tw, th, ox, oy, x0, y0, x1, y1, w)
+    if bx1 - bx0 <= by1 - by0:
+        for x in range(bx0, bx1 + 1):
+            for k in range(by0 >> 3, (by1 >> 3) + 1):
+                if colfar[x, k] > z:
+                    return False
+    else:
+        for y in range(by0, by1 + 1):
+            for k in range(bx0 >> 3, (bx1 >> 3) + 1):
+                if rowfar[y, k] > z:
+                    return False
+    return True
 
 
 @numba.njit(**INLINE)
@@ -1028,7 +1074,12 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
     coverage per pixel) the tile records its opaque pixels (transmittance below OPAQUE) in bit
     masks, skips the segments whose bounding box is opaque throughout, and stops when all its
     pixels are. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
-    aliased 1-pixel lines with a z-buffer over the background.
+    aliased 1-pixel lines with a z-buffer over the background, in the same near-to-far order: after
+    every sixteenth of the tile's pixels drawn for the first time, the tile records its drawn pixels in
+    the masks and the farthest drawn depth of each column's and row's blocks of 8 pixels, and skips
+    the segments whose box is drawn throughout at depths no farther than the segment's nearest end
+    (none of its fragments could pass the z-test; the image is the z-buffer's, but for which of two
+    fragments at exactly one depth shows).
 
     ``scratch`` is (threads, most, 7 + C) float32 (C = 1 on the scalar path) with ``most`` >= the largest tile's segment count.
     Each tile is written by one thread only; ``tile_order`` (a permutation of the tiles, see
@@ -1050,6 +1101,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
     hd_scratch = np.empty((threads, padded), np.float32)
     hv_scratch = np.empty((threads, padded), np.float32)
     mask_scratch = np.zeros((threads, 2, tile), np.uint64)  # opaque pixels per row, per column
+    far_scratch = np.empty((threads, 2, tile, (tile + 7) // 8), np.float32)  # aliased: farthest drawn depths
     as_records = records.shape[0] > 0
     for ti in numba.prange(tile_order.shape[0]):
         t = tile_order[ti]
@@ -1061,6 +1113,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
         npx = th * tw
         buf, zb, hd, hv = buf_scratch[me], zb_scratch[me], hd_scratch[me], hv_scratch[me]
         rowmask, colmask = mask_scratch[me, 0], mask_scratch[me, 1]
+        colfar, rowfar = far_scratch[me, 0], far_scratch[me, 1]
         for i in range((th + 2) * stride):  # the padding ring: opaque, nothing drawn, never nearer
             for k in range(px):
                 buf[px * i + k] = 0.0
@@ -1082,7 +1135,7 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
         e0 = tile_start[t]
         n = tile_start[t + 1] - e0
         loc = scratch[me]
-        if aa and n > 1:  # counting sort near to far, gathering straight into sorted order
+        if n > 1:  # counting sort near to far, gathering straight into sorted order
             key, bucket, count = key_scratch[me], bucket_scratch[me], count_scratch[me]
             lo, hi = np.inf, -np.inf
             for i in range(n):  # unsigned indices, as in binning: no negative-index wraparound
@@ -1107,24 +1160,29 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
         else:
             for i in range(n):
                 _entry_gather(loc, i, e0 + i, as_records, records, rows, proj, tile_segs, color_index, values)
-        opaque = 0  # opaque pixels at the last scan
-        since = 0.0  # coverage deposited since then
+        opaque = 0  # opaque (aliased: drawn) pixels at the last scan
+        since = 0.0  # coverage deposited since then (aliased: pixels drawn for the first time)
         for i in range(n):
-            if aa and since > 0.5 * npx:
+            if since > (0.5 if aa else 1.0 / 16.0) * npx:
                 opaque = _scan(buf, px, stride, tw, th, rowmask, colmask)
+                if not aa:
+                    _scan_far(zb, stride, tw, th, rowmask, colmask, colfar, rowfar)
                 since = 0.0
-            if opaque >= npx:
+            if aa and opaque >= npx:
                 break  # every pixel of the tile is opaque: nothing farther can show
             x0, y0, x1, y1 = loc[i, 0], loc[i, 1], loc[i, 2], loc[i, 3]
             z0, z1, w = loc[i, 4], loc[i, 5], loc[i, 6]
             val = _fragment(loc, i, values)  # on its own: numba's array analysis fails on a tuple unpacked in a tuple
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
-            if opaque > 0 and _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
-                continue  # every pixel it could touch is already opaque
+            if opaque > 0 and _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w) and (
+                    aa or _behind_drawn(colfar, rowfar, tw, th, ox, oy, x0, y0, x1, y1, w,
+                                        min(z0, z1) * (1.0 - 1e-6))):  # a margin for the walk's rounding of depth
+                continue  # every pixel it could touch is already opaque (aliased: drawn, and nearer)
             test_head = max(z0, z1) >= head_near
             if not aa:
-                _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, val)
+                since += _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
+                                       val)
             else:
                 since += _segment_aa((buf, px), hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w,
                                      val)
