@@ -377,8 +377,8 @@ def _raster(proj, bins, color_index, values, width, height, background, head_dep
     value_rgb = np.ascontiguousarray(value_rgb, np.float64).reshape((3,) if values.ndim == 1 else (channels, 3))
     scratch = _workspace("raster_scratch", (threads, most, 7 + channels), np.float32)
     if values.ndim == 2:  # as C planes (views, no copy): the kernel is compiled for C channels, its loops
-        # written out (the physical shading's RGB raster, one thread: 127-130 ms against 149-155, min of 8,
-        # alternated in one process; the same image bit for bit)
+        # written out (the physical shading's RGB raster at 512^2, one thread: 116-117 ms against 149-150, min
+        # of 8, the two in fresh processes alternated twice; the same image bit for bit)
         values = tuple(values[:, k] for k in range(channels))
     K.raster_tiles(proj, np.ascontiguousarray(color_index), values, start, segs, records, rows,
                    K.balanced_tile_order(start, threads), np.ascontiguousarray(background, np.float32),
