@@ -123,6 +123,39 @@ def test_dense_layers_skipped_behind_opaque_pixels_still_match_the_oracle():
     np.testing.assert_allclose(img, expected, atol=1e-3)
 
 
+@pytest.mark.parametrize("opaque_rows", [(0, 23, 41, 64), (22, 42)], ids=["ends", "middle"])
+def test_long_segments_partly_behind_opaque_bands_show_in_the_open_rows(opaque_rows):
+    """Long vertical segments behind bands of opaque rows: a walk is trimmed to the rows of its box
+    that are not all opaque ("ends": their two ends are opaque, the middle open), never past an open
+    row ("middle": the opaque band lies between two open ends, which must both still be drawn)."""
+    rng = np.random.default_rng(11)
+    size = 64  # one tile
+    segs, colors = [], []
+    bands = list(zip(opaque_rows[::2], opaque_rows[1::2]))
+    rows = [y for lo, hi in bands for y in range(lo, hi) for _ in range(12)]
+    depths = 1 + rng.permutation(len(rows)) / len(rows)  # distinct beyond the sort's depth resolution
+    for y, z in zip(rows, depths):  # front layers: 12 strips of width 0.9 per row, T 0.1^12 (opaque) in the band
+        segs.append(_seg(-1.0, y + rng.uniform(0.3, 0.7), size + 1.0, y + rng.uniform(0.3, 0.7), 0.9, z=z))
+        colors.append(rng.uniform(0, 0.3, 3))
+    for k in range(40):  # behind them, long almost vertical segments over the whole tile
+        x = 2.0 + 1.5 * k + rng.uniform(0, 0.4)
+        segs.append([x, 0.2, x + rng.uniform(-0.6, 0.6), size - 0.2, 2.5, 2.5 + rng.uniform(0, 0.1), 0.6])
+        colors.append([1.0, 0.0, 1.0])
+    colors = np.array(colors)
+    background = np.zeros((size, size, 4), np.float32)
+    background[..., 1] = background[..., 3] = 1.0  # opaque green: any leak through an "opaque" pixel shows
+    img = raster(segs, colors, size, size, background=background)
+    expected = composite(segs, colors, size, size, background=background)
+    np.testing.assert_allclose(img, expected, atol=1e-3)
+    shut = np.zeros(size, bool)
+    for lo, hi in bands:
+        shut[lo:hi] = True
+    front = raster(segs[:len(rows)], colors[:len(rows)], size, size, background=background)
+    change = np.abs(img - front).max(axis=-1)  # what the back segments add
+    assert (change[~shut] > 0.1).sum(axis=1).min() >= 30  # they show in every open row (40, some sharing a pixel)
+    assert change[shut].max() < 1e-3  # and not through the bands
+
+
 @pytest.mark.parametrize("sloped", [False, True])
 def test_dense_aliased_layers_skipped_behind_drawn_pixels_still_match_the_zbuffer_oracle(sloped):
     """Aliased lines near to far (by mean depth): once a box is drawn at depths nearer than a segment's
@@ -396,10 +429,11 @@ def test_culling_hair_behind_the_head_does_not_change_the_image(paper):
     culled = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=paper.head, head_cover=cover)
     full = pipeline._draw(strands, cam, shading, True, background, head_depth, occluder=None, head_cover=cover)
     diff = np.abs(culled - full).max(axis=-1)
-    # only pixels on the head's silhouette differ (there hair behind the head keeps the part of the
-    # pixel the head leaves uncovered, while culling drops the segments the exact ellipsoid hides
-    # wholly), and by little
-    assert (diff > 1e-4).mean() < 0.02 and diff.max() < 0.1
+    # only pixels on the head's silhouette differ by more than the compositor's opacity threshold (there
+    # hair behind the head keeps the part of the pixel the head leaves uncovered, while culling drops
+    # the segments the exact ellipsoid hides wholly), and by little; elsewhere the two differ only in
+    # the fragments on opaque pixels that each skips (its masks are scanned after other segments)
+    assert (diff > K.OPAQUE).mean() < 0.02 and diff.max() < 0.1
     assert np.sqrt(np.mean((culled - full) ** 2)) < 1e-3
 
 

@@ -31,6 +31,7 @@ import math
 import numba
 import numpy as np
 from numba.core import types
+from numba.cpython.unsafe.numbers import leading_zeros, trailing_zeros
 from numba.extending import overload
 
 from .._numba import FAST, JIT, PARALLEL
@@ -510,8 +511,10 @@ def bin_segment_records(proj, hidden, offsets, width, height, chunks, color_inde
 OPAQUE = 1.0 / 2048.0
 """Transmittance below which a pixel counts as opaque: nothing behind it can change it by more
 than 1/2048, under half a step of an 8-bit image. The exact compositor skips the segments whose
-pixels are all opaque and stops a tile when all its pixels are (a drawn segment's fragments on
-opaque pixels are still composited); the binned one drops fragments behind a pixel's opaque bin."""
+pixels are all opaque, walks the others only between the first and last lines of their box that
+are not all opaque (:func:`_open_span`; a drawn segment's other fragments on opaque pixels are still
+composited) and stops a tile when all its pixels are opaque; the binned one drops fragments behind a
+pixel's opaque bin."""
 
 
 @numba.njit(**INLINE)
@@ -558,6 +561,37 @@ def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
             if rowmask[y] & want != want:
                 return False
     return True
+
+
+WHOLE_SPAN = (0, 1 << 30, 0, 1 << 30)
+"""The span of :func:`_walk` that leaves every pixel of the tile in."""
+
+
+@numba.njit(**INLINE)
+def _open_span(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
+    """The span of :func:`_walk` for a segment of the exact compositor: ``(xlo, xhi, ylo, yhi)``, the
+    tile-local columns (rows) of the bounding box that :func:`_hidden_by_masks` tests, along its long axis,
+    from the first to the last that is not opaque throughout by the masks of :func:`_scan` (the other
+    axis left whole); ``xlo > xhi`` when the whole box is opaque. The fragments that a walk within this span
+    leaves out all fall on opaque pixels: beyond its ends, every pixel of the box is opaque."""
+    bx0, by0, bx1, by1 = _box(tw, th, ox, oy, x0, y0, x1, y1, w)
+    tall = bx1 - bx0 <= by1 - by0
+    m = ~np.uint64(0)  # the lines across the long axis that are opaque in every pixel of the box
+    if tall:
+        for x in range(bx0, bx1 + 1):
+            m &= colmask[x]
+        want = ((np.uint64(2) << np.uint64(by1 - by0)) - np.uint64(1)) << np.uint64(by0)  # 2 << (n - 1): n may be 64
+    else:
+        for y in range(by0, by1 + 1):
+            m &= rowmask[y]
+        want = ((np.uint64(2) << np.uint64(bx1 - bx0)) - np.uint64(1)) << np.uint64(bx0)
+    rest = ~m & want
+    if rest == 0:
+        return 1, 0, 1, 0
+    lo, hi = np.int64(trailing_zeros(rest)), np.int64(63) - np.int64(leading_zeros(rest))
+    if tall:
+        return 0, 1 << 30, lo, hi
+    return lo, hi, 0, 1 << 30
 
 
 # -- channels: one kernel source, three specialisations -----------------------------------------
@@ -749,12 +783,13 @@ def _ov_sink_parts(sink):
 
 
 @numba.njit(**INLINE)
-def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
+def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, span):
     """Set up the column walk of the centre line p0 -> p1 through a tile (see :func:`_line_aa`).
 
     The line is clipped to the tile (Liang-Barsky, without branches: an axis-parallel line gets a
     huge inverse) and walked along its major axis u, in increasing u, with v the cross axis
-    (both tile-local). Returns (t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep,
+    (both tile-local), over the tile-local columns ``span[0] .. span[1]`` (rows ``span[2] .. span[3]``)
+    at most when u is x (y): see :func:`_open_span`. Returns (t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep,
     vstep, length_per_u): the clipped parameter range (t0 >= t1: outside the tile), the walk's u
     range and columns, v(u) + 1024 = off + u slope (positive, so truncation is the floor),
     1 / slope, depth z(u) = zoff + u dz, the steps of u and v in the padded buffer, and the
@@ -785,13 +820,13 @@ def _walk(stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1):
     off = pv + ta * dv - ua * slope + 1024.0
     zoff = z0 + ta * (z1 - z0) - ua * dz
     inv = du * inv_dv  # 1 / slope (only used where the line crosses a row, so slope != 0)
-    col = max(int(ua), 0)  # ua >= 0 up to rounding, so truncation is the floor
-    last = min(int(ub), umax - 1)
+    col = max(int(ua), span[0] if xm else span[2])  # ua >= 0 up to rounding, so truncation is the floor
+    last = min(int(ub), umax - 1, span[1] if xm else span[3])
     return (t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep,
             math.sqrt(dx * dx + dy * dy) * abs(inv_du))
 
 
-def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val, span):
     """Deposit one anti-aliased strip (centre line p0 -> p1, pixel width w <= 1) into a tile.
 
     ``sink`` is the tile's padded ((th + 2) x (tw + 2) pixels, row stride ``stride``) buffer
@@ -802,12 +837,13 @@ def _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0
     within a column it lies in at most two pixels, and each gets coverage w x (length of the
     centre line inside it). With ``test_head``, fragments at or behind the head depth ``hd`` keep
     the part ``hv`` of the pixel the head leaves uncovered (0 behind a fully covered pixel, between
-    0 and 1 at the head's anti-aliased silhouette). Returns the coverage (w x the clipped length).
+    0 and 1 at the head's anti-aliased silhouette). ``span`` bounds the walk (:func:`_walk`). Returns the
+    coverage (w x the clipped length, whatever ``span`` leaves out).
     """
 
 
 @overload(_line_aa, inline="always")
-def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val, span):
     # Both sinks' deposits are written out in the walk, on the sink's arrays taken out of its tuple
     # once per strip: passing them to an inlined helper at every fragment made numba count
     # references to them each time (an atomic increment and decrement per array per fragment, not
@@ -815,9 +851,9 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
     # 20% of the binned one's render at 10^6 hairs. ``exact`` is a constant of each specialisation.
     exact = len(sink) == 2
 
-    def line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+    def line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val, span):
         t0, t1, ua, ub, col, last, off, slope, inv, zoff, dz, ustep, vstep, per_u = _walk(
-            stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
+            stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, span)
         if t0 >= t1:
             return 0.0
         buf, px, bins, cut, front, scale, zm = _sink_parts(sink)
@@ -891,11 +927,12 @@ def _ov_line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
 
 
 @numba.njit(**INLINE)
-def _segment_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val):
+def _segment_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val, span):
     """One anti-aliased segment of pixel width w into a tile (:func:`_line_aa`): one strip when
-    w <= 1, else ``ceil(w)`` parallel strips of width w / ceil(w) across it. Returns the coverage."""
+    w <= 1, else ``ceil(w)`` parallel strips of width w / ceil(w) across it, each walked within ``span``
+    (:func:`_walk`; :data:`WHOLE_SPAN`: the whole tile). Returns the coverage."""
     if w <= 1.0:
-        return _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val)
+        return _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w, val, span)
     strips = int(math.ceil(w))
     dx, dy = x1 - x0, y1 - y0
     ln = math.sqrt(dx * dx + dy * dy)
@@ -906,7 +943,7 @@ def _segment_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1,
     for k in range(strips):
         off = ((k + 0.5) / strips - 0.5) * w
         total += _line_aa(sink, hd, hv, test_head, stride, tw, th, ox, oy, x0 + nx * off, y0 + ny * off,
-                          x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val)
+                          x1 + nx * off, y1 + ny * off, z0, z1, w / strips, val, span)
     return total
 
 
@@ -920,7 +957,7 @@ def _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0
     that had not been drawn before.
     """
     t0, t1, ua, ub, col, last, off, slope, _, zoff, dz, ustep, vstep, _ = _walk(
-        stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1)
+        stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, WHOLE_SPAN)
     if t0 >= t1:
         return 0
     c0 = max(ua, float(col))
@@ -1072,8 +1109,9 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
     buckets over the tile's depth range, ties in segment order) and composited front to back
     with analytic coverage, the background last. Every so often (after about half a pixel of
     coverage per pixel) the tile records its opaque pixels (transmittance below OPAQUE) in bit
-    masks, skips the segments whose bounding box is opaque throughout, and stops when all its
-    pixels are. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
+    masks, skips the segments whose bounding box is opaque throughout, walks the others only from the
+    first to the last row (column, for a box wider than tall) of their box that is not opaque
+    throughout, and stops when all its pixels are opaque. The result equals far-to-near "over" compositing up to that threshold. Otherwise:
     aliased 1-pixel lines with a z-buffer over the background, in the same near-to-far order: after
     every sixteenth of the tile's pixels drawn for the first time, the tile records its drawn pixels in
     the masks and the farthest drawn depth of each column's and row's blocks of 8 pixels, and skips
@@ -1175,17 +1213,22 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
             val = _fragment(loc, i, values)  # on its own: numba's array analysis fails on a tuple unpacked in a tuple
             if min(z0, z1) >= head_far:
                 continue  # entirely behind the head wherever it falls in this tile
-            if opaque > 0 and _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w) and (
-                    aa or _behind_drawn(colfar, rowfar, tw, th, ox, oy, x0, y0, x1, y1, w,
-                                        min(z0, z1) * (1.0 - 1e-6))):  # a margin for the walk's rounding of depth
-                continue  # every pixel it could touch is already opaque (aliased: drawn, and nearer)
+            span = WHOLE_SPAN
+            if opaque > 0:
+                if aa:  # walked only between the first and last lines of its box that are not all opaque
+                    span = _open_span(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w)
+                    if span[0] > span[1]:
+                        continue  # every pixel it could touch is already opaque
+                elif _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w) and _behind_drawn(
+                        colfar, rowfar, tw, th, ox, oy, x0, y0, x1, y1, w, min(z0, z1) * (1.0 - 1e-6)):
+                    continue  # every pixel it could touch is drawn, and nearer (a margin for the walk's rounding)
             test_head = max(z0, z1) >= head_near
             if not aa:
                 since += _line_aliased(buf, px, zb, hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
                                        val)
             else:
                 since += _segment_aa((buf, px), hd, hv, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1, w,
-                                     val)
+                                     val, span)
         for i in range(th):
             for j in range(tw):
                 q = (i + 1) * stride + j + 1

@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from ..._numba import FAST, PARALLEL
-from .._kernels import INLINE, OPAQUE, _compose, _line_aliased, _segment_aa
+from .._kernels import INLINE, OPAQUE, WHOLE_SPAN, _compose, _line_aliased, _segment_aa
 
 TILE_SHIFT = 5
 TILE = 1 << TILE_SHIFT
@@ -206,7 +206,7 @@ def accumulate(records, rows, values, tile_start, tile_order, width, height, fro
             test_head = max(z0, z1) >= near
             if aa:
                 since[t] += _segment_aa((a_t, px, bins, c_t, f_t, s_t, zm), hd_t, hv_t, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
-                                        w, val)
+                                        w, val, WHOLE_SPAN)
             else:
                 _line_aliased(a_t, px, zb_t, hd_t, hv_t, test_head, stride, tw, th, ox, oy, x0, y0, x1, y1, z0, z1,
                               val)
