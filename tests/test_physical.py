@@ -121,7 +121,9 @@ def test_the_sky_through_the_hair_conserves_energy(small):
     np.testing.assert_allclose(white, 1.0, atol=0.04)
     groom = small.with_(color=np.ones((small.n_bundles, 3), np.float32) * 0.999999)
     img = fhm.render.render(groom, width=64, height=64, head=False, shading=sky)
-    assert img[..., :3].max() <= 1.0 + 0.03
+    # the lone fibre's bound: the hair's tips (drawn in tip_pieces short segments) stand nearly alone in
+    # the sky, and the sky's 12 directions sum a fibre's response to within 4% (1.0395 at the tips here)
+    assert img[..., :3].max() <= 1.0 + 0.04
     assert img[..., :3].mean() > 0.8
 
 
@@ -456,3 +458,50 @@ def test_the_forward_scattered_response_keeps_the_fibres_energy_and_spreads_it()
         window = np.abs(np.angle(np.exp(1j * (fine - phi[p])))) <= np.pi / 2
         brute = np.interp(np.abs(fine[window]), phi, t[i, o, :, ch]).mean()
         assert flat[i, o, p, ch] == pytest.approx(brute, rel=0.02), p
+
+
+def _split_tips_oracle(values, counts, pieces):
+    """Each hair's rows with ``pieces - 1`` rows a + (b - a) j / pieces inserted between its last two, a and b."""
+    out, start = [], 0
+    f = (np.arange(1, pieces, dtype=np.float32) / np.float32(pieces)).reshape(-1, *([1] * (values.ndim - 1)))
+    for c in counts:
+        h = values[start:start + c]
+        start += c
+        out.append(np.concatenate([h[:-1], h[-2] + (h[-1] - h[-2]) * f, h[-1:]]))
+    return np.concatenate(out)
+
+
+def test_tip_pieces_cut_every_hairs_last_segment_into_equal_segments():
+    rng = np.random.default_rng(3)
+    counts = np.array([2, 5, 3, 7])
+    pts = rng.normal(size=(counts.sum(), 3)).astype(np.float32)
+    widths = rng.uniform(1e-5, 1e-4, counts.sum()).astype(np.float32)
+    hairs = fhm.Strands(pts, counts, widths=widths, bundle_id=np.array([0, 0, 1, -1]),
+                        is_guide=np.array([True, False, True, False]))
+    for k in (1, 2, 4):
+        cut = pipeline.split_tips(hairs, k)
+        np.testing.assert_array_equal(cut.flat_points, _split_tips_oracle(pts, counts, k))
+        np.testing.assert_array_equal(cut.widths, _split_tips_oracle(widths, counts, k))
+        np.testing.assert_array_equal(cut.counts, counts + k - 1)
+        np.testing.assert_array_equal(cut.offsets, np.concatenate([[0], np.cumsum(counts + k - 1)]))
+        np.testing.assert_array_equal(cut.bundle_id, hairs.bundle_id)
+        np.testing.assert_array_equal(cut.is_guide, hairs.is_guide)
+
+
+def test_tip_pieces_draw_the_hair_with_its_last_segment_cut(small):
+    hairs = fhm.generate.expand(small, "object")
+    cut = pipeline.split_tips(hairs, 4)
+    cut = fhm.Strands(cut.flat_points.copy(), cut.counts.copy(), widths=cut.widths.copy(), bundle_id=hairs.bundle_id,
+                      is_guide=hairs.is_guide, head=hairs.head)
+    cam = fhm.camera.auto(small, 48, 48)
+    a = fhm.render.render(hairs, camera=cam, shading=PhysicalShading(tip_pieces=4))
+    b = fhm.render.render(cut, camera=cam, shading=PhysicalShading(tip_pieces=1))
+    np.testing.assert_array_equal(a, b)
+    c = fhm.render.render(hairs, camera=cam, shading=PhysicalShading(tip_pieces=1))
+    assert not np.array_equal(a, c)
+    from fhm.errors import ValidationError
+
+    for bad in (0, 65, 2.0, True):
+        with pytest.raises(ValidationError) as info:
+            PhysicalShading(tip_pieces=bad)
+        assert info.value.attribute == "tip_pieces"

@@ -167,6 +167,33 @@ def project_points(points, widths, basis, focal, cx, cy, occluder, near_head, o,
         _project_point(points, widths, p, basis, focal, cx, cy, occluder, near_head, o, inv_r, c, out, hidden)
 
 
+@numba.njit(**PARALLEL)
+def split_tips(points, widths, offsets, pieces, out_points, out_widths):
+    """Hair i's points ``offsets[i]:offsets[i + 1]`` into ``out_points`` from ``offsets[i] + i (pieces - 1)``
+    with ``pieces - 1`` points inserted between its last two, a and b: ``a + (b - a) j / pieces``,
+    j = 1 .. pieces - 1 (widths alike), so that its last segment becomes ``pieces`` equal ones."""
+    n = offsets.shape[0] - 1
+    extra = pieces - 1
+    for i in numba.prange(n):
+        src, end = offsets[i], offsets[i + 1]
+        dst = src + i * extra
+        for q in range(src, end - 1):
+            for c in range(3):
+                out_points[dst, c] = points[q, c]
+            out_widths[dst] = widths[q]
+            dst += 1
+        a = end - 2
+        for j in range(1, pieces):
+            f = np.float32(j) / np.float32(pieces)
+            for c in range(3):
+                out_points[dst, c] = points[a, c] + (points[a + 1, c] - points[a, c]) * f
+            out_widths[dst] = widths[a] + (widths[a + 1] - widths[a]) * f
+            dst += 1
+        for c in range(3):
+            out_points[dst, c] = points[end - 1, c]
+        out_widths[dst] = widths[end - 1]
+
+
 @numba.njit(**JIT)
 def _guide_of(bundle_id, is_guide):
     """Hair index of each bundle's guide (-1 where the bundle has none)."""

@@ -21,7 +21,7 @@ from .shading import Segments, Shading, ShadingModel, _unit, paper_specular
 from .shading import model as shading_model
 
 __all__ = ["render", "raster", "prepare_strands", "project_segments", "shade_values", "segment_starts",
-           "guide_segment_source"]
+           "guide_segment_source", "split_tips"]
 
 
 _WORK = threading.local()
@@ -191,12 +191,43 @@ def render(obj, camera: Camera | None = None, width: int | None = None, height: 
     else:
         strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
                                   translate_axis=translate_axis)
+    pieces = int(getattr(shading, "tip_pieces", 1))
+    if pieces > 1:
+        strands = split_tips(strands, pieces)
     occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
     context = shading.context(strands.flat_points, strands.widths, strands.offsets, occluder)
     background, head_depth, head_cover = _background(obj.head if head else None, camera, shading, head_samples,
                                                      context)
     return _draw(strands, camera, shading, aa, background, head_depth, occluder,
                  bundle_color=obj.color if isinstance(obj, Groom) else None, context=context, head_cover=head_cover)
+
+
+def split_tips(strands: Strands | _Hairs, pieces: int, reuse: bool = True) -> _Hairs:
+    """``strands`` with the last segment of every hair cut into ``pieces`` equal segments: the
+    points ``a + (b - a) j / pieces``, j = 1 .. pieces - 1, inserted between each hair's last two
+    points a and b, their widths interpolated alike (a model that asks for it by its
+    ``tip_pieces``: :class:`~fhm.render.shading.PhysicalShading`). Every other point, and each
+    hair's bundle and guide flag (and a binned chunk's ``first_hair`` and ``hair_index``) stay as
+    they are. ``reuse``: into this thread's reusable buffers (the next call overwrites them)."""
+    pieces = int(pieces)
+    counts = np.asarray(strands.counts, np.int64)
+    offsets = np.asarray(strands.offsets, np.int64)
+    points = np.asarray(strands.flat_points, np.float32)
+    widths = np.broadcast_to(np.asarray(strands.widths, np.float32), (len(points),))
+    n = len(counts)
+    if pieces <= 1 or n == 0:
+        return _Hairs(points, np.ascontiguousarray(widths), counts.astype(np.int32), offsets,
+                      np.asarray(strands.bundle_id, np.int32), np.asarray(strands.is_guide, bool))
+    if (counts < 2).any():
+        raise ValidationError("every hair needs at least 2 points", attribute="points")
+    m = len(points) + n * (pieces - 1)
+    out_points = _workspace("tip_points", (m, 3), np.float32) if reuse else np.empty((m, 3), np.float32)
+    out_widths = _workspace("tip_widths", (m,), np.float32) if reuse else np.empty(m, np.float32)
+    K.split_tips(points, np.ascontiguousarray(widths), offsets, pieces, out_points, out_widths)
+    return _Hairs(out_points, out_widths, (counts + (pieces - 1)).astype(np.int32),
+                  offsets + np.arange(n + 1, dtype=np.int64) * (pieces - 1), np.asarray(strands.bundle_id, np.int32),
+                  np.asarray(strands.is_guide, bool), getattr(strands, "first_hair", 0),
+                  getattr(strands, "hair_index", None))
 
 
 def _background(head, camera: Camera, shading: ShadingModel, samples: int, context=None):

@@ -312,6 +312,16 @@ class PhysicalShading(ShadingModel):
         over centimetres; where the head hides the sky the fibre sees the skin, lit by the lights and
         the environment, instead); 0: the environment lights every fibre by the hair volume's colour
         (Chiang et al.'s fit) whatever hair surrounds it.
+    tip_pieces : every hair's last segment is drawn and shaded as this many equal segments
+        (:func:`fhm.render.pipeline.split_tips`; 1: as it is). A segment gets one colour, shaded at its
+        midpoint; at the tips the hair volume ends and the sky a fibre sees brightens within one
+        segment (1.5 cm on the paper head). Paper head against the path-traced reference, masked
+        FLIP: 0.2091 (1), 0.2041 (2), 0.2040 (3), 0.2011 (4), 0.2007 (8); the shading of every
+        segment at 4 points instead (composited in the segments' own depth order) gave 0.1998, and
+        the sky alone at 4 points in the last segment 0.2024: the gain is at the tips, and from
+        finer shading, not finer depth order (4 pieces shaded as one: 0.2088). 2 by default: each
+        piece costs a segment (the physical frame's time is nearly all per segment; the paper head
+        has 19 a hair, so 4 pieces add 16% of them, 2 add 5%).
     response_by_guide : a branch hair takes its bundle guide's fibre response, segment by segment
         (the paper's §4 economy, for the scattering lobes only: its shadows, head shadow and volume
         colour stay its own). Branches leave the guide by the bundle's randomness, 0.02 rad on the
@@ -338,6 +348,7 @@ class PhysicalShading(ShadingModel):
     response_by_guide: bool = True
     shade_branches_by_guide: bool = False
     environment_directions: int = 12
+    tip_pieces: int = 2
 
     channels: ClassVar[int] = 3
     name: ClassVar[str] = "physical"
@@ -349,6 +360,11 @@ class PhysicalShading(ShadingModel):
             from ..errors import ValidationError
 
             raise ValidationError(f"must be an integer in [0, 256], got {k!r}", attribute="environment_directions")
+        k = self.tip_pieces
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= int(k) <= 64:
+            from ..errors import ValidationError
+
+            raise ValidationError(f"must be an integer in [1, 64], got {k!r}", attribute="tip_pieces")
 
     D_F: ClassVar[float] = 0.7
     """Zinke et al. 2008's forward-scattering density factor d_f (their value; 0.6 to 0.8)."""

@@ -240,6 +240,27 @@ class _StrandsSource:
                          s.bundle_id[h0:h1], s.is_guide[h0:h1], h0, np.arange(h0, h1))
 
 
+class _TipSource:
+    """A groom source whose chunks have every hair's last segment cut into ``pieces``
+    (:func:`fhm.render.pipeline.split_tips`, a model's ``tip_pieces``), as the exact compositor draws them."""
+
+    def __init__(self, source: _GroomSource, pieces: int) -> None:
+        self.source, self.pieces = source, int(pieces)
+        self.bounds, self.n_hairs = source.bounds, source.n_hairs
+        self.n_points = source.n_points + source.n_hairs * (self.pieces - 1)
+
+    def sample(self) -> _Chunk:
+        from ..pipeline import split_tips
+
+        return split_tips(self.source.sample(), self.pieces, reuse=False)
+
+    def chunks(self):
+        from ..pipeline import split_tips
+
+        for chunk in self.source.chunks():
+            yield split_tips(chunk, self.pieces)
+
+
 def _depth_bins(sample: _Chunk, camera: Camera, occluder, bins: int):
     """Each tile's depth bins, from the sample: ``(front (T, padded), scale (T,))`` float32.
 
@@ -329,7 +350,9 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
                   lod: float | None = LOD_DEPTH):
     """The image of :func:`fhm.render.render` through the binned compositor (module notes); ``lod``
     is :func:`simplification`'s optical depth (None: every hair drawn)."""
-    from ..pipeline import _background, _basis, _channels, _project, prepare_strands, segment_starts
+    from ..pipeline import _background, _basis, _channels, _project, prepare_strands, segment_starts, split_tips
+
+    pieces = int(getattr(shading, "tip_pieces", 1))
 
     bins, chunk_points = int(bins), int(chunk_points)
     if not 1 <= bins <= 256:
@@ -347,9 +370,13 @@ def render_binned(obj, camera: Camera, shading: ShadingModel, aa: bool, space: s
             raise ValidationError(f"space must be 'screen' or 'object', got {space!r}", attribute="space")
         source = _GroomSource(obj, camera, space, translate_axis, chunk_points, lod)
         by_guide_table = shading.shade_branches_by_guide
+        if pieces > 1 and not by_guide_table:  # (the guides' table has the guides' own segments)
+            source = _TipSource(source, pieces)
     else:
         strands = prepare_strands(obj, camera=camera, space=space, guides_only=guides_only,
                                   translate_axis=translate_axis)
+        if pieces > 1:
+            strands = split_tips(strands, pieces, reuse=False)
         source = _StrandsSource(strands, chunk_points)
         by_guide_table = False
     occluder = obj.head if head and obj.head is not None and obj.head.is_ellipsoid else None
