@@ -301,7 +301,10 @@ class PhysicalShading(ShadingModel):
         replacing ``light`` and ``light_irradiance`` when given (``--light X,Y,Z[:E]``, repeated).
     environment : radiance of the constant environment (linear RGB).
     shadows : hair shadows hair and the head (deep opacity map) when True.
-    shadow_size, shadow_layers : the deep opacity map's resolution and layer count.
+    shadow_size, shadow_layers : the deep opacity map's resolution and layer count. 384 texels a side
+        (the paper head's map: 1.1 mm a texel): against the path-traced reference its masked FLIP is
+        0.2041 at 256, 0.2009 at 320, 0.2005 at 384, 0.2006 at 448, 0.2004 at 512 (TestHair1 0.0181
+        at all five), for about 3% more time at 256 x 256.
     multiple_scattering : weight of the dual scattering's scattered terms (0: single scattering only).
     fiber_samples : quadrature points across each fibre (the offset h in [-1, 1]).
     environment_directions : the environment is seen through the hair from this many directions
@@ -341,7 +344,7 @@ class PhysicalShading(ShadingModel):
     skin_ambient: float = 0.18
     skin_diffuse: float = 0.95
     shadows: bool = True
-    shadow_size: int = 256
+    shadow_size: int = 384
     shadow_layers: int = 16
     multiple_scattering: float = 1.0
     fiber_samples: int = 8
