@@ -314,7 +314,14 @@ class PhysicalShading(ShadingModel):
         evaluated at the bundle guides' segments (each branch takes its guide's: sky light varies
         over centimetres; where the head hides the sky the fibre sees the skin, lit by the lights and
         the environment, instead); 0: the environment lights every fibre by the hair volume's colour
-        (Chiang et al.'s fit) whatever hair surrounds it.
+        (Chiang et al.'s fit) whatever hair surrounds it. The paper head's masked FLIP against the
+        path-traced reference by the number of directions: 8 0.2205, 10 0.2234, 12 0.2005, 14 0.1998,
+        16 0.1935, 18 0.1979, 20 0.1996, 24 0.2014, 32 0.2045, 48 0.2150. It does not converge towards
+        the reference as the quadrature does (more directions score worse), so 16's lower score is the
+        quadrature's error meeting the model's, not a better sky: 12 kept. Likewise the density grid
+        (:data:`fhm.render.shadow.DENSITY_CELLS`: 32 0.2177, 48 0.2005, 64 0.2028, 96 0.2243) and an
+        extinction by each fibre's direction (``d l sin`` of its angle to the sky direction instead of
+        the isotropic ``d l pi / 4``: 0.2029) are no closer.
     tip_pieces : every hair's last segment is drawn and shaded as this many equal segments
         (:func:`fhm.render.pipeline.split_tips`; 1: as it is). A segment gets one colour, shaded at its
         midpoint; at the tips the hair volume ends and the sky a fibre sees brightens within one
