@@ -575,19 +575,9 @@ def _box(tw, th, ox, oy, x0, y0, x1, y1, w):
 def _hidden_by_masks(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
     """True when every pixel of the bounding box of the segment's centre line (of its strips when
     it is wider than a pixel) is opaque, by the masks of :func:`_scan`: one word per column of the
-    box when it is taller than wide, else one per row."""
-    bx0, by0, bx1, by1 = _box(tw, th, ox, oy, x0, y0, x1, y1, w)
-    if bx1 - bx0 <= by1 - by0:
-        want = ((np.uint64(2) << np.uint64(by1 - by0)) - np.uint64(1)) << np.uint64(by0)  # 2 << (n - 1): n may be 64
-        for x in range(bx0, bx1 + 1):
-            if colmask[x] & want != want:
-                return False
-    else:
-        want = ((np.uint64(2) << np.uint64(bx1 - bx0)) - np.uint64(1)) << np.uint64(bx0)
-        for y in range(by0, by1 + 1):
-            if rowmask[y] & want != want:
-                return False
-    return True
+    box when it is taller than wide, else one per row (:func:`_open_span` finds no open line)."""
+    span = _open_span(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w)
+    return span[0] > span[1]
 
 
 WHOLE_SPAN = (0, 1 << 30, 0, 1 << 30)
@@ -603,15 +593,11 @@ def _open_span(rowmask, colmask, tw, th, ox, oy, x0, y0, x1, y1, w):
     leaves out all fall on opaque pixels: beyond its ends, every pixel of the box is opaque."""
     bx0, by0, bx1, by1 = _box(tw, th, ox, oy, x0, y0, x1, y1, w)
     tall = bx1 - bx0 <= by1 - by0
+    masks, a0, a1, b0, b1 = (colmask, bx0, bx1, by0, by1) if tall else (rowmask, by0, by1, bx0, bx1)
     m = ~np.uint64(0)  # the lines across the long axis that are opaque in every pixel of the box
-    if tall:
-        for x in range(bx0, bx1 + 1):
-            m &= colmask[x]
-        want = ((np.uint64(2) << np.uint64(by1 - by0)) - np.uint64(1)) << np.uint64(by0)  # 2 << (n - 1): n may be 64
-    else:
-        for y in range(by0, by1 + 1):
-            m &= rowmask[y]
-        want = ((np.uint64(2) << np.uint64(bx1 - bx0)) - np.uint64(1)) << np.uint64(bx0)
+    for a in range(a0, a1 + 1):
+        m &= masks[a]
+    want = ((np.uint64(2) << np.uint64(b1 - b0)) - np.uint64(1)) << np.uint64(b0)  # 2 << (n - 1): n may be 64
     rest = ~m & want
     if rest == 0:
         return 1, 0, 1, 0
