@@ -185,6 +185,27 @@ def test_dense_aliased_layers_skipped_behind_drawn_pixels_still_match_the_zbuffe
         assert near.sum() > 20
 
 
+def test_depths_that_are_not_finite_neither_crash_the_depth_sort_nor_show():
+    """Segments whose depth is inf or NaN (raster's own input) are composited without indexing past the
+    depth sort's counts, and finite ones beside them still show; points whose depth overflows float32 (a
+    corrupt file's 1e38 coordinates, framed by the automatic camera: the fuzz's crash) are not drawn."""
+    segs = [_seg(1.0, 4.5, 15.0, 4.5, 0.8, z=z) for z in (np.inf, np.inf, np.nan, 2.0)]
+    colors = np.eye(3)[[0, 0, 1, 2]]
+    for aa in (True, False):
+        only_inf = raster(segs[:2], colors[:2], 16, 16, aa=aa)
+        assert np.isfinite(only_inf).all()
+        img = raster(segs, colors, 16, 16, aa=aa)
+        assert np.isfinite(img).all() and img[4, 8, 2] > 0.5  # the finite segment shows
+    big = np.finfo(np.float32).max  # beyond the paper camera (looking down -z and a little -y): depth 4e38
+    far = fhm.Strands(np.array([[0.0, -big, -big], [0.01, -big, -big]], np.float32), [2])
+    proj = np.empty((2, K.PROJ_FIELDS), np.float32)
+    hidden = np.empty(2, np.uint8)
+    cam = Camera.paper(16, 16)
+    K.project_points(far.flat_points, far.widths, cam.basis, cam.focal_px, cam.cx, cam.cy, False, np.inf,
+                     np.zeros(3), np.ones(3), 0.0, proj, hidden)
+    assert np.isnan(proj[:, :2]).all() and (proj[:, 3] == 0).all()
+
+
 def test_hair_behind_an_occluder_is_hidden():
     head_depth = np.full((5, 5), np.inf, np.float32)
     head_depth[:, :3] = 1.5  # an opaque occluder over the left three columns at depth 1.5

@@ -54,6 +54,9 @@ pass writes a fifth fewer records and each tile's setup is paid a quarter as oft
 frame 162-170 ms against 178-185, fresh processes alternated). The binning functions below take the
 shift as an argument: the binned compositor (:mod:`fhm.render.binned`) keeps tiles of its own."""
 NEAR = 1e-4
+FAR = float(np.finfo(np.float32).max)
+"""Depths at or beyond this do not fit the projected points' float32: such a point (a corrupt
+file's coordinates of 1e38 framed by the automatic camera) is not drawn, as one behind the camera."""
 PROJ_FIELDS = 4
 """Columns of the projected points: x, y (pixels, y down), z (camera depth), w (pixel diameter)."""
 
@@ -140,7 +143,7 @@ def _project_point(points, widths, p, basis, focal, cx, cy, occluder, near_head,
     """Project point p into ``out[p]`` (x, y, z, w) and set ``hidden[p]`` (see :func:`project_points`)."""
     dx, dy, dz, x, y, z = _view(points, p, basis)
     out[p, 2] = z
-    if z > NEAR:
+    if NEAR < z < FAR:
         scale = focal / z
         out[p, 0] = cx + x * scale
         out[p, 1] = cy - y * scale
@@ -157,8 +160,8 @@ def project_points(points, widths, basis, focal, cx, cy, occluder, near_head, o,
     """Project every point into ``out`` (P, 4) float32 and flag the ones the head hides.
 
     Columns: pixel x, y (y down), camera depth z, pixel diameter w (the world width,
-    perspective-scaled). A point behind the camera gets NaN pixels and w = 0: its segments are
-    never drawn. With ``occluder``, ``hidden[p] = 1`` when the ellipsoid (``near_head``, ``o``,
+    perspective-scaled). A point behind the camera (or at a depth of :data:`FAR` or more) gets NaN
+    pixels and w = 0: its segments are never drawn. With ``occluder``, ``hidden[p] = 1`` when the ellipsoid (``near_head``, ``o``,
     ``inv_r``, ``c`` from :func:`occluder_frame`) hides point p; binning drops a segment whose two
     points are hidden: the head is convex, so its front surface depth is a convex function over
     its silhouette and a segment whose ends lie behind it lies behind it everywhere.
@@ -1198,7 +1201,8 @@ def raster_tiles(proj, color_index, values, tile_start, tile_segs, records, rows
             for b in range(TILE_DEPTH_BUCKETS + 1):
                 count[b] = 0
             for i in range(n):
-                b = np.uint64((key[i] - lo) * scale)
+                # clamped: a depth that is not finite (from raster()'s own segments) must not index past the counts
+                b = min(np.uint64((key[i] - lo) * scale), np.uint64(TILE_DEPTH_BUCKETS - 1))
                 bucket[i] = b
                 count[b + np.uint64(1)] += 1
             for b in range(TILE_DEPTH_BUCKETS):
